@@ -1,0 +1,144 @@
+"""Quadrotor Newton-Euler model driven by rotor speeds (SPEC 7, eqs 7-9) and its RK4 integrator."""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import B, D, G, IXX, IYY, IZZ, JP, L, M, W_MAX, QuadrotorParams
+
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
+               "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot")
+
+
+@njit(cache=True)
+def mixer(w, p):
+    """Rotor speeds (4,) rad/s -> (U1, U2, U3, U4, Omega), eq 9."""
+    w1s = w[0] * w[0]
+    w2s = w[1] * w[1]
+    w3s = w[2] * w[2]
+    w4s = w[3] * w[3]
+    U1 = p[B] * (w1s + w2s + w3s + w4s)
+    U2 = p[L] * p[B] * (w2s - w4s)
+    U3 = p[L] * p[B] * (w3s - w1s)
+    U4 = p[D] * (w1s - w2s + w3s - w4s)
+    Omega = -w[0] + w[1] - w[2] + w[3]
+    return U1, U2, U3, U4, Omega
+
+
+@njit(cache=True)
+def inverse_mixer(U1, U2, U3, U4, p, out):
+    """(U1..U4) -> rotor speeds in out (4,), each squared speed clipped to [0, w_max^2] (eq 9 inverted).
+
+    Returns the number of rotors that were clipped (saturation is real: the plant sees the clipped speeds).
+    """
+    a = U1 / (4.0 * p[B])
+    r = 1.0 / (2.0 * p[L] * p[B])
+    y = U4 / (4.0 * p[D])
+    sq0 = a - U3 * r + y
+    sq1 = a + U2 * r - y
+    sq2 = a + U3 * r + y
+    sq3 = a - U2 * r - y
+    wmax2 = p[W_MAX] * p[W_MAX]
+    clipped = 0
+    for k, s in enumerate((sq0, sq1, sq2, sq3)):
+        if s < 0.0:
+            s = 0.0
+            clipped += 1
+        elif s > wmax2:
+            s = wmax2
+            clipped += 1
+        out[k] = math.sqrt(s)
+    return clipped
+
+
+@njit(cache=True)
+def rhs(x, w, p, out):
+    """State derivative of eqs 7-8 written into out (12,); x is [X Y Z phi theta psi] and their rates."""
+    U1, U2, U3, U4, Omega = mixer(w, p)
+    phi = x[3]
+    theta = x[4]
+    psi = x[5]
+    dphi = x[9]
+    dtheta = x[10]
+    dpsi = x[11]
+    cphi = math.cos(phi)
+    sphi = math.sin(phi)
+    cth = math.cos(theta)
+    sth = math.sin(theta)
+    cpsi = math.cos(psi)
+    spsi = math.sin(psi)
+    Ixx = p[IXX]
+    Iyy = p[IYY]
+    Izz = p[IZZ]
+    Jp = p[JP]
+    a = U1 / p[M]
+    out[0] = x[6]
+    out[1] = x[7]
+    out[2] = x[8]
+    out[3] = dphi
+    out[4] = dtheta
+    out[5] = dpsi
+    out[6] = (cphi * sth * cpsi + sphi * spsi) * a
+    out[7] = (cphi * sth * spsi - sphi * cpsi) * a
+    out[8] = cphi * cth * a - p[G]
+    out[9] = (Iyy - Izz) / Ixx * dtheta * dpsi - Jp / Ixx * dtheta * Omega + U2 / Ixx
+    out[10] = (Izz - Ixx) / Iyy * dphi * dpsi + Jp / Iyy * dphi * Omega + U3 / Iyy
+    out[11] = (Ixx - Iyy) / Izz * dphi * dtheta + U4 / Izz
+
+
+@njit(cache=True)
+def rk4_step(x, w, dt, p):
+    """One classical Runge-Kutta step of eqs 7-8 with the rotor speeds w held over the step; in place."""
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    tmp = np.empty(12)
+    rhs(x, w, p, k1)
+    for i in range(12):
+        tmp[i] = x[i] + 0.5 * dt * k1[i]
+    rhs(tmp, w, p, k2)
+    for i in range(12):
+        tmp[i] = x[i] + 0.5 * dt * k2[i]
+    rhs(tmp, w, p, k3)
+    for i in range(12):
+        tmp[i] = x[i] + dt * k3[i]
+    rhs(tmp, w, p, k4)
+    for i in range(12):
+        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+def _as_vector(name, v, n):
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    return a
+
+
+def quadrotor_rhs(t, x, w, params: QuadrotorParams = QuadrotorParams()):
+    """State derivative (12,) of the quadrotor, eqs 7-9.
+
+    t: time (s, unused: the model is time invariant); x: (12,) state
+    [X, Y, Z, phi, theta, psi, X', Y', Z', phi', theta', psi'] in the world frame, Z up;
+    w: (4,) rotor speeds, rad/s; params: QuadrotorParams.
+    """
+    x = _as_vector("x (quadrotor state)", x, 12)
+    w = _as_vector("w (rotor speeds)", w, 4)
+    out = np.empty(12)
+    rhs(x, w, params.as_array(), out)
+    return out
+
+
+def rotor_inputs(w, params: QuadrotorParams = QuadrotorParams()):
+    """Eq 9: rotor speeds (4,) -> array [U1, U2, U3, U4, Omega]."""
+    w = _as_vector("w (rotor speeds)", w, 4)
+    return np.array(mixer(w, params.as_array()))
+
+
+def rotor_speeds(U, params: QuadrotorParams = QuadrotorParams()):
+    """Eq 9 inverted: [U1, U2, U3, U4] -> rotor speeds (4,), clipped to [0, w_max]."""
+    U = _as_vector("U (U1..U4)", U, 4)
+    out = np.empty(4)
+    inverse_mixer(U[0], U[1], U[2], U[3], params.as_array(), out)
+    return out

@@ -1,0 +1,93 @@
+"""Closed-loop quadrotor flight: reference path -> cascaded controller -> rotor speeds -> RK4 plant."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .control import N_INTEGRATORS, UAVGains, control
+from .dynamics import rk4_step
+from .params import QuadrotorParams
+from .path import min_jerk, min_jerk_duration
+
+
+@njit(cache=True)
+def uav_step(t, x, integ, path, dt, p, k, ref, w, att_ref):
+    """Advance the closed-loop UAV by one step dt from time t, in place.
+
+    Fills ref (9,), w (4,) and att_ref (3,) with what was applied over the step. Returns the number of
+    saturated rotors.
+    """
+    min_jerk(t, path, ref)
+    clipped = control(x, integ, ref, dt, p, k, w, att_ref)
+    rk4_step(x, w, dt, p)
+    return clipped
+
+
+@njit(cache=True)
+def _fly(x, integ, path, n_steps, dt, p, k, log_x, log_w, log_ref, log_att):
+    ref = np.empty(9)
+    w = np.empty(4)
+    att = np.empty(3)
+    saturated = 0
+    for i in range(n_steps):
+        log_x[i] = x
+        saturated += uav_step(i * dt, x, integ, path, dt, p, k, ref, w, att) > 0
+        log_w[i] = w
+        log_ref[i] = ref
+        log_att[i] = att
+    log_x[n_steps] = x
+    return saturated
+
+
+@dataclass
+class Flight:
+    """A closed-loop flight. Row i of w, ref, att_ref is what was applied over [t[i], t[i+1])."""
+
+    t: np.ndarray  # (T+1,) s
+    x: np.ndarray  # (T+1, 12) state
+    w: np.ndarray  # (T, 4) rotor speeds, rad/s
+    ref: np.ndarray  # (T, 9) position, velocity, acceleration references
+    att_ref: np.ndarray  # (T, 3) phi_d, theta_d, psi_d
+    saturated_steps: int
+    goal: np.ndarray
+
+    @property
+    def final_error(self) -> float:
+        """Distance of the final position from the goal, m."""
+        return float(np.linalg.norm(self.x[-1, :3] - self.goal))
+
+
+def transfer_path(start, goal, cruise_speed=2.0, max_accel=1.0, t0=0.0) -> np.ndarray:
+    """Packed minimum-jerk path (8,) from start to goal that respects cruise_speed and max_accel."""
+    start = np.asarray(start, dtype=np.float64)
+    goal = np.asarray(goal, dtype=np.float64)
+    if start.shape != (3,) or goal.shape != (3,):
+        raise ValueError("start and goal must have shape (3,)")
+    T = min_jerk_duration(float(np.linalg.norm(goal - start)), cruise_speed, max_accel)
+    return np.concatenate([start, goal, [t0, T]])
+
+
+def fly(start, goal, duration, params: QuadrotorParams = QuadrotorParams(), gains: UAVGains = UAVGains(),
+        dt=1e-3, cruise_speed=2.0, max_accel=1.0) -> Flight:
+    """Fly from start (hovering) to goal along a minimum-jerk path; RK4 at dt for duration seconds."""
+    if not dt > 0 or not duration > 0:
+        raise ValueError("dt and duration must be positive")
+    n = int(round(duration / dt))
+    path = transfer_path(start, goal, cruise_speed, max_accel)
+    x = np.zeros(12)
+    x[:3] = path[:3]
+    integ = np.zeros(N_INTEGRATORS)
+    log_x = np.empty((n + 1, 12))
+    log_w = np.empty((n, 4))
+    log_ref = np.empty((n, 9))
+    log_att = np.empty((n, 3))
+    sat = _fly(x, integ, path, n, dt, params.as_array(), gains.as_array(), log_x, log_w, log_ref, log_att)
+    return Flight(np.arange(n + 1) * dt, log_x, log_w, log_ref, log_att, int(sat), path[3:6].copy())
+
+
+def tilt(x) -> np.ndarray:
+    """Angle between body z and world z, rad, for states (..., 12)."""
+    x = np.asarray(x)
+    return np.arccos(np.clip(np.cos(x[..., 3]) * np.cos(x[..., 4]), -1.0, 1.0))
