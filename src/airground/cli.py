@@ -1,9 +1,79 @@
-"""Command-line interface: every command is a library call plus printing."""
+"""airground: coordinated motion of UGVs and a quadrotor UAV. Every command is a library call plus printing.
+
+Bad input (a scenario file, an argument) gets one sentence on stderr and exit code 2.
+"""
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
+
+from .scenario import ScenarioError, load_scenario
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message}; see '{self.prog} --help'.\n")
+
+
+def _fmt(v, width=8, digits=3):
+    return f"{v:{width}.{digits}f}" if v is not None else " " * (width - 1) + "-"
+
+
+def format_table(s: dict, paper) -> str:
+    """The paper's Table I/II layout: desired, actual and error per distance, the paper's numbers beside."""
+    has_paper = bool(paper.neighbour_actual)
+    head = f"{'distance':<14}{'desired':>9}{'actual':>9}{'error %':>9}"
+    if has_paper:
+        head += f"   {'paper':<8}{'actual':>8}{'error %':>9}"
+    lines = [head, "-" * len(head)]
+    for k, r in enumerate(s["distance_to_target"]):
+        line = f"{r['ugv'] + ' to T':<14}{r['desired']:9.3f}{r['actual']:9.3f}{r['error_pct']:9.2f}"
+        if has_paper and k < len(paper.distance_actual):
+            line += f"   {'':<8}{paper.distance_actual[k]:8.2f}{0.0:9.2f}"
+        lines.append(line)
+    for k, r in enumerate(s["neighbour_distance"]):
+        a, b = r["pair"]
+        line = f"{a + ' to ' + b:<14}{r['desired']:9.3f}{r['actual']:9.3f}{r['error_pct']:9.2f}"
+        if has_paper and k < len(paper.neighbour_actual):
+            line += (f"   {paper.neighbour_pairs[k] if k < len(paper.neighbour_pairs) else '':<8}"
+                     f"{paper.neighbour_actual[k]:8.2f}{paper.neighbour_error_pct[k]:9.2f}")
+        lines.append(line)
+    lines.append("-" * len(head))
+    ours = f"neighbour error max {s['max_neighbour_error_pct']:.2f} %, mean {s['mean_neighbour_error_pct']:.2f} %"
+    if has_paper and paper.neighbour_error_pct:
+        pe = paper.neighbour_error_pct
+        ours += f"   (paper: max {max(pe):.2f} %, mean {sum(pe) / len(pe):.2f} %)"
+    lines.append(ours)
+    lines.append(f"heading error max {s['max_heading_error_deg']:.2f} deg, min separation "
+                 f"{s['min_separation']:.3f} m, collisions {s['collisions']}, UAV final error "
+                 f"{s['uav_final_error'] * 100:.2f} cm")
+    return "\n".join(lines)
+
+
+def _cmd_run(args) -> int:
+    from .metrics import summary
+    from .sim.engine import simulate
+    from .sim.io import ResultsExistError, save_result
+
+    sc = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("results") / sc.name
+    if (out / "summary.json").exists() and not args.force:
+        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
+                                f"another directory.")
+    result = simulate(sc, seed=args.seed)
+    s = summary(result)
+    tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
+    print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
+    if result.diverged_vehicle:
+        print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
+    print(format_table(s, sc.paper))
+    save_result(result, out, force=args.force)
+    print(f"wrote {out}/")
+    return 0 if s["status"] == "done" else 1
 
 
 def _cmd_fly(args) -> int:
@@ -15,9 +85,25 @@ def _cmd_fly(args) -> int:
     return 0
 
 
+def _cmd_list(args) -> int:
+    from .scenario import builtin_names
+
+    for name in builtin_names():
+        print(f"{name:<12} {load_scenario(name).description}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="airground", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="airground", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("run", help="run a scenario, print the table of final errors and write the results")
+    p.add_argument("scenario", help="a built-in scenario name (see 'airground list') or a scenario file")
+    p.add_argument("--out", help="results directory (default results/<scenario name>/)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--force", action="store_true", help="replace an existing results directory")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("list", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_list)
     p = sub.add_parser("fly", help="fly the quadrotor alone from a start to a goal and print the result")
     p.add_argument("--start", type=float, nargs=3, default=[-12.0, -9.0, 3.0])
     p.add_argument("--goal", type=float, nargs=3, default=[0.0, 0.0, 3.0])
@@ -29,7 +115,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    from .sim.io import ResultsExistError
+
+    try:
+        return args.func(args)
+    except (ScenarioError, ResultsExistError) as e:
+        print(f"airground: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

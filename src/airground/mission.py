@@ -1,0 +1,117 @@
+"""Phases of each UGV (SPEC 6) and the decision of one UGV at one control step, written once.
+
+A UGV's memory is one row of the agent array (columns below). Each step it decides from that row (its
+sensed pose, its reference robot, what the UAV broadcast told it), the messages it received from the
+others (positions and phases, delayed) and the positions it senses around it. The simulator calls
+decide() for every row; a real robot calls it for its own row.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .coordination.avoidance import avoid, brake
+from .coordination.velocity import coordination_velocity
+from .geometry import robot_frame_errors, sat
+from .sim.layout import (D_TARG, FALLBACK_S, HEADING_TOL, K1, K2, K3, K4, K_PSI, RADIUS_DONE_TOL,
+                         RADIUS_TOL, RELAX_FALLBACK, REF_FRACTION, SAFE_DISTANCE, TURN_TOL, UGV_DT, V_MAX,
+                         W_MAX)
+from .ugv.control import parking_law, reference_inputs, tracking_law
+
+COORD, PARK, ORIENT, DONE = 0, 1, 2, 3
+PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE")
+
+# Columns of one UGV's memory: pose, reference robot pose, parking goal, phase, the virtual leader it
+# knows (and whether it has heard one), the latched park flag and when it first heard it, the commands
+# it applies (u1, u2) and those of its reference robot (u1r, u2r).
+(X, Y, PSI, XR, YR, PSIR, XG, YG, PSIG, PHASE, VLX, VLY, HAS_VL, FLAG, FLAG_T,
+ U1, U2, U1R, U2R) = range(19)
+N_COLUMNS = 19
+
+
+def new_agents(poses) -> np.ndarray:
+    """Agent rows for UGVs at rest at poses (N, 3): reference robots start on the robots."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
+    a = np.zeros((poses.shape[0], N_COLUMNS))
+    a[:, X:PSI + 1] = poses
+    a[:, XR:PSIR + 1] = poses
+    a[:, XG:PSIG + 1] = poses
+    a[:, PHASE] = COORD
+    return a
+
+
+@njit(cache=True)
+def _others_parked(i, rx_phase, rx_valid):
+    for j in range(rx_phase.shape[0]):
+        if j != i and (not rx_valid[j] or rx_phase[j] < PARK):
+            return False
+    return True
+
+
+@njit(cache=True)
+def decide(i, t, a, rx_pos, rx_phase, rx_valid, sensed, c):
+    """One control step of UGV i: phase transition and commands, written into its row a[i].
+
+    t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_phase (N,), rx_valid (N,): the last
+    messages it received from the others; sensed (N, 2): positions it senses now (collision sensing).
+    """
+    r = a[i]
+    px, py, psi = r[X], r[Y], r[PSI]
+    u1 = 0.0
+    u2 = 0.0
+    u1r = 0.0
+    u2r = 0.0
+    phase = int(r[PHASE])
+    if phase <= PARK and r[HAS_VL] > 0:
+        # Fallback (our design) fallback_s after the park flag: double the tolerances, or give the
+        # second neighbour back its effect near the target so that no gap is left that nobody closes.
+        late = r[FLAG] > 0 and t - r[FLAG_T] > c[FALLBACK_S]
+        relax = not (late and c[RELAX_FALLBACK] > 0)
+        tol_scale = 2.0 if late and c[RELAX_FALLBACK] == 0 else 1.0
+        vx, vy, d_vl, spaced = coordination_velocity(i, px, py, r[VLX], r[VLY], rx_pos, rx_valid, relax,
+                                                     tol_scale, c)
+        # Park when every objective of this UGV holds within tolerance; a parked UGV whose neighbours
+        # drift out of tolerance coordinates again (parking is not a trap for the others).
+        ok = r[FLAG] > 0 and abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL] and spaced
+        if phase == COORD and ok:
+            phase = PARK
+            r[XG], r[YG], r[PSIG] = px, py, psi
+        elif phase == PARK and not ok:
+            phase = COORD
+            r[XR], r[YR], r[PSIR] = px, py, psi
+        if phase == COORD:
+            vx, vy = avoid(i, px, py, vx, vy, sensed, c)
+            u1r, u2r = reference_inputs(vx, vy, r[PSIR], c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])
+            e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])
+            u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c[K1], c[K2])
+    if phase == PARK and _others_parked(i, rx_phase, rx_valid):
+        phase = ORIENT
+    if phase == PARK:
+        e1, e2, e3 = robot_frame_errors(px, py, psi, r[XG], r[YG], r[PSIG])
+        u1, u2 = parking_law(e1, e2, e3, t, c[K3], c[K4])
+    elif phase == ORIENT:
+        # Goal: the nearest point of the circle around the known target, facing it. Recomputed from the
+        # current position, so the remaining error is radial: longitudinal once the robot faces T.
+        dx = px - r[VLX]
+        dy = py - r[VLY]
+        d = math.hypot(dx, dy)
+        r[XG] = r[VLX] + c[D_TARG] * dx / d
+        r[YG] = r[VLY] + c[D_TARG] * dy / d
+        r[PSIG] = math.atan2(-dy, -dx)
+        e1, e2, e3 = robot_frame_errors(px, py, psi, r[XG], r[YG], r[PSIG])
+        if abs(e3) < c[HEADING_TOL] and abs(d - c[D_TARG]) < c[RADIUS_DONE_TOL]:
+            phase = DONE
+        else:
+            u1, u2 = parking_law(e1, e2, e3, t, c[K3], c[K4])
+            if abs(e3) > c[TURN_TOL]:
+                u1 = 0.0
+    if phase != COORD:
+        r[XR], r[YR], r[PSIR] = px, py, psi
+    r[PHASE] = phase
+    r[U1] = brake(i, px, py, psi, sat(u1, c[V_MAX]), c[UGV_DT], sensed, c[SAFE_DISTANCE])
+    r[U2] = sat(u2, c[W_MAX])
+    r[U1R] = u1r
+    r[U2R] = u2r

@@ -1,0 +1,356 @@
+"""Scenario files: TOML -> frozen, validated Scenario. Unknown keys and bad values are errors that name
+the file, the key, the value and what is allowed. Every key is declared once, in the dataclasses below,
+with its default, its allowed range and its meaning; docs/scenario.md documents the same keys."""
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+BUILTIN_PACKAGE = "airground.scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario file or dictionary that cannot be used; the message is one sentence for people."""
+
+
+def key(default, doc, *, gt=None, ge=None, le=None, lt=None, choices=None, kind=None):
+    """Declare a scenario key: its default (dataclasses.MISSING for required), meaning and allowed range."""
+    meta = dict(doc=doc, gt=gt, ge=ge, le=le, lt=lt, choices=choices, kind=kind)
+    if isinstance(default, (list, tuple)):
+        return field(default_factory=lambda: tuple(default), metadata=meta)
+    if default is dataclasses.MISSING:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+REQUIRED = dataclasses.MISSING
+
+
+@dataclass(frozen=True)
+class Target:
+    position: tuple = key(REQUIRED, "target position (x, y) on the ground, m", kind="vec2")
+
+
+@dataclass(frozen=True)
+class Formation:
+    d_targ: float = key(2.0, "radius of the circle around the target, m", gt=0)
+    d_relax: float = key(3.0, "inside this distance to the target the second neighbour is ignored (eq 2), m",
+                         gt=0)
+    d_neigh: float | None = key(None, "desired neighbour distance, m; default 2 d_targ sin(pi/n)", gt=0)
+    spacing: str = key("even", "spacing law: the paper's eqs 1-3, or exact even spacing on the circle",
+                       choices=("paper", "even"))
+
+
+@dataclass(frozen=True)
+class Coordination:
+    k_lin: float = key(0.5, "gain of eqs 1-2, 1/s", gt=0)
+    eps: float = key(0.05, "regulariser of the adaptive coefficients k_VL, k_neigh", gt=0)
+
+
+@dataclass(frozen=True)
+class Avoidance:
+    method: str = key("region", "collision avoidance strategy", choices=("region", "none"))
+    base_radius: float = key(0.6, "collision prediction region radius at rest, m", ge=0)
+    speed_gain: float = key(1.0, "growth of the region radius with speed, s", ge=0)
+    half_angle_deg: float = key(45.0, "half-angle of the sector, degrees", gt=0, le=180)
+    max_turns: int = key(3, "rotations of -90 degrees tried before stopping", ge=0, le=3)
+    safety_margin: float = key(0.1, "a UGV never drives closer than 2 radius + this to another, m", ge=0)
+
+
+@dataclass(frozen=True)
+class UGV:
+    poses: tuple = key(REQUIRED, "start pose [x, y, psi] of each UGV (m, m, rad); at least 2", kind="poses")
+    v_max: float = key(1.0, "speed limit |u1|, m/s", gt=0)
+    w_max: float = key(math.pi / 3, "turn-rate limit |u2|, rad/s", gt=0)
+    radius: float = key(0.2, "body radius, m; two UGVs closer than 2 radius have collided", gt=0)
+
+
+@dataclass(frozen=True)
+class Tracking:
+    k1: float = key(1.0, "longitudinal gain of eq 5, 1/s", gt=0)
+    k2: float = key(2.0, "heading gain of eq 5, 1/s", gt=0)
+    k_psi: float = key(3.0, "heading gain of the virtual reference robot, 1/s", gt=0)
+    ref_fraction: float = key(0.9, "the reference robot uses this fraction of v_max and w_max", gt=0, le=1)
+
+
+@dataclass(frozen=True)
+class Parking:
+    k3: float = key(1.0, "longitudinal gain of eq 6, 1/s", gt=0)
+    k4: float = key(1.0, "heading gain of eq 6, 1/s", gt=0)
+    radius_tol: float = key(0.05, "PARK when |d_i2VL - d_targ| is below this, m", gt=0)
+    neigh_tol: float = key(0.03, "paper spacing: PARK when |d_i2cl - d_neigh| is below this fraction of "
+                           "d_neigh, for both nearest neighbours", gt=0)
+    gap_tol: float = key(0.001, "even spacing: PARK when the gaps ahead and behind differ by less than this "
+                                "fraction of 2 pi / n", gt=0)
+    fallback_s: float = key(30.0, "the fallback starts if not parked this long after the park flag, s", gt=0)
+    fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6) "
+                        "or restore the second neighbour near the target",
+                        choices=("double-tolerances", "restore-second-neighbour"))
+    turn_tol: float = key(0.2, "in ORIENT, turn in place while |e3| exceeds this, rad", gt=0)
+    heading_tol: float = key(0.01, "DONE when |e3| is below this, rad", gt=0)
+    radius_done_tol: float = key(0.002, "and |distance to target - d_targ| below this, m", gt=0)
+
+
+@dataclass(frozen=True)
+class UAV:
+    position: tuple = key(REQUIRED, "start position (x, y, z), hovering, m", kind="vec3")
+    altitude: float = key(3.0, "flight altitude over the target, m", gt=0)
+    params: str = key("bresciani", "quadrotor parameter set", choices=("bresciani", "os4"))
+    cruise_speed: float = key(2.0, "peak speed of the reference path, m/s", gt=0)
+    max_accel: float = key(1.0, "peak acceleration of the reference path, m/s^2", gt=0)
+    on_target_tol: float = key(0.05, "on target when |p_xy - T| is below this, m", gt=0)
+    on_target_speed: float = key(0.05, "and the speed below this, m/s", gt=0)
+
+
+@dataclass(frozen=True)
+class Network:
+    uav_rate_hz: float = key(1.0, "UAV broadcast rate, Hz", gt=0)
+    uav_delay_s: float = key(0.5, "UAV -> UGV delivery delay, s", ge=0)
+    ugv_delay_s: float = key(0.1, "UGV -> UGV delivery delay, s", ge=0)
+
+
+@dataclass(frozen=True)
+class Sim:
+    uav_dt: float = key(0.001, "UAV integration step (RK4), s", gt=0, le=0.01)
+    ugv_dt: float = key(0.01, "UGV control and integration step, s; a whole multiple of uav_dt", gt=0, le=0.1)
+
+
+@dataclass(frozen=True)
+class Log:
+    ugv_rate_hz: float = key(20.0, "rows per second per UGV in ugv.csv", gt=0)
+    uav_rate_hz: float = key(50.0, "rows per second in uav.csv", gt=0)
+
+
+@dataclass(frozen=True)
+class Paper:
+    """Published numbers to print beside ours (optional)."""
+    source: str = key("", "where the numbers come from")
+    distance_actual: tuple = key((), "final distance of each UGV to the target, m", kind="floats")
+    neighbour_pairs: tuple = key((), "labels of the neighbour pairs, e.g. \"R1-R2\"", kind="strings")
+    neighbour_actual: tuple = key((), "final neighbour distances, m", kind="floats")
+    neighbour_error_pct: tuple = key((), "their errors, %", kind="floats")
+
+
+SECTIONS = {"target": Target, "formation": Formation, "coordination": Coordination, "avoidance": Avoidance,
+            "ugv": UGV, "tracking": Tracking, "parking": Parking, "uav": UAV, "network": Network,
+            "sim": Sim, "log": Log, "paper": Paper}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Sections are frozen dataclasses; see docs/scenario.md for every key."""
+
+    name: str
+    description: str
+    seed: int
+    duration: float
+    target: Target
+    formation: Formation
+    coordination: Coordination
+    avoidance: Avoidance
+    ugv: UGV
+    tracking: Tracking
+    parking: Parking
+    uav: UAV
+    network: Network
+    sim: Sim
+    log: Log
+    paper: Paper
+    source: str = "<dict>"
+
+    @property
+    def n_ugv(self) -> int:
+        return len(self.ugv.poses)
+
+    @property
+    def d_neigh(self) -> float:
+        """Desired neighbour distance: the chord of an even n-gon unless the file sets it."""
+        if self.formation.d_neigh is not None:
+            return self.formation.d_neigh
+        return 2.0 * self.formation.d_targ * math.sin(math.pi / self.n_ugv)
+
+    @property
+    def ugv_names(self) -> list[str]:
+        return [f"R{i + 1}" for i in range(self.n_ugv)]
+
+    def to_dict(self) -> dict:
+        """Plain dictionary of every key (defaults filled in); scenario_from_dict(to_dict()) round-trips."""
+        out: dict[str, Any] = {"name": self.name, "description": self.description, "seed": self.seed,
+                               "duration": self.duration}
+        for sec in SECTIONS:
+            d = {}
+            for f in fields(getattr(self, sec)):
+                v = getattr(getattr(self, sec), f.name)
+                if v is None:
+                    continue
+                d[f.name] = [list(p) for p in v] if f.metadata["kind"] == "poses" else (
+                    list(v) if isinstance(v, tuple) else v)
+            out[sec] = d
+        return out
+
+    def replace(self, **changes) -> "Scenario":
+        """A new validated scenario with dotted keys changed, e.g. replace(**{"network.uav_delay_s": 1.0})."""
+        d = self.to_dict()
+        for dotted, value in changes.items():
+            parts = dotted.split(".")
+            node = d
+            for p in parts[:-1]:
+                node = node.setdefault(p, {})
+            node[parts[-1]] = value
+        return scenario_from_dict(d, self.source)
+
+
+TOP_LEVEL = {"name": "scenario name", "description": "free text", "seed": "random seed, integer >= 0",
+             "duration": "upper bound on simulated time, s"}
+
+
+def _fail(source, keypath, value, allowed):
+    raise ScenarioError(f"{source}: {keypath} = {value!r} is not allowed; {allowed}.")
+
+
+def _number(source, keypath, v, meta, integer=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+        _fail(source, keypath, v, "it must be " + ("an integer" if integer else "a number"))
+    if not math.isfinite(v):
+        _fail(source, keypath, v, "it must be a finite number")
+    bounds = [(meta.get("gt"), lambda a, b: a > b, ">"), (meta.get("ge"), lambda a, b: a >= b, ">="),
+              (meta.get("lt"), lambda a, b: a < b, "<"), (meta.get("le"), lambda a, b: a <= b, "<=")]
+    ok = all(b is None or cmp(v, b) for b, cmp, _ in bounds)
+    if not ok:
+        rng = " and ".join(f"{op} {b:g}" for b, _, op in bounds if b is not None)
+        _fail(source, keypath, v, f"it must be {'an integer' if integer else 'a number'} {rng}")
+    return int(v) if integer else float(v)
+
+
+def _vector(source, keypath, v, n, what):
+    if not isinstance(v, (list, tuple)) or len(v) != n or any(
+            isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in v):
+        _fail(source, keypath, v, f"it must be a list of {n} finite numbers ({what})")
+    return tuple(float(c) for c in v)
+
+
+def _value(source, keypath, v, f):
+    meta = f.metadata
+    kind = meta["kind"]
+    if kind == "vec2":
+        return _vector(source, keypath, v, 2, "x, y")
+    if kind == "vec3":
+        return _vector(source, keypath, v, 3, "x, y, z")
+    if kind == "poses":
+        if not isinstance(v, (list, tuple)) or len(v) < 2:
+            _fail(source, keypath, v, "it must be a list of at least 2 poses [x, y, psi]")
+        return tuple(_vector(source, f"{keypath}[{i}]", p, 3, "x, y, psi") for i, p in enumerate(v))
+    if kind == "floats":
+        if not isinstance(v, (list, tuple)):
+            _fail(source, keypath, v, "it must be a list of numbers")
+        return tuple(_number(source, f"{keypath}[{i}]", c, {}) for i, c in enumerate(v))
+    if kind == "strings":
+        if not isinstance(v, (list, tuple)) or not all(isinstance(c, str) for c in v):
+            _fail(source, keypath, v, "it must be a list of strings")
+        return tuple(v)
+    if meta["choices"] is not None:
+        if v not in meta["choices"]:
+            _fail(source, keypath, v, "allowed: " + ", ".join(repr(c) for c in meta["choices"]))
+        return v
+    typ = f.type
+    if typ is str or typ == "str":
+        if not isinstance(v, str):
+            _fail(source, keypath, v, "it must be a string")
+        return v
+    return _number(source, keypath, v, meta, integer=typ is int or typ == "int")
+
+
+def _section(source, name, cls, raw):
+    if not isinstance(raw, dict):
+        _fail(source, f"[{name}]", raw, "it must be a table")
+    known = {f.name: f for f in fields(cls)}
+    for k in raw:
+        if k not in known:
+            raise ScenarioError(f"{source}: unknown key {name}.{k}; allowed keys in [{name}]: "
+                                f"{', '.join(known)}.")
+    values = {}
+    for k, f in known.items():
+        if k in raw:
+            values[k] = _value(source, f"{name}.{k}", raw[k], f)
+        elif f.default is REQUIRED and f.default_factory is REQUIRED:
+            raise ScenarioError(f"{source}: missing required key {name}.{k} ({f.metadata['doc']}).")
+    return cls(**values)
+
+
+def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "scenario") -> Scenario:
+    """Validate a plain dictionary (as read from TOML) into a Scenario; raises ScenarioError."""
+    if not isinstance(d, dict):
+        raise ScenarioError(f"{source}: a scenario must be a table of keys, got {type(d).__name__}.")
+    for k in d:
+        if k not in TOP_LEVEL and k not in SECTIONS:
+            raise ScenarioError(f"{source}: unknown key {k}; allowed top-level keys: "
+                                f"{', '.join(list(TOP_LEVEL) + list(SECTIONS))}.")
+    name = d.get("name", default_name)
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name:
+        _fail(source, "name", name, "it must be a non-empty string without slashes")
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        _fail(source, "description", description, "it must be a string")
+    seed = _number(source, "seed", d.get("seed", 0), {"ge": 0}, integer=True)
+    duration = _number(source, "duration", d.get("duration", 300.0), {"gt": 0})
+    for required in ("target", "ugv", "uav"):
+        if required not in d:
+            raise ScenarioError(f"{source}: missing required table [{required}].")
+    sections = {name_: _section(source, name_, cls, d.get(name_, {})) for name_, cls in SECTIONS.items()}
+    sc = Scenario(name=name, description=description, seed=seed, duration=duration, source=source,
+                  **sections)
+    _check_consistency(sc)
+    return sc
+
+
+def _check_consistency(sc: Scenario):
+    src = sc.source
+    ratio = sc.sim.ugv_dt / sc.sim.uav_dt
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        _fail(src, "sim.ugv_dt", sc.sim.ugv_dt, f"it must be a whole multiple of sim.uav_dt = {sc.sim.uav_dt:g}")
+    if sc.duration < sc.sim.ugv_dt:
+        _fail(src, "duration", sc.duration, f"it must be at least sim.ugv_dt = {sc.sim.ugv_dt:g}")
+    for sec, rate in (("log.ugv_rate_hz", sc.log.ugv_rate_hz), ("log.uav_rate_hz", sc.log.uav_rate_hz)):
+        if rate * sc.sim.ugv_dt > 1 + 1e-9:
+            _fail(src, sec, rate, f"it must be at most the control rate 1/sim.ugv_dt = {1 / sc.sim.ugv_dt:g} Hz")
+    poses = sc.ugv.poses
+    for i in range(len(poses)):
+        for j in range(i):
+            gap = math.dist(poses[i][:2], poses[j][:2])
+            if gap < 2 * sc.ugv.radius:
+                _fail(src, f"ugv.poses[{i}]", list(poses[i]),
+                      f"UGVs {j + 1} and {i + 1} start {gap:.3g} m apart, closer than 2 ugv.radius = "
+                      f"{2 * sc.ugv.radius:g} m")
+    if sc.d_neigh <= 2 * sc.ugv.radius:
+        _fail(src, "formation.d_targ", sc.formation.d_targ,
+              f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "
+              f"body radii ({2 * sc.ugv.radius:g} m)")
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files(BUILTIN_PACKAGE).iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """A built-in scenario by name (e.g. "paper-3") or a scenario file by path; raises ScenarioError."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"{path}: no such scenario file.")
+        text = path.read_bytes()
+        source = str(path)
+    elif str(name_or_path) in builtin_names():
+        text = resources.files(BUILTIN_PACKAGE).joinpath(f"{name_or_path}.toml").read_bytes()
+        source = f"built-in scenario {name_or_path}"
+    else:
+        raise ScenarioError(f"{name_or_path}: no such scenario file or built-in scenario; built-ins: "
+                            f"{', '.join(builtin_names())}.")
+    try:
+        raw = tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{source}: not valid TOML ({e}).") from None
+    return scenario_from_dict(raw, source, default_name=path.stem)

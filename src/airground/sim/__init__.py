@@ -1,0 +1,1 @@
+"""The fixed-step multi-rate engine and its result."""

@@ -1,0 +1,231 @@
+"""The fixed-step multi-rate engine: the UAV at uav_dt (RK4), the UGVs at ugv_dt, the network between
+them, stopping with a reason. Compiled loop in chunks; nothing here plots, prints or reads a clock."""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..mission import (DONE, FLAG, FLAG_T, HAS_VL, PHASE, PSI, PSIR, U1, U1R, U2, U2R, VLX, VLY, X, XR, Y,
+                       YR, decide, new_agents)
+from ..network.links import B_FLAG, B_T, B_X, B_Y, deliverable, publish, received_slot
+from ..scenario import Scenario
+from ..uav.control import N_INTEGRATORS, UAVGains
+from ..uav.flight import transfer_path, uav_step
+from ..uav.params import quadrotor_params
+from ..ugv.kinematics import unicycle_step
+from .layout import (ALTITUDE, DURATION, N_SUB, ON_TARGET_SPEED, ON_TARGET_TOL, RADIUS, TARGET_X, TARGET_Y,
+                     UAV_DELAY, UAV_DT, UAV_PERIOD, UGV_DELAY_STEPS, UGV_DT, pack_config)
+from .result import SimResult, Status
+
+# Slots of the engine's scalar state.
+(S_K, S_NEXT_BCAST, S_N_BCAST, S_RX_NEXT, S_ON_TARGET, S_MIN_SEP, S_COLLISIONS, S_SAT_STEPS, S_STATUS,
+ S_T_END, S_T_FORMATION, S_N_UGV_LOG, S_N_UAV_LOG, S_BAD, S_T_ON_TARGET) = range(15)
+N_STATE = 15
+# Plain integers for the compiled loop (it cannot compare an IntEnum with a float).
+RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED = (int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT),
+                                                int(Status.COLLISION), int(Status.DIVERGED))
+UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
+
+
+@njit(cache=True)
+def _log_ugv(st, t, a, ugv_log, ugv_phase):
+    row = int(st[S_N_UGV_LOG])
+    ugv_log[row, :, 0] = t
+    ugv_log[row, :, 1] = a[:, X]
+    ugv_log[row, :, 2] = a[:, Y]
+    ugv_log[row, :, 3] = a[:, PSI]
+    ugv_log[row, :, 4] = a[:, U1]
+    ugv_log[row, :, 5] = a[:, U2]
+    ugv_phase[row] = a[:, PHASE]
+    st[S_N_UGV_LOG] = row + 1
+
+
+@njit(cache=True)
+def _log_uav(st, t, x, w, ref, att, uav_log):
+    row = int(st[S_N_UAV_LOG])
+    uav_log[row, 0] = t
+    uav_log[row, 1:13] = x
+    uav_log[row, 13:17] = w
+    uav_log[row, 17:20] = ref[:3]
+    uav_log[row, 20:23] = att
+    st[S_N_UAV_LOG] = row + 1
+
+
+@njit(cache=True)
+def _separation(a, c, st):
+    """Smallest centre distance between two UGVs now; counts a collision below two body radii."""
+    n = a.shape[0]
+    best = math.inf
+    for i in range(n):
+        for j in range(i):
+            d = math.hypot(a[i, X] - a[j, X], a[i, Y] - a[j, Y])
+            if d < best:
+                best = d
+    if best < st[S_MIN_SEP]:
+        st[S_MIN_SEP] = best
+    return best < 2.0 * c[RADIUS]
+
+
+@njit(cache=True)
+def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
+              ugv_log, ugv_phase, uav_log, ugv_every, uav_every):
+    """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place."""
+    n = a.shape[0]
+    dt = c[UGV_DT]
+    uav_dt = c[UAV_DT]
+    n_sub = int(c[N_SUB])
+    delay_steps = int(c[UGV_DELAY_STEPS])
+    n_max = int(round(c[DURATION] / dt))
+    rx_valid = np.zeros(n, dtype=np.bool_)
+    ref = np.zeros(9)
+    w = np.zeros(4)
+    att = np.zeros(3)
+    x_before = np.zeros(12)
+    k = int(st[S_K])
+    while k < k_end and st[S_STATUS] == RUNNING:
+        t = k * dt
+        # UAV broadcasts that have arrived: each UGV holds the latest (sample and hold, latched flag).
+        first = int(st[S_RX_NEXT])
+        arrived = deliverable(bcast, int(st[S_N_BCAST]), first, t, c[UAV_DELAY])
+        if arrived > first:
+            m = bcast[arrived - 1]
+            for i in range(n):
+                a[i, VLX] = m[B_X]
+                a[i, VLY] = m[B_Y]
+                a[i, HAS_VL] = 1.0
+                if m[B_FLAG] > 0 and a[i, FLAG] == 0:
+                    a[i, FLAG] = 1.0
+                    a[i, FLAG_T] = t
+            st[S_RX_NEXT] = arrived
+        # UGV messages: publish this step's, read those sent delay_steps ago.
+        publish(hist, hist_phase, k, a[:, X:Y + 1], a[:, PHASE])
+        slot = received_slot(k, delay_steps, hist.shape[0])
+        rx_valid[:] = slot >= 0
+        s = max(slot, 0)
+        sensed = a[:, X:Y + 1]
+        for i in range(n):
+            decide(i, t, a, hist[s], hist_phase[s], rx_valid, sensed, c)
+        all_done = True
+        for i in range(n):
+            if a[i, PHASE] != DONE:
+                all_done = False
+        if k % ugv_every == 0:
+            _log_ugv(st, t, a, ugv_log, ugv_phase)
+        # UAV substeps, broadcasting at its own rate.
+        for sub in range(n_sub):
+            tu = (k * n_sub + sub) * uav_dt
+            if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
+                row = int(st[S_N_BCAST])
+                bcast[row, B_T] = tu
+                bcast[row, B_X] = uav[0]
+                bcast[row, B_Y] = uav[1]
+                bcast[row, B_FLAG] = st[S_ON_TARGET]
+                st[S_N_BCAST] = row + 1
+                st[S_NEXT_BCAST] += 1
+            x_before[:] = uav
+            st[S_SAT_STEPS] += uav_step(tu, uav, integ, path, uav_dt, p, kg, ref, w, att) > 0
+            if sub == 0 and k % uav_every == 0:
+                _log_uav(st, t, x_before, w, ref, att, uav_log)
+            if st[S_ON_TARGET] == 0:
+                ex = uav[0] - c[TARGET_X]
+                ey = uav[1] - c[TARGET_Y]
+                if (math.hypot(ex, ey) < c[ON_TARGET_TOL]
+                        and math.sqrt(uav[6] ** 2 + uav[7] ** 2 + uav[8] ** 2) < c[ON_TARGET_SPEED]):
+                    st[S_ON_TARGET] = 1.0
+                    st[S_T_ON_TARGET] = tu + uav_dt
+        # UGVs move with the commands they chose; reference robots with theirs.
+        for i in range(n):
+            a[i, X], a[i, Y], a[i, PSI] = unicycle_step(a[i, X], a[i, Y], a[i, PSI], a[i, U1], a[i, U2], dt)
+            a[i, XR], a[i, YR], a[i, PSIR] = unicycle_step(a[i, XR], a[i, YR], a[i, PSIR], a[i, U1R],
+                                                           a[i, U2R], dt)
+        k += 1
+        t = k * dt
+        st[S_K] = k
+        st[S_T_END] = t
+        collided = _separation(a, c, st)
+        bad = -2
+        for v in range(12):
+            if not math.isfinite(uav[v]):
+                bad = -1
+        for i in range(n):
+            for col in (X, Y, PSI):
+                if not math.isfinite(a[i, col]) and bad == -2:
+                    bad = i
+        if bad != -2:
+            st[S_STATUS] = DIVERGED
+            st[S_BAD] = bad
+        elif collided:
+            st[S_COLLISIONS] += 1
+            st[S_STATUS] = COLLISION
+        elif all_done:
+            st[S_STATUS] = DONE_
+            st[S_T_FORMATION] = t - dt
+        elif k >= n_max:
+            st[S_STATUS] = TIMEOUT
+    if st[S_STATUS] != RUNNING:
+        _log_ugv(st, st[S_T_END], a, ugv_log, ugv_phase)
+        _log_uav(st, st[S_T_END], uav, w, ref, att, uav_log)
+
+
+def _log_every(rate_hz: float, dt: float) -> int:
+    """Log every this many control steps so that the log rate is at least rate_hz."""
+    return max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
+
+
+def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000) -> SimResult:
+    """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
+
+    seed overrides the scenario's seed. The same scenario and seed give a bit-identical result.
+    """
+    seed = scenario.seed if seed is None else int(seed)
+    c = pack_config(scenario)
+    n = scenario.n_ugv
+    a = new_agents(scenario.ugv.poses)
+    qp = quadrotor_params(scenario.uav.params)
+    target = np.array(scenario.target.position)
+    goal = np.array([target[0], target[1], scenario.uav.altitude])
+    path = transfer_path(scenario.uav.position, goal, scenario.uav.cruise_speed, scenario.uav.max_accel)
+    uav = np.zeros(12)
+    uav[:3] = scenario.uav.position
+    integ = np.zeros(N_INTEGRATORS)
+    dt = scenario.sim.ugv_dt
+    n_max = int(round(scenario.duration / dt))
+    delay = int(c[UGV_DELAY_STEPS])
+    hist = np.zeros((delay + 1, n, 2))
+    hist_phase = np.zeros((delay + 1, n))
+    bcast = np.zeros((int(math.ceil(scenario.duration * scenario.network.uav_rate_hz)) + 2, 4))
+    ugv_every = _log_every(scenario.log.ugv_rate_hz, dt)
+    uav_every = _log_every(scenario.log.uav_rate_hz, dt)
+    ugv_log = np.zeros((n_max // ugv_every + 2, n, 6))
+    ugv_phase = np.zeros((n_max // ugv_every + 2, n))
+    uav_log = np.zeros((n_max // uav_every + 2, UAV_LOG_COLUMNS))
+    st = np.zeros(N_STATE)
+    st[S_MIN_SEP] = math.inf
+    st[S_T_FORMATION] = math.nan
+    st[S_T_ON_TARGET] = math.nan
+    st[S_BAD] = -2
+    p = qp.as_array()
+    kg = UAVGains().as_array()
+    _separation(a, c, st)
+    while st[S_STATUS] == RUNNING:
+        run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
+                  hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every)
+    nu = int(st[S_N_UGV_LOG])
+    na = int(st[S_N_UAV_LOG])
+    nb = int(st[S_N_BCAST])
+    return SimResult(
+        scenario=scenario, seed=seed, status=Status(int(st[S_STATUS])), t_end=float(st[S_T_END]),
+        t_formation=None if math.isnan(st[S_T_FORMATION]) else float(st[S_T_FORMATION]),
+        t_on_target=None if math.isnan(st[S_T_ON_TARGET]) else float(st[S_T_ON_TARGET]),
+        ugv_t=ugv_log[:nu, 0, 0].copy(), ugv_pose=ugv_log[:nu, :, 1:4].copy(),
+        ugv_u=ugv_log[:nu, :, 4:6].copy(), ugv_phase=ugv_phase[:nu].astype(np.int8),
+        uav_t=uav_log[:na, 0].copy(), uav_x=uav_log[:na, 1:13].copy(), uav_w=uav_log[:na, 13:17].copy(),
+        uav_ref=uav_log[:na, 17:23].copy(),
+        broadcasts=np.column_stack([bcast[:nb, B_T], bcast[:nb, B_T] + scenario.network.uav_delay_s,
+                                    bcast[:nb, B_X], bcast[:nb, B_Y], bcast[:nb, B_FLAG]]),
+        min_separation=float(st[S_MIN_SEP]), collisions=int(st[S_COLLISIONS]),
+        saturated_time=float(st[S_SAT_STEPS]) * scenario.sim.uav_dt,
+        diverged_vehicle=None if st[S_BAD] == -2 else ("UAV" if st[S_BAD] == -1 else f"R{int(st[S_BAD]) + 1}"),
+        uav_goal=goal,
+    )

@@ -1,0 +1,80 @@
+"""Writing a SimResult to a results directory: summary.json, ugv.csv, uav.csv, broadcasts.csv and the
+resolved scenario.toml. Every file is written to a temporary name and renamed, so a file is whole or
+absent; an existing results directory is only replaced when asked."""
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import tomli_w
+
+from ..metrics import summary
+from ..mission import PHASE_NAMES
+from .result import SimResult
+
+UGV_COLUMNS = ["t", "ugv", "x", "y", "psi", "u1", "u2", "phase"]
+UAV_COLUMNS = ["t", "x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot",
+               "w1", "w2", "w3", "w4", "x_ref", "y_ref", "z_ref", "phi_ref", "theta_ref", "psi_ref"]
+BROADCAST_COLUMNS = ["t_send", "t_arrival", "x", "y", "park_flag"]
+
+
+class ResultsExistError(FileExistsError):
+    """The results directory already holds a run and overwriting was not asked for."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write text to path through a temporary file in the same folder and a rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _csv(header, rows) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _f(v) -> str:
+    return repr(float(v))
+
+
+def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
+    """Write the result files into out_dir (created if needed). Raises ResultsExistError if out_dir
+    already holds a summary.json and force is false."""
+    out = Path(out_dir)
+    if (out / "summary.json").exists() and not force:
+        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
+                                f"another directory.")
+    out.mkdir(parents=True, exist_ok=True)
+    names = result.scenario.ugv_names
+    ugv_rows = [[_f(t), names[i], *map(_f, result.ugv_pose[k, i]), *map(_f, result.ugv_u[k, i]),
+                 PHASE_NAMES[result.ugv_phase[k, i]]]
+                for k, t in enumerate(result.ugv_t) for i in range(result.n_ugv)]
+    uav_rows = [[_f(t), *map(_f, result.uav_x[k]), *map(_f, result.uav_w[k]), *map(_f, result.uav_ref[k])]
+                for k, t in enumerate(result.uav_t)]
+    b_rows = [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4])] for r in result.broadcasts]
+    _atomic_write(out / "ugv.csv", _csv(UGV_COLUMNS, ugv_rows))
+    _atomic_write(out / "uav.csv", _csv(UAV_COLUMNS, uav_rows))
+    _atomic_write(out / "broadcasts.csv", _csv(BROADCAST_COLUMNS, b_rows))
+    _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
+    # summary.json last: its presence marks a complete run.
+    _atomic_write(out / "summary.json", json.dumps(summary(result), indent=2) + "\n")
+    return out

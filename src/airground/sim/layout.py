@@ -1,0 +1,51 @@
+"""The packed float64 configuration vector that the compiled kernels read: one index constant per value,
+filled from a Scenario by pack_config (the only place that maps scenario keys to kernel inputs)."""
+
+import math
+
+import numpy as np
+
+from ..scenario import Scenario
+
+(D_TARG, D_NEIGH, D_RELAX, K_LIN, EPS, AV_METHOD, AV_BASE, AV_GAIN, AV_HALF_ANGLE, AV_TURNS, V_MAX,
+ W_MAX, RADIUS, K1, K2, K_PSI, REF_FRACTION, K3, K4, RADIUS_TOL, NEIGH_TOL, FALLBACK_S, TURN_TOL,
+ HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
+ UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
+ GAP_TOL, RELAX_FALLBACK) = range(41)
+N_CONFIG = 41
+
+AVOIDANCE_METHODS = ("none", "region")
+SPACING_METHODS = ("paper", "even")
+
+
+def delay_steps(delay_s: float, dt: float) -> int:
+    """Control steps between sending and delivery: the first step at or after send time + delay."""
+    return int(math.ceil(delay_s / dt - 1e-9))
+
+
+def pack_config(sc: Scenario) -> np.ndarray:
+    c = np.zeros(N_CONFIG)
+    f, co, av, ug, tr, pk, ua, nw, sm = (sc.formation, sc.coordination, sc.avoidance, sc.ugv, sc.tracking,
+                                         sc.parking, sc.uav, sc.network, sc.sim)
+    values = {
+        D_TARG: f.d_targ, D_NEIGH: sc.d_neigh, D_RELAX: f.d_relax, K_LIN: co.k_lin, EPS: co.eps,
+        AV_METHOD: AVOIDANCE_METHODS.index(av.method), AV_BASE: av.base_radius, AV_GAIN: av.speed_gain,
+        AV_HALF_ANGLE: math.radians(av.half_angle_deg), AV_TURNS: av.max_turns,
+        V_MAX: ug.v_max, W_MAX: ug.w_max, RADIUS: ug.radius,
+        K1: tr.k1, K2: tr.k2, K_PSI: tr.k_psi, REF_FRACTION: tr.ref_fraction,
+        K3: pk.k3, K4: pk.k4, RADIUS_TOL: pk.radius_tol, NEIGH_TOL: pk.neigh_tol,
+        FALLBACK_S: pk.fallback_s, TURN_TOL: pk.turn_tol, HEADING_TOL: pk.heading_tol,
+        RADIUS_DONE_TOL: pk.radius_done_tol,
+        TARGET_X: sc.target.position[0], TARGET_Y: sc.target.position[1], ALTITUDE: ua.altitude,
+        ON_TARGET_TOL: ua.on_target_tol, ON_TARGET_SPEED: ua.on_target_speed,
+        UAV_PERIOD: 1.0 / nw.uav_rate_hz, UAV_DELAY: nw.uav_delay_s,
+        UGV_DELAY_STEPS: delay_steps(nw.ugv_delay_s, sm.ugv_dt),
+        UAV_DT: sm.uav_dt, UGV_DT: sm.ugv_dt, N_SUB: round(sm.ugv_dt / sm.uav_dt),
+        DURATION: sc.duration, SPACING: SPACING_METHODS.index(f.spacing),
+        SAFE_DISTANCE: 2.0 * ug.radius + av.safety_margin, GAP_TOL: pk.gap_tol,
+        RELAX_FALLBACK: pk.fallback == "restore-second-neighbour",
+    }
+    assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
+    for index, v in values.items():
+        c[index] = v
+    return c

@@ -1,0 +1,63 @@
+"""SimResult: everything a run produced. It owns the data; metrics, figures and logs only read it."""
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scenario import Scenario
+
+
+class Status(enum.IntEnum):
+    """Why a run stopped."""
+
+    RUNNING = 0
+    DONE = 1
+    TIMEOUT = 2
+    COLLISION = 3
+    DIVERGED = 4
+    INTERRUPTED = 5
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+@dataclass
+class SimResult:
+    """Trajectories and outcome of one mission.
+
+    UGV logs: ugv_t (T,), ugv_pose (T, N, 3) [x, y, psi], ugv_u (T, N, 2) [u1, u2] applied from that
+    time on, ugv_phase (T, N) phase codes. UAV logs: uav_t (M,), uav_x (M, 12), uav_w (M, 4) rotor speeds
+    applied from that time on, uav_ref (M, 6) [x_ref, y_ref, z_ref, phi_ref, theta_ref, psi_ref].
+    broadcasts (B, 5): [send time, arrival time, VL x, VL y, park flag].
+    """
+
+    scenario: Scenario
+    seed: int
+    status: Status
+    t_end: float
+    t_formation: float | None
+    t_on_target: float | None
+    ugv_t: np.ndarray
+    ugv_pose: np.ndarray
+    ugv_u: np.ndarray
+    ugv_phase: np.ndarray
+    uav_t: np.ndarray
+    uav_x: np.ndarray
+    uav_w: np.ndarray
+    uav_ref: np.ndarray
+    broadcasts: np.ndarray
+    min_separation: float
+    collisions: int
+    saturated_time: float
+    diverged_vehicle: str | None
+    uav_goal: np.ndarray
+
+    @property
+    def n_ugv(self) -> int:
+        return self.ugv_pose.shape[1]
+
+    @property
+    def final_poses(self) -> np.ndarray:
+        return self.ugv_pose[-1]

@@ -1,0 +1,35 @@
+"""UGV control laws: the virtual reference robot, Morin-Samson tracking (eq 5) and parking (eq 6)."""
+
+import math
+
+from numba import njit
+
+from ..geometry import sat, sinc, wrap
+
+
+@njit(cache=True)
+def reference_inputs(vx, vy, psi_r, v_max, w_max, k_psi, frac):
+    """Inputs (u1r, u2r) of the virtual reference robot that steers along the coordination velocity.
+
+    u1r = min(|v|, frac v_max); u2r = sat(k_psi wrap(atan2(v) - psi_r), frac w_max); u2r = 0 at rest.
+    """
+    speed = math.hypot(vx, vy)
+    u1r = min(speed, frac * v_max)
+    if u1r < 1e-6:
+        return 0.0, 0.0
+    return u1r, sat(k_psi * wrap(math.atan2(vy, vx) - psi_r), frac * w_max)
+
+
+@njit(cache=True)
+def tracking_law(e1, e2, e3, u1r, u2r, k1, k2):
+    """Eq 5 (Morin and Samson): u1 = -k1 e1 + u1r cos e3, u2 = -u1r sinc(e3) e2 - k2 e3 + u2r.
+
+    With V = (e1^2 + e2^2 + e3^2)/2 this gives V' = -k1 e1^2 - k2 e3^2.
+    """
+    return -k1 * e1 + u1r * math.cos(e3), -u1r * sinc(e3) * e2 - k2 * e3 + u2r
+
+
+@njit(cache=True)
+def parking_law(e1, e2, e3, t, k3, k4):
+    """Eq 6, parking at a fixed pose: u1 = -k3 e1, u2 = -k4 e3 + e2^2 sin(t)."""
+    return -k3 * e1, -k4 * e3 + e2 * e2 * math.sin(t)
