@@ -10,6 +10,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .uav.control import UAVGains
+
 BUILTIN_PACKAGE = "airground.scenarios"
 
 
@@ -53,11 +55,13 @@ class Coordination:
 
 @dataclass(frozen=True)
 class Avoidance:
-    method: str = key("region", "collision avoidance strategy", choices=("region", "none"))
+    method: str = key("region-nearest", "collision avoidance strategy: the paper's region turning -90 degrees "
+                      "(SPEC 4), the same region taking the smallest free turn, or none",
+                      choices=("region", "region-nearest", "none"))
     base_radius: float = key(0.6, "collision prediction region radius at rest, m", ge=0)
     speed_gain: float = key(1.0, "growth of the region radius with speed, s", ge=0)
     half_angle_deg: float = key(45.0, "half-angle of the sector, degrees", gt=0, le=180)
-    max_turns: int = key(3, "rotations of -90 degrees tried before stopping", ge=0, le=3)
+    max_turns: int = key(3, "region: rotations of -90 degrees tried before stopping", ge=0, le=3)
     safety_margin: float = key(0.1, "a UGV never drives closer than 2 radius + this to another, m", ge=0)
 
 
@@ -106,6 +110,33 @@ class UAV:
     on_target_speed: float = key(0.05, "and the speed below this, m/s", gt=0)
 
 
+_G = UAVGains()
+
+
+@dataclass(frozen=True)
+class UAVControl:
+    """Gains of the cascaded controller (SPEC 7); defaults are airground.uav.UAVGains'."""
+    kp_xy: float = key(_G.kp_xy, "x, y position P gain (eq 11), 1/s^2", ge=0)
+    ki_xy: float = key(_G.ki_xy, "x, y position I gain, 1/s^3", ge=0)
+    kd_xy: float = key(_G.kd_xy, "x, y position D gain, 1/s", ge=0)
+    kp_z: float = key(_G.kp_z, "z position P gain, 1/s^2", ge=0)
+    ki_z: float = key(_G.ki_z, "z position I gain, 1/s^3", ge=0)
+    kd_z: float = key(_G.kd_z, "z position D gain, 1/s", ge=0)
+    pos_int_limit: float = key(_G.pos_int_limit, "clamp of each position error integral, m s", ge=0)
+    kp_att: float = key(_G.kp_att, "attitude P gain (eq 10), 1/s^2", ge=0)
+    ki_att: float = key(_G.ki_att, "attitude I gain, 1/s^3", ge=0)
+    kd_att: float = key(_G.kd_att, "attitude D gain, 1/s", ge=0)
+    att_int_limit: float = key(_G.att_int_limit, "clamp of each attitude error integral, rad s", ge=0)
+    tilt_max_deg: float = key(math.degrees(_G.tilt_max), "limit on the commanded tilt, degrees", gt=0, lt=90)
+    psi_d_deg: float = key(math.degrees(_G.psi_d), "constant yaw reference, degrees", ge=-180, le=180)
+
+    def gains(self) -> UAVGains:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["tilt_max"] = math.radians(d.pop("tilt_max_deg"))
+        d["psi_d"] = math.radians(d.pop("psi_d_deg"))
+        return UAVGains(**d)
+
+
 @dataclass(frozen=True)
 class Network:
     uav_rate_hz: float = key(1.0, "UAV broadcast rate, Hz", gt=0)
@@ -136,7 +167,8 @@ class Paper:
 
 
 SECTIONS = {"target": Target, "formation": Formation, "coordination": Coordination, "avoidance": Avoidance,
-            "ugv": UGV, "tracking": Tracking, "parking": Parking, "uav": UAV, "network": Network,
+            "ugv": UGV, "tracking": Tracking, "parking": Parking, "uav": UAV, "uav_control": UAVControl,
+            "network": Network,
             "sim": Sim, "log": Log, "paper": Paper}
 
 
@@ -156,6 +188,7 @@ class Scenario:
     tracking: Tracking
     parking: Parking
     uav: UAV
+    uav_control: UAVControl
     network: Network
     sim: Sim
     log: Log

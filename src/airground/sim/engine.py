@@ -10,7 +10,7 @@ from ..mission import (DONE, FLAG, FLAG_T, HAS_VL, PHASE, PSI, PSIR, U1, U1R, U2
                        YR, decide, new_agents)
 from ..network.links import B_FLAG, B_T, B_X, B_Y, deliverable, publish, received_slot
 from ..scenario import Scenario
-from ..uav.control import N_INTEGRATORS, UAVGains
+from ..uav.control import N_INTEGRATORS
 from ..uav.flight import transfer_path, uav_step
 from ..uav.params import quadrotor_params
 from ..ugv.kinematics import unicycle_step
@@ -53,6 +53,19 @@ def _log_uav(st, t, x, w, ref, att, uav_log):
 
 
 @njit(cache=True)
+def _maybe_broadcast(st, tu, uav, bcast, c):
+    """The UAV broadcasts its ground projection and park flag when its period comes round."""
+    if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
+        row = int(st[S_N_BCAST])
+        bcast[row, B_T] = tu
+        bcast[row, B_X] = uav[0]
+        bcast[row, B_Y] = uav[1]
+        bcast[row, B_FLAG] = st[S_ON_TARGET]
+        st[S_N_BCAST] = row + 1
+        st[S_NEXT_BCAST] += 1
+
+
+@njit(cache=True)
 def _separation(a, c, st):
     """Smallest centre distance between two UGVs now; counts a collision below two body radii."""
     n = a.shape[0]
@@ -85,6 +98,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
     k = int(st[S_K])
     while k < k_end and st[S_STATUS] == RUNNING:
         t = k * dt
+        _maybe_broadcast(st, t, uav, bcast, c)
         # UAV broadcasts that have arrived: each UGV holds the latest (sample and hold, latched flag).
         first = int(st[S_RX_NEXT])
         arrived = deliverable(bcast, int(st[S_N_BCAST]), first, t, c[UAV_DELAY])
@@ -115,14 +129,8 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         # UAV substeps, broadcasting at its own rate.
         for sub in range(n_sub):
             tu = (k * n_sub + sub) * uav_dt
-            if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
-                row = int(st[S_N_BCAST])
-                bcast[row, B_T] = tu
-                bcast[row, B_X] = uav[0]
-                bcast[row, B_Y] = uav[1]
-                bcast[row, B_FLAG] = st[S_ON_TARGET]
-                st[S_N_BCAST] = row + 1
-                st[S_NEXT_BCAST] += 1
+            if sub > 0:
+                _maybe_broadcast(st, tu, uav, bcast, c)
             x_before[:] = uav
             st[S_SAT_STEPS] += uav_step(tu, uav, integ, path, uav_dt, p, kg, ref, w, att) > 0
             if sub == 0 and k % uav_every == 0:
@@ -206,7 +214,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     st[S_T_ON_TARGET] = math.nan
     st[S_BAD] = -2
     p = qp.as_array()
-    kg = UAVGains().as_array()
+    kg = scenario.uav_control.gains().as_array()
     _separation(a, c, st)
     while st[S_STATUS] == RUNNING:
         run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,

@@ -78,3 +78,37 @@ def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
     # summary.json last: its presence marks a complete run.
     _atomic_write(out / "summary.json", json.dumps(summary(result), indent=2) + "\n")
     return out
+
+
+def load_result(run_dir) -> SimResult:
+    """Read a results directory written by save_result back into a SimResult."""
+    import tomllib
+
+    import numpy as np
+
+    from ..scenario import scenario_from_dict
+    from .result import Status
+
+    d = Path(run_dir)
+    if not (d / "summary.json").is_file():
+        raise FileNotFoundError(f"{d} holds no run (no summary.json).")
+    s = json.loads((d / "summary.json").read_text())
+    sc = scenario_from_dict(tomllib.loads((d / "scenario.toml").read_text()), str(d / "scenario.toml"))
+    n = sc.n_ugv
+    with open(d / "ugv.csv", newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    phase_code = {name: k for k, name in enumerate(PHASE_NAMES)}
+    t_count = len(rows) // n
+    ugv = np.array([[float(v) for v in (r[0], *r[2:7])] for r in rows]).reshape(t_count, n, 6)
+    phases = np.array([phase_code[r[7]] for r in rows], dtype=np.int8).reshape(t_count, n)
+    uav = np.loadtxt(d / "uav.csv", delimiter=",", skiprows=1, ndmin=2)
+    b = np.loadtxt(d / "broadcasts.csv", delimiter=",", skiprows=1, ndmin=2)
+    return SimResult(
+        scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=s["t_end"],
+        t_formation=s["t_formation"], t_on_target=s.get("t_uav_on_target"),
+        ugv_t=ugv[:, 0, 0], ugv_pose=ugv[:, :, 1:4], ugv_u=ugv[:, :, 4:6], ugv_phase=phases,
+        uav_t=uav[:, 0], uav_x=uav[:, 1:13], uav_w=uav[:, 13:17], uav_ref=uav[:, 17:23],
+        broadcasts=b.reshape(-1, 5), min_separation=s["min_separation"], collisions=s["collisions"],
+        saturated_time=s["uav_saturated_time"], diverged_vehicle=s["diverged_vehicle"],
+        uav_goal=np.array([s["target"][0], s["target"][1], sc.uav.altitude]),
+    )

@@ -14,7 +14,7 @@ from ..scenario import Scenario
  GAP_TOL, RELAX_FALLBACK) = range(41)
 N_CONFIG = 41
 
-AVOIDANCE_METHODS = ("none", "region")
+AVOIDANCE_METHODS = ("none", "region", "region-nearest")
 SPACING_METHODS = ("paper", "even")
 
 

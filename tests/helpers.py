@@ -1,0 +1,33 @@
+"""Random but valid scenarios for tests that must hold beyond the built-in ones."""
+
+import math
+
+import numpy as np
+
+from airground.scenario import scenario_from_dict
+
+
+def random_scenario(n: int, seed: int, slow_links: bool = False):
+    """n UGVs at random poses in a 24 x 20 m region around a random target, a random UAV start, a random
+    circle radius and body radius; slow_links makes the network slower and later."""
+    rng = np.random.default_rng(seed)
+    target = rng.uniform(-20, 20, size=2)
+    radius = float(rng.uniform(0.1, 0.3))
+    d_targ = float(max(rng.uniform(1.5, 4.0), 1.3 * (2 * radius + 0.5) / (2 * math.sin(math.pi / n))))
+    poses = []
+    while len(poses) < n:
+        p = target + rng.uniform([-12, -10], [12, 10])
+        if np.hypot(*(p - target)) > d_targ + 1.0 and all(np.hypot(*(p - q[:2])) > 1.0 for q in poses):
+            poses.append([float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi))])
+    d = {
+        "name": f"random-{n}-{seed}", "seed": seed,
+        "ugv": {"poses": poses, "radius": radius},
+        "target": {"position": [float(v) for v in target]},
+        "formation": {"d_targ": d_targ, "d_relax": d_targ + 1.0},
+        "uav": {"position": [float(target[0] + rng.uniform(-15, 15)), float(target[1] + rng.uniform(-15, 15)),
+                             float(rng.uniform(1.0, 6.0))],
+                "altitude": float(rng.uniform(2.0, 8.0))},
+    }
+    if slow_links:
+        d["network"] = {"uav_rate_hz": 0.5, "uav_delay_s": 1.5, "ugv_delay_s": 0.3}
+    return scenario_from_dict(d, f"random scenario n={n} seed={seed}")

@@ -1,0 +1,108 @@
+"""UGV laws against their math: eq 4 integration, eq 5 Lyapunov decrease, eq 6 parking (SPEC 5)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from airground.geometry import robot_frame_errors, sinc, wrap
+from airground.ugv import UnicycleLimits, parking_law, reference_inputs, tracking_law, unicycle_rhs, unicycle_step
+
+
+def test_wrap_and_sinc():
+    assert wrap(math.pi) == pytest.approx(math.pi)
+    assert wrap(-math.pi) == pytest.approx(math.pi)
+    assert wrap(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    assert sinc(0.0) == 1.0
+    assert sinc(0.3) == pytest.approx(math.sin(0.3) / 0.3)
+
+
+@pytest.mark.parametrize("u1,u2", [(0.8, 0.0), (0.8, 0.7), (-0.5, -1.0), (0.0, 1.0)])
+def test_unicycle_step_is_exact_arc(u1, u2):
+    sol = solve_ivp(lambda t, s: [u1 * math.cos(s[2]), u1 * math.sin(s[2]), u2], (0, 2.0), [1.0, -2.0, 0.4],
+                    rtol=1e-12, atol=1e-12)
+    assert unicycle_step(1.0, -2.0, 0.4, u1, u2, 2.0) == pytest.approx(tuple(sol.y[:, -1]), abs=1e-9)
+
+
+def test_unicycle_rhs_saturates_and_checks_shapes():
+    lim = UnicycleLimits(v_max=1.0, w_max=math.pi / 3)
+    d = unicycle_rhs(0, np.zeros((2, 3)), np.array([[5.0, 5.0], [-5.0, -5.0]]), lim)
+    np.testing.assert_allclose(d, [[1.0, 0, math.pi / 3], [-1.0, 0, -math.pi / 3]])
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        unicycle_rhs(0, np.zeros(3), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match=r"\(2, 2\)"):
+        unicycle_rhs(0, np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+def _error_rates(robot, ref, u, ur):
+    """(e1', e2', e3') from eq 4 for both unicycles, by differentiating the error transform numerically."""
+    h = 1e-7
+    r1 = np.array(robot) + h * unicycle_rhs(0, np.array([robot]), np.array([u]), UnicycleLimits(1e9, 1e9))[0]
+    f1 = np.array(ref) + h * unicycle_rhs(0, np.array([ref]), np.array([ur]), UnicycleLimits(1e9, 1e9))[0]
+    e0 = np.array(robot_frame_errors(*robot, *ref))
+    e1 = np.array(robot_frame_errors(*r1, *f1))
+    return (e1 - e0) / h, e0
+
+
+def test_tracking_law_lyapunov_derivative_matches_eq5():
+    rng = np.random.default_rng(3)
+    k1, k2 = 1.0, 2.0
+    for _ in range(50):
+        robot = [*rng.uniform(-1, 1, 2), rng.uniform(-3, 3)]
+        ref = [*rng.uniform(-1, 1, 2), rng.uniform(-3, 3)]
+        ur = [rng.uniform(0, 1), rng.uniform(-1, 1)]
+        e = robot_frame_errors(*robot, *ref)
+        u = tracking_law(*e, ur[0], ur[1], k1, k2)
+        de, e0 = _error_rates(robot, ref, u, ur)
+        v_dot = float(e0 @ de)
+        assert v_dot == pytest.approx(-k1 * e0[0] ** 2 - k2 * e0[2] ** 2, abs=1e-5)
+
+
+def test_lyapunov_function_decreases_along_a_tracking_run():
+    dt = 1e-3
+    robot = [0.5, -0.4, 0.8]
+    ref = [0.0, 0.0, 0.0]
+    V = []
+    for k in range(8000):
+        t = k * dt
+        u1r, u2r = 0.5 + 0.2 * math.sin(0.5 * t), 0.3 * math.cos(0.3 * t)
+        e = robot_frame_errors(*robot, *ref)
+        V.append(0.5 * (e[0] ** 2 + e[1] ** 2 + e[2] ** 2))
+        u1, u2 = tracking_law(*e, u1r, u2r, 1.0, 2.0)
+        robot = list(unicycle_step(*robot, u1, u2, dt))
+        ref = list(unicycle_step(*ref, u1r, u2r, dt))
+    V = np.array(V)
+    assert np.all(np.diff(V) <= 1e-9)
+    assert V[-1] < 1e-2 * V[0]  # and the moving reference lets the lateral error converge too
+
+
+def test_parking_law_drives_longitudinal_error_to_zero():
+    dt = 1e-3
+    robot = [1.5, 0.0, 0.0]  # 1.5 m ahead of the goal along its heading: a purely longitudinal error
+    goal = (0.0, 0.0, 0.0)
+    e0 = robot_frame_errors(*robot, *goal)[0]
+    for k in range(5000):
+        e = robot_frame_errors(*robot, *goal)
+        u1, u2 = parking_law(*e, k * dt, 1.0, 1.0)
+        robot = list(unicycle_step(*robot, u1, u2, dt))
+    e = robot_frame_errors(*robot, *goal)
+    assert e[0] == pytest.approx(e0 * math.exp(-5.0), rel=1e-2)  # e1' = -k3 e1
+    assert abs(e[1]) < 1e-12 and abs(e[2]) < 1e-12
+
+
+def test_parking_law_turns_to_goal_heading():
+    dt = 1e-3
+    robot = [0.0, 0.0, 1.0]
+    for k in range(10000):
+        e = robot_frame_errors(*robot, 0.0, 0.0, 0.0)
+        robot = list(unicycle_step(*robot, *parking_law(*e, k * dt, 1.0, 1.0), dt))
+    assert abs(robot[2]) < 1e-4
+
+
+def test_reference_inputs_follow_the_coordination_velocity():
+    u1r, u2r = reference_inputs(3.0, 0.0, 0.0, 1.0, math.pi / 3, 3.0, 0.9)
+    assert (u1r, u2r) == pytest.approx((0.9, 0.0))
+    u1r, u2r = reference_inputs(0.0, 0.2, 0.0, 1.0, math.pi / 3, 3.0, 0.9)
+    assert u1r == pytest.approx(0.2) and u2r == pytest.approx(0.9 * math.pi / 3)  # turns left, saturated
+    assert reference_inputs(0.0, 0.0, 1.0, 1.0, 1.0, 3.0, 0.9) == (0.0, 0.0)
