@@ -1,0 +1,130 @@
+"""The whole mission end to end: the paper's tables, other teams, determinism, the output files."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from helpers import random_scenario
+
+from airground import Status, load_scenario, simulate
+from airground.metrics import angular_neighbours, summary
+from airground.mission import DONE, ORIENT, PARK
+from airground.sim.io import UAV_COLUMNS, UGV_COLUMNS, load_result, save_result
+
+PAPER_MAX = {"paper-3": 7.51, "paper-5": 9.18}
+PAPER_MEAN = {"paper-3": (6.64 + 7.51 + 5.78) / 3, "paper-5": (7.14 + 0.34 + 9.18 + 2.72 + 8.50) / 5}
+
+
+@pytest.mark.parametrize("name", ["paper-3", "paper-5"])
+def test_paper_scenarios_reach_the_four_objectives_at_least_as_well_as_the_paper(name, paper3, paper5):
+    r = {"paper-3": paper3, "paper-5": paper5}[name]
+    s = summary(r)
+    assert s["status"] == "done" and r.status == Status.DONE
+    assert s["collisions"] == 0 and s["min_separation"] > 2 * r.scenario.ugv.radius
+    assert all(d["error_pct"] <= 0.5 for d in s["distance_to_target"])
+    assert s["max_neighbour_error_pct"] <= PAPER_MAX[name]
+    assert s["mean_neighbour_error_pct"] <= PAPER_MEAN[name]
+    assert s["max_heading_error_deg"] <= 1.0
+    assert s["uav_final_error"] <= 0.05
+    assert len(s["neighbour_distance"]) == r.n_ugv
+    # Every UGV ended DONE, and the first to orient did so while all the others were parked.
+    ph = r.ugv_phase
+    assert np.all(ph[-1] == DONE)
+    k = np.argmax(np.any(ph >= ORIENT, axis=1))
+    first = np.flatnonzero(ph[k] >= ORIENT)
+    others = np.setdiff1d(np.arange(r.n_ugv), first)
+    assert np.all(ph[k - 1, others] >= PARK)
+
+
+def test_summary_metrics_match_their_definitions(paper5):
+    s = summary(paper5)
+    final = paper5.final_poses
+    T = np.array(paper5.scenario.target.position)
+    for row, p in zip(s["distance_to_target"], final):
+        assert row["actual"] == pytest.approx(np.hypot(*(p[:2] - T)))
+        assert row["error_pct"] == pytest.approx(100 * abs(row["actual"] - row["desired"]) / row["desired"])
+    # Adjacent pairs in angular order: every UGV appears in exactly two pairs.
+    counts = np.bincount(np.array(angular_neighbours(final, T)).ravel(), minlength=5)
+    assert np.all(counts == 2)
+    for row in s["heading_error_deg"]:
+        i = int(row["ugv"][1:]) - 1
+        facing = math.atan2(T[1] - final[i, 1], T[0] - final[i, 0])
+        assert row["value"] == pytest.approx(math.degrees(abs(math.remainder(facing - final[i, 2], 2 * math.pi))))
+
+
+def test_commands_respect_the_actuator_limits(paper5):
+    sc = paper5.scenario
+    assert np.max(np.abs(paper5.ugv_u[:, :, 0])) <= sc.ugv.v_max + 1e-12
+    assert np.max(np.abs(paper5.ugv_u[:, :, 1])) <= sc.ugv.w_max + 1e-12
+    assert np.all(paper5.uav_w >= 0) and np.all(paper5.uav_w <= 400.0)
+
+
+@pytest.mark.parametrize("n,seed,slow", [(3, 11, False), (4, 12, True), (6, 13, False), (8, 14, True),
+                                         (10, 15, False), (12, 16, True)])
+def test_other_teams_also_reach_formation_without_collisions(n, seed, slow):
+    sc = random_scenario(n, seed, slow_links=slow)
+    r = simulate(sc)
+    s = summary(r)
+    assert s["status"] == "done", (sc.name, s["status"])
+    assert s["collisions"] == 0 and s["min_separation"] > 2 * sc.ugv.radius
+    assert s["max_distance_error_pct"] <= 0.5 and s["max_heading_error_deg"] <= 1.0
+    assert s["max_neighbour_error_pct"] <= 1.0  # even spacing by default
+    assert s["uav_final_error"] <= 0.05
+
+
+def test_timeout_is_a_status_not_an_error():
+    r = simulate(load_scenario("paper-3").replace(duration=5.0))
+    assert r.status == Status.TIMEOUT and r.t_end == pytest.approx(5.0) and r.t_formation is None
+    assert r.ugv_t[-1] == pytest.approx(5.0) and r.uav_t[-1] == pytest.approx(5.0)
+
+
+def test_same_scenario_and_seed_give_identical_results(paper3):
+    again = simulate(load_scenario("paper-3"))
+    for name in ("ugv_t", "ugv_pose", "ugv_u", "ugv_phase", "uav_t", "uav_x", "uav_w", "uav_ref", "broadcasts"):
+        assert np.array_equal(getattr(paper3, name), getattr(again, name)), name
+    assert summary(again) == summary(paper3)
+
+
+def test_result_files_have_the_contract_columns_and_rates(paper3, tmp_path):
+    out = save_result(paper3, tmp_path / "run")
+    with open(out / "ugv.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == UGV_COLUMNS
+    assert {r["ugv"] for r in rows} == {"R1", "R2", "R3"}
+    assert {r["phase"] for r in rows} <= {"COORD", "PARK", "ORIENT", "DONE"}
+    t = np.array(sorted({float(r["t"]) for r in rows}))
+    assert np.max(np.diff(t)) <= 0.1 + 1e-9 and t[-1] == pytest.approx(paper3.t_end)
+    uav = np.loadtxt(out / "uav.csv", delimiter=",", skiprows=1)
+    with open(out / "uav.csv") as f:
+        assert f.readline().strip().split(",") == UAV_COLUMNS
+    assert np.max(np.diff(uav[:, 0])) <= 0.02 + 1e-9 and uav[-1, 0] == pytest.approx(paper3.t_end)
+    s = json.loads((out / "summary.json").read_text())
+    for k in ("scenario", "n_ugv", "seed", "status", "t_end", "t_formation", "d_targ", "d_neigh", "target",
+              "distance_to_target", "neighbour_distance", "heading_error_deg", "min_separation", "collisions",
+              "uav_final_error"):
+        assert k in s
+    assert s["neighbour_distance"][0]["pair"][0].startswith("R")
+    assert summary(load_result(out)) == s  # a saved run reads back to the same metrics
+
+
+def test_cli_run_twice_gives_byte_identical_files(tmp_path):
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--out", str(out)],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr
+        assert "R1 to T" in p.stdout and "paper" in p.stdout and "7.51" in p.stdout
+        outs.append(out)
+    for name in ("summary.json", "ugv.csv", "uav.csv", "broadcasts.csv", "scenario.toml"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
+    # An existing run is never overwritten without --force.
+    before = (outs[0] / "summary.json").read_bytes()
+    p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--out", str(outs[0]),
+                        "--seed", "3"], capture_output=True, text=True)
+    assert p.returncode == 2 and "--force" in p.stderr and "Traceback" not in p.stderr
+    assert (outs[0] / "summary.json").read_bytes() == before

@@ -1,0 +1,128 @@
+"""Scenario files: validation with one clear sentence per error, defaults, round trips, documentation."""
+
+import math
+import subprocess
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from airground import ScenarioError, load_scenario
+from airground.scenario import SECTIONS, TOP_LEVEL, builtin_names, scenario_from_dict
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+
+MINIMAL = """
+[target]
+position = [1.0, 2.0]
+[ugv]
+poses = [[-10.0, -8.0, 0.0], [10.0, -8.0, 1.5708], [10.0, 8.0, 3.1416]]
+[uav]
+position = [-12.0, -9.0, 3.0]
+"""
+
+
+def write(tmp_path, text, name="mine.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_builtins_load_and_match_the_paper():
+    assert {"paper-3", "paper-5"} <= set(builtin_names())
+    p3 = load_scenario("paper-3")
+    assert p3.n_ugv == 3 and p3.d_neigh == pytest.approx(3.464, abs=1e-3)
+    p5 = load_scenario("paper-5")
+    assert p5.n_ugv == 5 and p5.formation.d_targ == 2.5 and p5.d_neigh == pytest.approx(2.939, abs=1e-3)
+    assert (0.0, -8.0) in [pose[:2] for pose in p5.ugv.poses]
+    for sc in (p3, p5):
+        assert sc.formation.spacing == "paper" and sc.avoidance.method == "region"
+        assert sc.network.uav_rate_hz == 1.0 and sc.network.uav_delay_s == 0.5
+        assert sc.network.ugv_delay_s == 0.1 and sc.coordination.k_lin == 0.5
+
+
+def test_minimal_file_gets_documented_defaults(tmp_path):
+    sc = load_scenario(write(tmp_path, MINIMAL))
+    assert sc.name == "mine" and sc.seed == 0 and sc.duration == 300.0
+    assert sc.formation.d_targ == 2.0 and sc.formation.d_relax == 3.0
+    assert sc.ugv.v_max == 1.0 and sc.ugv.w_max == pytest.approx(math.pi / 3)
+    assert sc.uav.altitude == 3.0 and sc.uav.params == "bresciani"
+    assert sc.formation.spacing == "even"
+
+
+@pytest.mark.parametrize("edit,words", [
+    ("[formation]\nd_targ = -1.0\n", ["mine.toml", "formation.d_targ", "-1.0", "> 0"]),
+    ("[formation]\nbogus = 1\n", ["mine.toml", "unknown key formation.bogus", "d_targ"]),
+    ("surprise = 1\n", ["unknown key surprise"]),
+    ("[network]\nuav_rate_hz = 0.0\n", ["network.uav_rate_hz", "> 0"]),
+    ("[network]\nuav_delay_s = nan\n", ["network.uav_delay_s", "finite"]),
+    ("[uav]\nparams = 'dji'\n", ["uav.params", "'bresciani', 'os4'"]),
+    ("[coordination]\nk_lin = 'fast'\n", ["coordination.k_lin", "a number"]),
+    ("seed = 1.5\n", ["seed", "an integer"]),
+    ("[sim]\nugv_dt = 0.0105\n", ["sim.ugv_dt", "whole multiple"]),
+])
+def test_bad_values_name_file_key_and_what_is_allowed(tmp_path, edit, words):
+    text = MINIMAL
+    if edit.startswith("["):
+        section = edit.split("]")[0] + "]"
+        text = text.replace(section + "\n", edit) if section in text else text + edit
+    else:
+        text = edit + text
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, text))
+    msg = str(e.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg
+
+
+def test_structural_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="missing required table \\[ugv\\]"):
+        load_scenario(write(tmp_path, "[target]\nposition = [0.0, 0.0]\n[uav]\nposition = [0.0, 0.0, 1.0]\n"))
+    one = MINIMAL.replace("poses = [[-10.0, -8.0, 0.0], [10.0, -8.0, 1.5708], [10.0, 8.0, 3.1416]]",
+                          "poses = [[0.0, 0.0, 0.0]]")
+    with pytest.raises(ScenarioError, match="at least 2 poses"):
+        load_scenario(write(tmp_path, one))
+    close = MINIMAL.replace("[10.0, -8.0, 1.5708]", "[-10.1, -8.0, 1.5708]")
+    with pytest.raises(ScenarioError, match="UGVs 1 and 2 start"):
+        load_scenario(write(tmp_path, close))
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(write(tmp_path, "[target\n"))
+    with pytest.raises(ScenarioError, match="no such scenario file or built-in"):
+        load_scenario("no-such-thing")
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        load_scenario(tmp_path / "missing.toml")
+
+
+def test_round_trip_and_replace():
+    sc = load_scenario("paper-5")
+    again = scenario_from_dict(sc.to_dict(), sc.source)
+    assert again == sc
+    changed = sc.replace(**{"network.uav_delay_s": 1.0})
+    assert changed.network.uav_delay_s == 1.0 and changed.formation == sc.formation
+    with pytest.raises(ScenarioError, match="network.uav_delay_s"):
+        sc.replace(**{"network.uav_delay_s": -1.0})
+
+
+def test_every_key_is_documented():
+    text = DOCS.read_text()
+    for k in TOP_LEVEL:
+        assert f"`{k}`" in text, k
+    for name, cls in SECTIONS.items():
+        assert f"[{name}]" in text, name
+        for f in fields(cls):
+            assert f"`{f.name}`" in text, f"{name}.{f.name}"
+
+
+def test_cli_bad_scenario_is_one_sentence_and_exit_2(tmp_path):
+    bad = write(tmp_path, MINIMAL + "[formation]\nd_targ = -2.0\n")
+    p = subprocess.run([sys.executable, "-m", "airground.cli", "run", str(bad), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "formation.d_targ" in lines[0] and str(bad) in lines[0]
+    assert not (tmp_path / "o").exists()
+    p = subprocess.run([sys.executable, "-m", "airground.cli", "run"], capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
