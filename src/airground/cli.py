@@ -60,6 +60,8 @@ def _cmd_run(args) -> int:
     from .sim.io import ResultsExistError, save_result
 
     sc = load_scenario(args.scenario)
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer >= 0.")
     out = Path(args.out) if args.out else Path("results") / sc.name
     if (out / "summary.json").exists() and not args.force:
         raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
@@ -73,7 +75,21 @@ def _cmd_run(args) -> int:
     print(format_table(s, sc.paper))
     save_result(result, out, force=args.force)
     print(f"wrote {out}/")
+    if result.status.label == "interrupted":
+        return 130
     return 0 if s["status"] == "done" else 1
+
+
+def _cmd_check(args) -> int:
+    from .check import check_run
+
+    if not (Path(args.run_dir) / "summary.json").is_file():
+        raise ScenarioError(f"{args.run_dir}: no saved run here (no summary.json); give a folder written by "
+                            f"'airground run'.")
+    report = check_run(args.run_dir, near_miss=args.near_miss, max_saturation_s=args.max_saturation,
+                       bounds=args.bounds)
+    print(report.format())
+    return 0 if report.passed else 1
 
 
 def _cmd_fly(args) -> int:
@@ -102,6 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--force", action="store_true", help="replace an existing results directory")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("check", help="check a saved run against safety rules; exit 1 if one is broken")
+    p.add_argument("run_dir", help="a results folder written by 'airground run'")
+    p.add_argument("--near-miss", type=float, help="near-miss separation, m (default 2 radius + 0.05)")
+    p.add_argument("--max-saturation", type=float, default=0.5, help="allowed rotor saturation time, s")
+    p.add_argument("--bounds", type=float, nargs=4, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+                   help="arena boundary, m")
+    p.set_defaults(func=_cmd_check)
     p = sub.add_parser("list", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_list)
     p = sub.add_parser("fly", help="fly the quadrotor alone from a start to a goal and print the result")

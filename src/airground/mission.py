@@ -98,6 +98,8 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, sensed, c):
         dx = px - r[VLX]
         dy = py - r[VLY]
         d = math.hypot(dx, dy)
+        if d < 1e-9:  # exactly on the target: take the point behind it, so that it already faces T
+            dx, dy, d = -math.cos(psi), -math.sin(psi), 1.0
         r[XG] = r[VLX] + c[D_TARG] * dx / d
         r[YG] = r[VLY] + c[D_TARG] * dy / d
         r[PSIG] = math.atan2(-dy, -dx)

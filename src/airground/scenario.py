@@ -139,7 +139,7 @@ class UAVControl:
 
 @dataclass(frozen=True)
 class Network:
-    uav_rate_hz: float = key(1.0, "UAV broadcast rate, Hz", gt=0)
+    uav_rate_hz: float = key(1.0, "UAV broadcast rate, Hz", gt=0, le=100)
     uav_delay_s: float = key(0.5, "UAV -> UGV delivery delay, s", ge=0)
     ugv_delay_s: float = key(0.1, "UGV -> UGV delivery delay, s", ge=0)
 
@@ -237,8 +237,10 @@ class Scenario:
         return scenario_from_dict(d, self.source)
 
 
+MAX_DURATION = 36000.0  # s: ten hours of simulated time bounds the memory a run may need
+
 TOP_LEVEL = {"name": "scenario name", "description": "free text", "seed": "random seed, integer >= 0",
-             "duration": "upper bound on simulated time, s"}
+             "duration": "upper bound on simulated time, s, at most 36000"}
 
 
 def _fail(source, keypath, value, allowed):
@@ -329,7 +331,7 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
     if not isinstance(description, str):
         _fail(source, "description", description, "it must be a string")
     seed = _number(source, "seed", d.get("seed", 0), {"ge": 0}, integer=True)
-    duration = _number(source, "duration", d.get("duration", 300.0), {"gt": 0})
+    duration = _number(source, "duration", d.get("duration", 300.0), {"gt": 0, "le": MAX_DURATION})
     for required in ("target", "ugv", "uav"):
         if required not in d:
             raise ScenarioError(f"{source}: missing required table [{required}].")

@@ -1,7 +1,9 @@
 """The fixed-step multi-rate engine: the UAV at uav_dt (RK4), the UGVs at ugv_dt, the network between
 them, stopping with a reason. Compiled loop in chunks; nothing here plots, prints or reads a clock."""
 
+import contextlib
 import math
+import signal
 
 import numpy as np
 from numba import njit
@@ -23,8 +25,9 @@ from .result import SimResult, Status
  S_T_END, S_T_FORMATION, S_N_UGV_LOG, S_N_UAV_LOG, S_BAD, S_T_ON_TARGET) = range(15)
 N_STATE = 15
 # Plain integers for the compiled loop (it cannot compare an IntEnum with a float).
-RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED = (int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT),
-                                                int(Status.COLLISION), int(Status.DIVERGED))
+RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED = (
+    int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
+    int(Status.INTERRUPTED))
 UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
 
 
@@ -81,9 +84,18 @@ def _separation(a, c, st):
 
 
 @njit(cache=True)
+def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log):
+    """Log the final state once the run has stopped, whatever stopped it."""
+    _log_ugv(st, st[S_T_END], a, ugv_log, ugv_phase)
+    _log_uav(st, st[S_T_END], uav, w, ref, att, uav_log)
+
+
+@njit(cache=True)
 def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
-              ugv_log, ugv_phase, uav_log, ugv_every, uav_every):
-    """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place."""
+              ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att):
+    """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place.
+
+    w (4,), ref (9,), att (3,) hold what the UAV applied over its last step (kept across calls)."""
     n = a.shape[0]
     dt = c[UGV_DT]
     uav_dt = c[UAV_DT]
@@ -91,9 +103,6 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
     delay_steps = int(c[UGV_DELAY_STEPS])
     n_max = int(round(c[DURATION] / dt))
     rx_valid = np.zeros(n, dtype=np.bool_)
-    ref = np.zeros(9)
-    w = np.zeros(4)
-    att = np.zeros(3)
     x_before = np.zeros(12)
     k = int(st[S_K])
     while k < k_end and st[S_STATUS] == RUNNING:
@@ -172,8 +181,23 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         elif k >= n_max:
             st[S_STATUS] = TIMEOUT
     if st[S_STATUS] != RUNNING:
-        _log_ugv(st, st[S_T_END], a, ugv_log, ugv_phase)
-        _log_uav(st, st[S_T_END], uav, w, ref, att, uav_log)
+        finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log)
+
+
+@contextlib.contextmanager
+def _sigint_as_flag():
+    """While running, Ctrl-C (SIGINT) only raises a flag that the chunk loop reads, so that a run stops
+    between two chunks with a consistent state. Outside the main thread the handler cannot be set."""
+    hit = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
+    except ValueError:
+        previous = None
+    try:
+        yield lambda: bool(hit)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _log_every(rate_hz: float, dt: float) -> int:
@@ -184,7 +208,8 @@ def _log_every(rate_hz: float, dt: float) -> int:
 def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000) -> SimResult:
     """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
 
-    seed overrides the scenario's seed. The same scenario and seed give a bit-identical result.
+    seed overrides the scenario's seed. The same scenario and seed give a bit-identical result. Ctrl-C
+    (SIGINT) ends the run early with status INTERRUPTED and everything logged so far.
     """
     seed = scenario.seed if seed is None else int(seed)
     c = pack_config(scenario)
@@ -205,9 +230,6 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     bcast = np.zeros((int(math.ceil(scenario.duration * scenario.network.uav_rate_hz)) + 2, 4))
     ugv_every = _log_every(scenario.log.ugv_rate_hz, dt)
     uav_every = _log_every(scenario.log.uav_rate_hz, dt)
-    ugv_log = np.zeros((n_max // ugv_every + 2, n, 6))
-    ugv_phase = np.zeros((n_max // ugv_every + 2, n))
-    uav_log = np.zeros((n_max // uav_every + 2, UAV_LOG_COLUMNS))
     st = np.zeros(N_STATE)
     st[S_MIN_SEP] = math.inf
     st[S_T_FORMATION] = math.nan
@@ -215,21 +237,42 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     st[S_BAD] = -2
     p = qp.as_array()
     kg = scenario.uav_control.gains().as_array()
+    w = np.zeros(4)
+    ref = np.zeros(9)
+    att = np.zeros(3)
+    # Logs are filled chunk by chunk, so memory follows the simulated time actually run.
+    ugv_log = np.zeros((chunk_steps // ugv_every + 2, n, 6))
+    ugv_phase = np.zeros((chunk_steps // ugv_every + 2, n))
+    uav_log = np.zeros((chunk_steps // uav_every + 2, UAV_LOG_COLUMNS))
+    ugv_parts, phase_parts, uav_parts = [], [], []
+
+    def keep_chunk():
+        ugv_parts.append(ugv_log[: int(st[S_N_UGV_LOG])].copy())
+        phase_parts.append(ugv_phase[: int(st[S_N_UGV_LOG])].astype(np.int8))
+        uav_parts.append(uav_log[: int(st[S_N_UAV_LOG])].copy())
+        st[S_N_UGV_LOG] = 0
+        st[S_N_UAV_LOG] = 0
+
     _separation(a, c, st)
-    while st[S_STATUS] == RUNNING:
-        run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
-                  hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every)
-    nu = int(st[S_N_UGV_LOG])
-    na = int(st[S_N_UAV_LOG])
+    with _sigint_as_flag() as interrupted:
+        while st[S_STATUS] == RUNNING:
+            run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
+                      hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att)
+            keep_chunk()
+            if interrupted() and st[S_STATUS] == RUNNING:
+                st[S_STATUS] = INTERRUPTED
+                finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log)
+                keep_chunk()
+    ugv_all = np.concatenate(ugv_parts)
+    uav_all = np.concatenate(uav_parts)
     nb = int(st[S_N_BCAST])
     return SimResult(
         scenario=scenario, seed=seed, status=Status(int(st[S_STATUS])), t_end=float(st[S_T_END]),
         t_formation=None if math.isnan(st[S_T_FORMATION]) else float(st[S_T_FORMATION]),
         t_on_target=None if math.isnan(st[S_T_ON_TARGET]) else float(st[S_T_ON_TARGET]),
-        ugv_t=ugv_log[:nu, 0, 0].copy(), ugv_pose=ugv_log[:nu, :, 1:4].copy(),
-        ugv_u=ugv_log[:nu, :, 4:6].copy(), ugv_phase=ugv_phase[:nu].astype(np.int8),
-        uav_t=uav_log[:na, 0].copy(), uav_x=uav_log[:na, 1:13].copy(), uav_w=uav_log[:na, 13:17].copy(),
-        uav_ref=uav_log[:na, 17:23].copy(),
+        ugv_t=ugv_all[:, 0, 0], ugv_pose=ugv_all[:, :, 1:4], ugv_u=ugv_all[:, :, 4:6],
+        ugv_phase=np.concatenate(phase_parts),
+        uav_t=uav_all[:, 0], uav_x=uav_all[:, 1:13], uav_w=uav_all[:, 13:17], uav_ref=uav_all[:, 17:23],
         broadcasts=np.column_stack([bcast[:nb, B_T], bcast[:nb, B_T] + scenario.network.uav_delay_s,
                                     bcast[:nb, B_X], bcast[:nb, B_Y], bcast[:nb, B_FLAG]]),
         min_separation=float(st[S_MIN_SEP]), collisions=int(st[S_COLLISIONS]),

@@ -5,6 +5,7 @@ absent; an existing results directory is only replaced when asked."""
 import csv
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -52,6 +53,17 @@ def _csv(header, rows) -> str:
     return buf.getvalue()
 
 
+def _finite(v):
+    """The summary with NaN and infinities as null, so that it stays valid JSON (a diverged run has them)."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_finite(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def _f(v) -> str:
     return repr(float(v))
 
@@ -76,7 +88,7 @@ def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
     _atomic_write(out / "broadcasts.csv", _csv(BROADCAST_COLUMNS, b_rows))
     _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
     # summary.json last: its presence marks a complete run.
-    _atomic_write(out / "summary.json", json.dumps(summary(result), indent=2) + "\n")
+    _atomic_write(out / "summary.json", json.dumps(_finite(summary(result)), indent=2, allow_nan=False) + "\n")
     return out
 
 
