@@ -115,8 +115,8 @@ def test_cli_run_twice_gives_byte_identical_files(tmp_path):
     outs = []
     for k in range(2):
         out = tmp_path / f"run{k}"
-        p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--out", str(out)],
-                           capture_output=True, text=True)
+        p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--out", str(out),
+                            "--no-figures"], capture_output=True, text=True)
         assert p.returncode == 0, p.stderr
         assert "R1 to T" in p.stdout and "paper" in p.stdout and "7.51" in p.stdout
         outs.append(out)
@@ -125,6 +125,6 @@ def test_cli_run_twice_gives_byte_identical_files(tmp_path):
     # An existing run is never overwritten without --force.
     before = (outs[0] / "summary.json").read_bytes()
     p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--out", str(outs[0]),
-                        "--seed", "3"], capture_output=True, text=True)
+                        "--no-figures", "--seed", "3"], capture_output=True, text=True)
     assert p.returncode == 2 and "--force" in p.stderr and "Traceback" not in p.stderr
     assert (outs[0] / "summary.json").read_bytes() == before

@@ -74,18 +74,70 @@ def _cmd_run(args) -> int:
         print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
     print(format_table(s, sc.paper))
     save_result(result, out, force=args.force)
+    _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
+                 mcap=args.mcap, rerun=args.rerun)
     print(f"wrote {out}/")
     if result.status.label == "interrupted":
         return 130
     return 0 if s["status"] == "done" else 1
 
 
+def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False):
+    """Figures, animation and robotics logs of a run, into its results folder."""
+    from . import report
+
+    if figures:
+        report.write_figures(result, out)
+    if animate:
+        report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"))
+    if mcap:
+        report.write_mcap(result, out / "mission.mcap")
+    if rerun:
+        report.write_rerun(result, out / "mission.rrd")
+
+
+def _saved_run(run_dir):
+    from .sim.io import load_result
+
+    if not (Path(run_dir) / "summary.json").is_file():
+        raise ScenarioError(f"{run_dir}: no saved run here (no summary.json); give a folder written by "
+                            f"'airground run'.")
+    return load_result(run_dir)
+
+
+def _cmd_animate(args) -> int:
+    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif)
+    print(f"wrote {Path(args.run_dir) / ('mission.gif' if args.gif else 'mission.mp4')}")
+    return 0
+
+
+def _cmd_figures(args) -> int:
+    _write_views(_saved_run(args.run_dir), Path(args.run_dir))
+    print(f"wrote the figures into {args.run_dir}/")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import write_report
+
+    _saved_run(args.run_dir)
+    print(f"wrote {write_report(args.run_dir)}")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    if not (args.mcap or args.rerun):
+        raise ScenarioError("export needs --mcap, --rerun or both.")
+    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, mcap=args.mcap, rerun=args.rerun)
+    print(f"wrote {', '.join(n for n, on in (('mission.mcap', args.mcap), ('mission.rrd', args.rerun)) if on)} "
+          f"into {args.run_dir}/")
+    return 0
+
+
 def _cmd_check(args) -> int:
     from .check import check_run
 
-    if not (Path(args.run_dir) / "summary.json").is_file():
-        raise ScenarioError(f"{args.run_dir}: no saved run here (no summary.json); give a folder written by "
-                            f"'airground run'.")
+    _saved_run(args.run_dir)
     report = check_run(args.run_dir, near_miss=args.near_miss, max_saturation_s=args.max_saturation,
                        bounds=args.bounds)
     print(report.format())
@@ -117,7 +169,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results directory (default results/<scenario name>/)")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--force", action="store_true", help="replace an existing results directory")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.add_argument("--animate", action="store_true", help="also write mission.mp4")
+    p.add_argument("--gif", action="store_true", help="with --animate: a GIF instead of an MP4")
+    p.add_argument("--mcap", action="store_true", help="also write mission.mcap (Foxglove); extra 'logs'")
+    p.add_argument("--rerun", action="store_true", help="also write mission.rrd (Rerun); extra 'logs'")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("animate", help="write the animation of a saved run")
+    p.add_argument("run_dir")
+    p.add_argument("--gif", action="store_true", help="a GIF instead of an MP4")
+    p.set_defaults(func=_cmd_animate)
+    p = sub.add_parser("figures", help="draw the figures of a saved run")
+    p.add_argument("run_dir")
+    p.set_defaults(func=_cmd_figures)
+    p = sub.add_parser("report", help="write index.html: one self-contained page of a saved run")
+    p.add_argument("run_dir")
+    p.set_defaults(func=_cmd_report)
+    p = sub.add_parser("export", help="write robotics logs of a saved run: MCAP (Foxglove), Rerun (.rrd)")
+    p.add_argument("run_dir")
+    p.add_argument("--mcap", action="store_true")
+    p.add_argument("--rerun", action="store_true")
+    p.set_defaults(func=_cmd_export)
     p = sub.add_parser("check", help="check a saved run against safety rules; exit 1 if one is broken")
     p.add_argument("run_dir", help="a results folder written by 'airground run'")
     p.add_argument("--near-miss", type=float, help="near-miss separation, m (default 2 radius + 0.05)")
@@ -143,6 +215,9 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except (ScenarioError, ResultsExistError) as e:
+        print(f"airground: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ImportError as e:  # an optional extra that is not installed; the message names it
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

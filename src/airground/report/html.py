@@ -1,0 +1,150 @@
+"""One self-contained HTML page of a results directory: scenario, final errors beside the paper's, figures, and
+the animation (everything embedded as base64 data URIs)."""
+
+import base64
+import json
+from html import escape
+from pathlib import Path
+
+from ..sim.io import load_result
+from .figures import FIGURES, write_figures
+
+ANIMATIONS = (("mission.mp4", "video/mp4"), ("mission.gif", "image/gif"))
+CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em; color: #222; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.7em; text-align: right; }
+th { background: #f3f3f3; } td.name, th.name { text-align: left; }
+figure { margin: 1.5em 0; } figure img, video, img.anim { max-width: 100%; border: 1px solid #ddd; }
+figcaption { color: #555; font-size: 0.95em; }
+.tables { display: flex; flex-wrap: wrap; gap: 2em; }
+"""
+
+
+def _caption(name: str) -> str:
+    """A figure's caption: the first line of its plot function's docstring."""
+    return FIGURES[name].__doc__.strip().splitlines()[0]
+
+
+def _data_uri(path: Path, mime: str) -> str:
+    return f"data:{mime};base64,{base64.b64encode(path.read_bytes()).decode('ascii')}"
+
+
+def _num(v, digits: int, key: str | None = None) -> str:
+    """A table cell of number v with digits decimals; key names the summary.json value it shows."""
+    attr = f' data-key="{escape(key)}"' if key else ""
+    text = "&ndash;" if v is None else f"{v:.{digits}f}"
+    return f"<td{attr}>{text}</td>"
+
+
+def _table(header, rows) -> str:
+    head = "".join(f'<th class="name">{escape(h)}</th>' if k == 0 else f"<th>{escape(h)}</th>"
+                   for k, h in enumerate(header))
+    return f"<table><tr>{head}</tr>" + "".join(f"<tr>{''.join(r)}</tr>" for r in rows) + "</table>"
+
+
+def _name(s: str) -> str:
+    return f'<td class="name">{escape(s)}</td>'
+
+
+def _parameters(sc, s: dict) -> str:
+    rows = [("scenario", sc.name), ("UGVs", str(sc.n_ugv)), ("seed", str(s["seed"])),
+            ("target T (m)", f"({sc.target.position[0]:g}, {sc.target.position[1]:g})"),
+            ("d_targ (m)", f"{sc.formation.d_targ:g}"), ("d_neigh (m)", f"{sc.d_neigh:.3f}"),
+            ("d_relax (m)", f"{sc.formation.d_relax:g}"), ("spacing law", sc.formation.spacing),
+            ("k_lin (1/s)", f"{sc.coordination.k_lin:g}"), ("collision avoidance", sc.avoidance.method),
+            ("UGV v_max (m/s), w_max (rad/s)", f"{sc.ugv.v_max:g}, {sc.ugv.w_max:.4g}"),
+            ("UAV start (m)", "(" + ", ".join(f"{v:g}" for v in sc.uav.position) + ")"),
+            ("UAV altitude (m), parameters", f"{sc.uav.altitude:g}, {sc.uav.params}"),
+            ("UAV broadcast rate (Hz), delay (s)", f"{sc.network.uav_rate_hz:g}, {sc.network.uav_delay_s:g}"),
+            ("UGV-UGV delay (s)", f"{sc.network.ugv_delay_s:g}"),
+            ("steps UAV, UGV (s)", f"{sc.sim.uav_dt:g}, {sc.sim.ugv_dt:g}")]
+    return _table(["parameter", "value"], [[_name(k), f"<td>{escape(v)}</td>"] for k, v in rows])
+
+
+def _outcome(s: dict) -> str:
+    rows = [[_name("status"), f'<td data-key="status">{escape(s["status"])}</td>'],
+            [_name("end time (s)"), _num(s["t_end"], 2, "t_end")],
+            [_name("formation reached at (s)"), _num(s["t_formation"], 2, "t_formation")],
+            [_name("UAV on target at (s)"), _num(s["t_uav_on_target"], 2, "t_uav_on_target")],
+            [_name("minimum separation (m)"), _num(s["min_separation"], 3, "min_separation")],
+            [_name("collisions"), f'<td data-key="collisions">{s["collisions"]}</td>'],
+            [_name("UAV final position error (m)"), _num(s["uav_final_error"], 3, "uav_final_error")],
+            [_name("max distance error (%)"), _num(s["max_distance_error_pct"], 2, "max_distance_error_pct")],
+            [_name("max neighbour error (%)"), _num(s["max_neighbour_error_pct"], 2, "max_neighbour_error_pct")],
+            [_name("mean neighbour error (%)"), _num(s["mean_neighbour_error_pct"], 2, "mean_neighbour_error_pct")],
+            [_name("max heading error (deg)"), _num(s["max_heading_error_deg"], 2, "max_heading_error_deg")]]
+    return _table(["outcome", "value"], rows)
+
+
+def _pair_label(a: str, b: str) -> frozenset:
+    return frozenset((a.strip(), b.strip()))
+
+
+def _errors(sc, s: dict) -> str:
+    """Tables of final distance errors (ours from summary.json, the paper's from the scenario file)."""
+    paper = sc.paper
+    rows = []
+    for k, d in enumerate(s["distance_to_target"]):
+        pa = paper.distance_actual[k] if k < len(paper.distance_actual) else None
+        key = f"distance_to_target.{k}"
+        rows.append([_name(d["ugv"]), _num(d["desired"], 3, key + ".desired"), _num(d["actual"], 3, key + ".actual"),
+                     _num(d["error_pct"], 2, key + ".error_pct"), _num(pa, 3)])
+    distance = _table(["UGV", "desired (m)", "actual (m)", "error (%)", "paper actual (m)"], rows)
+    published = {_pair_label(*p.split("-", 1)): (a, e) for p, a, e in
+                 zip(paper.neighbour_pairs, paper.neighbour_actual, paper.neighbour_error_pct) if "-" in p}
+    rows = []
+    for k, n in enumerate(s["neighbour_distance"]):
+        pa, pe = published.pop(_pair_label(*n["pair"]), (None, None))
+        key = f"neighbour_distance.{k}"
+        rows.append([_name("-".join(n["pair"])), _num(n["desired"], 3, key + ".desired"),
+                     _num(n["actual"], 3, key + ".actual"), _num(n["error_pct"], 2, key + ".error_pct"),
+                     _num(pa, 2), _num(pe, 2)])
+    # Pairs the paper lists that are not angular neighbours of our final formation.
+    for pair, (pa, pe) in published.items():
+        rows.append([_name("-".join(sorted(pair)) + " (paper only)"), _num(None, 3), _num(None, 3), _num(None, 2),
+                     _num(pa, 2), _num(pe, 2)])
+    neighbours = _table(["pair", "desired (m)", "actual (m)", "error (%)", "paper actual (m)", "paper error (%)"],
+                        rows)
+    rows = [[_name(h["ugv"]), _num(h["value"], 2, f"heading_error_deg.{k}.value")]
+            for k, h in enumerate(s["heading_error_deg"])]
+    headings = _table(["UGV", "heading error (deg)"], rows)
+    source = f"<p>Paper's numbers: {escape(paper.source)}.</p>" if paper.source else (
+        "<p>This scenario has no published numbers.</p>")
+    return (f'<div class="tables"><div><h3>Distance to the target</h3>{distance}</div>'
+            f"<div><h3>Heading error (facing the target)</h3>{headings}</div></div>"
+            f"<h3>Distance between angular neighbours</h3>{neighbours}{source}")
+
+
+def write_report(run_dir) -> Path:
+    """Write run_dir/index.html from the results directory (making missing figures); returns its path."""
+    d = Path(run_dir)
+    result = load_result(d)
+    s = json.loads((d / "summary.json").read_text())
+    sc = result.scenario
+    missing = [name for name in FIGURES if not (d / f"{name}.png").is_file()]
+    if missing:
+        write_figures(result, d, missing)
+    parts = [f"<h1>airground run: {escape(sc.name)}</h1>", f"<p>{escape(sc.description)}</p>",
+             '<div class="tables"><div><h2>Parameters</h2>', _parameters(sc, s), "</div><div><h2>Outcome</h2>",
+             _outcome(s), "</div></div>", "<h2>Final errors</h2>", _errors(sc, s)]
+    for name, mime in ANIMATIONS:
+        path = d / name
+        if path.is_file():
+            src = _data_uri(path, mime)
+            media = (f'<video controls loop muted playsinline src="{src}"></video>' if mime.startswith("video")
+                     else f'<img class="anim" alt="animation" src="{src}">')
+            parts += ["<h2>Animation</h2>", f"<figure>{media}<figcaption>Top view: UGVs with headings and trails, "
+                      "the UAV and its projection (the virtual leader), and the virtual leader the UGVs last "
+                      "received (the broadcast delay shows as the dashed gap).</figcaption></figure>"]
+            break
+    parts.append("<h2>Figures</h2>")
+    for name in FIGURES:
+        parts.append(f'<figure id="{name}"><img alt="{name}" src="{_data_uri(d / f"{name}.png", "image/png")}">'
+                     f"<figcaption>{escape(_caption(name))}</figcaption></figure>")
+    page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>airground: {escape(sc.name)}</title><style>{CSS}</style></head><body>\n"
+            + "\n".join(parts) + "\n</body></html>\n")
+    out = d / "index.html"
+    out.write_text(page, encoding="utf-8")
+    return out

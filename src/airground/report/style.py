@@ -1,0 +1,53 @@
+"""Colours and drawing helpers shared by every figure and the animation, so a robot looks the same in all."""
+
+import numpy as np
+from matplotlib import colormaps
+
+# tab10 without red (the target) and grey (broadcasts), in its usual order.
+_UGV_PALETTE = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
+                "tab:cyan")
+UAV_COLOR = "black"
+REFERENCE_COLOR = "tab:gray"  # references of the UAV controller, dashed
+TARGET_COLOR = "tab:red"
+BROADCAST_COLOR = "darkgoldenrod"
+PHASE_COLORS = ("#f0f0f0", "#bdbdbd", "#737373", "#252525")  # COORD, PARK, ORIENT, DONE: light to dark
+
+
+def ugv_colors(n: int) -> list:
+    """One colour per UGV (n of them), the same in every figure and the animation."""
+    if n <= len(_UGV_PALETTE):
+        return list(_UGV_PALETTE[:n])
+    cmap = colormaps["turbo"]
+    return [cmap(k) for k in np.linspace(0.05, 0.95, n)]
+
+
+def circle_xy(center, radius: float, n: int = 200) -> np.ndarray:
+    """Points (n, 2) of the circle of radius (m) around center (x, y), closed."""
+    a = np.linspace(0.0, 2.0 * np.pi, n)
+    return np.column_stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)])
+
+
+def draw_target(ax, scenario, label: bool = True):
+    """Draw the target and the d_targ circle on a 2D or 3D Axes (at z = 0)."""
+    t = scenario.target.position
+    c = circle_xy(t, scenario.formation.d_targ)
+    circle_label = f"d_targ circle ({scenario.formation.d_targ:g} m)" if label else None
+    target_label = "target T" if label else None
+    if ax.name == "3d":
+        ax.plot(c[:, 0], c[:, 1], 0.0, color=TARGET_COLOR, ls="--", lw=1.0, label=circle_label)
+        ax.scatter([t[0]], [t[1]], [0.0], color=TARGET_COLOR, marker="x", s=60, label=target_label)
+    else:
+        ax.plot(c[:, 0], c[:, 1], color=TARGET_COLOR, ls="--", lw=1.0, label=circle_label, zorder=1)
+        ax.plot([t[0]], [t[1]], color=TARGET_COLOR, marker="x", ms=9, mew=2, ls="none", label=target_label,
+                zorder=1)
+
+
+def set_square_limits(ax, lo, hi) -> float:
+    """Set equal, square x and y limits of ax covering the box lo..hi (x, y), m; returns the half width."""
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    half = 0.5 * float(np.max(hi - lo))
+    mid = 0.5 * (lo + hi)
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_aspect("equal", adjustable="box")
+    return half
