@@ -7,8 +7,20 @@ import pytest
 
 from airground import load_scenario
 from airground.coordination.avoidance import avoid, brake
-from airground.coordination.velocity import angular_gaps, even_velocity, nearest_two, paper_velocity
-from airground.sim.layout import pack_config
+from airground.coordination.index import (
+    angular_gaps,
+    any_closer_after,
+    build_angles,
+    build_grid,
+    empty_grid,
+    nearest_in_sector,
+    nearest_two,
+    neighbours_within,
+    no_angles,
+    no_grid,
+)
+from airground.coordination.velocity import even_velocity, paper_velocity
+from airground.sim.layout import SENSE_RADIUS, pack_config
 
 SC = load_scenario("paper-5")
 C = pack_config(SC)
@@ -42,7 +54,7 @@ def test_paper_velocity_matches_spec_equations():
         vl = rng.uniform(-3, 3, size=2)
         i = 2
         vx, vy, d_vl, spaced = paper_velocity(i, pos[i, 0], pos[i, 1], vl[0], vl[1], pos, np.ones(5, bool),
-                                              True, 1.0, C)
+                                              no_grid(5), True, 1.0, C)
         want = reference_eqs_1_to_3(pos[i], vl, np.delete(pos, i, axis=0), SC.formation.d_targ, SC.d_neigh,
                                     SC.formation.d_relax, SC.coordination.k_lin, SC.coordination.eps,
                                     SC.ugv.v_max)
@@ -56,8 +68,8 @@ def test_paper_velocity_matches_spec_equations():
 def test_eq1_pushes_outward_inside_the_circle_and_inward_outside():
     far = np.array([[50.0, 50.0], [-50.0, 50.0]])  # neighbours far away and at d_neigh from nothing
     for r, sign in ((1.0, -1), (6.0, +1)):
-        vx, vy, *_ = paper_velocity(0, r, 0.0, 0.0, 0.0, np.vstack([[r, 0.0], far]), np.ones(3, bool), True,
-                                    1.0, C)
+        vx, vy, *_ = paper_velocity(0, r, 0.0, 0.0, 0.0, np.vstack([[r, 0.0], far]), np.ones(3, bool),
+                                    no_grid(3), True, 1.0, C)
         assert np.sign(-vx) == sign  # velocity towards VL (at the origin) is negative x
 
 
@@ -66,7 +78,7 @@ def test_nearest_two_matches_sorting():
     pos = rng.uniform(-5, 5, size=(9, 2))
     valid = np.ones(9, bool)
     valid[4] = False
-    j1, d1, j2, d2 = nearest_two(0, pos[0, 0], pos[0, 1], pos, valid)
+    j1, d1, j2, d2 = nearest_two(0, pos[0, 0], pos[0, 1], pos, valid, no_grid(9))
     d = np.linalg.norm(pos - pos[0], axis=1)
     d[[0, 4]] = np.inf
     order = np.argsort(d)
@@ -86,11 +98,12 @@ def test_even_law_rests_only_on_the_even_polygon(n):
     pos = _circle(n, d_targ)
     valid = np.ones(n, bool)
     for i in range(n):
-        vx, vy, d_vl, spaced = even_velocity(i, pos[i, 0], pos[i, 1], 0.0, 0.0, pos, valid, 1.0, c)
+        vx, vy, d_vl, spaced = even_velocity(i, pos[i, 0], pos[i, 1], 0.0, 0.0, pos, valid, no_angles(n), 1.0,
+                                             c)
         assert math.hypot(vx, vy) < 1e-12 and spaced
     # Move one robot along the circle: it is driven back, along the circle, and is no longer "spaced".
     pos = _circle(n, d_targ, offsets=np.r_[0.2, np.zeros(n - 1)])
-    vx, vy, _, spaced = even_velocity(0, pos[0, 0], pos[0, 1], 0.0, 0.0, pos, valid, 1.0, c)
+    vx, vy, _, spaced = even_velocity(0, pos[0, 0], pos[0, 1], 0.0, 0.0, pos, valid, no_angles(n), 1.0, c)
     tangent = np.array([-pos[0, 1], pos[0, 0]]) / d_targ
     assert np.dot([vx, vy], tangent) < 0 and not spaced
     assert abs(np.dot([vx, vy], pos[0] / d_targ)) < 1e-12  # no radial part on the circle
@@ -98,24 +111,107 @@ def test_even_law_rests_only_on_the_even_polygon(n):
 
 def test_angular_gaps():
     pos = _circle(4, 2.0, offsets=np.array([0.0, 0.1, 0.0, 0.0]))
-    ahead, behind = angular_gaps(0, pos[0, 0], pos[0, 1], 0.0, 0.0, pos, np.ones(4, bool))
+    ahead, behind = angular_gaps(0, pos[0, 0], pos[0, 1], 0.0, 0.0, pos, np.ones(4, bool), no_angles(4))
     assert ahead == pytest.approx(np.pi / 2 + 0.1)
     assert behind == pytest.approx(np.pi / 2)
 
 
-def test_region_avoidance_rotates_clockwise_then_stops():
+def _avoid(sensed, vx, vy, c=C, gathered=True):
+    """avoid() for robot 0 at the origin, from the gathered neighbours or by queries."""
+    near = np.empty((8, 4))
+    m, _ = neighbours_within(0, 0.0, 0.0, c[SENSE_RADIUS], sensed, no_grid(len(sensed)), near)
+    return avoid(0, 0.0, 0.0, vx, vy, near, m if gathered else -1, sensed, no_grid(len(sensed)), c)
+
+
+@pytest.mark.parametrize("gathered", [True, False])
+def test_region_avoidance_rotates_clockwise_then_stops(gathered):
     sensed = np.array([[0.0, 0.0], [1.0, 0.0]])
-    vx, vy = avoid(0, 0.0, 0.0, 0.5, 0.0, sensed, C)  # robot 1 dead ahead inside 0.6 + 0.5 m
+    vx, vy = _avoid(sensed, 0.5, 0.0, gathered=gathered)  # robot 1 dead ahead inside 0.6 + 0.5 m
     assert (vx, vy) == pytest.approx((0.0, -0.5))
     ring = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0], [0.0, 1.0]])
-    assert avoid(0, 0.0, 0.0, 0.5, 0.0, ring, C) == (0.0, 0.0)
+    assert _avoid(ring, 0.5, 0.0, gathered=gathered) == (0.0, 0.0)
     far = np.array([[0.0, 0.0], [5.0, 0.0]])
-    assert avoid(0, 0.0, 0.0, 0.5, 0.0, far, C) == (0.5, 0.0)
+    assert _avoid(far, 0.5, 0.0, gathered=gathered) == (0.5, 0.0)
+    sensed_not_in_region = np.array([[0.0, 0.0], [1.3, 0.0]])  # within sensing (1.6 m), beyond 0.6 + 0.5 m
+    assert _avoid(sensed_not_in_region, 0.5, 0.0, gathered=gathered) == (0.5, 0.0)
+
+
+@pytest.mark.parametrize("gathered", [True, False])
+def test_region_nearest_takes_the_smallest_turn_away_from_the_blocker(gathered):
+    c = pack_config(SC.replace(**{"avoidance.method": "region-nearest"}))
+    sensed = np.array([[0.0, 0.0], [1.0, -0.2]])  # ahead, a little to the right
+    vx, vy = _avoid(sensed, 0.5, 0.0, c, gathered)
+    assert (vx, vy) == pytest.approx((0.5 * math.cos(math.pi / 4), 0.5 * math.sin(math.pi / 4)))  # 45 deg left
 
 
 def test_brake_stops_only_motion_into_the_safety_distance():
     sensed = np.array([[0.0, 0.0], [0.505, 0.0]])
     d_safe = 0.5
-    assert brake(0, 0.0, 0.0, 0.0, 1.0, 0.01, sensed, d_safe) == 0.0  # towards it
-    assert brake(0, 0.0, 0.0, 0.0, -1.0, 0.01, sensed, d_safe) == -1.0  # away from it
-    assert brake(0, 0.0, 0.0, math.pi / 2, 1.0, 0.01, sensed, d_safe) == 1.0  # sideways: distance grows
+    g = no_grid(2)
+    near = np.empty((4, 4))
+    m, nearest = neighbours_within(0, 0.0, 0.0, 1.6, sensed, g, near)
+    assert (m, nearest) == (1, pytest.approx(0.505))
+    for k in (m, -1):  # from the gathered neighbours, and by a query
+        assert brake(0, 0.0, 0.0, 0.0, 1.0, 0.01, near, k, sensed, g, d_safe) == 0.0  # towards it
+        assert brake(0, 0.0, 0.0, 0.0, -1.0, 0.01, near, k, sensed, g, d_safe) == -1.0  # away from it
+        assert brake(0, 0.0, 0.0, math.pi / 2, 1.0, 0.01, near, k, sensed, g, d_safe) == 1.0  # sideways
+
+
+def _grid(pos, valid, h):
+    grid = empty_grid(len(pos))
+    build_grid(pos, valid, h, *grid)
+    return grid
+
+
+@pytest.mark.parametrize("layout", ["uniform", "clustered", "circle", "outlier"])
+def test_grid_queries_give_the_same_answers_as_a_full_scan(layout):
+    rng = np.random.default_rng(7)
+    n = 400
+    if layout == "uniform":
+        pos = rng.uniform(-30, 30, size=(n, 2))
+    elif layout == "clustered":
+        pos = np.round(rng.normal(0, 2, size=(n, 2)), 1)  # many exact ties and shared cells
+    elif layout == "circle":
+        th = np.sort(rng.uniform(-np.pi, np.pi, n))
+        pos = 40 * np.column_stack([np.cos(th), np.sin(th)])
+    else:
+        pos = rng.uniform(-5, 5, size=(n, 2))
+        pos[3] = [1e5, -1e5]
+    valid = rng.uniform(size=n) > 0.1
+    scan = no_grid(n)
+    for h in (0.5, 1.6, 7.0):
+        grid = _grid(pos, valid, h)
+        for i in rng.choice(n, 60, replace=False):
+            q = pos[i] + rng.normal(0, 0.3, 2)  # the querying robot has moved since it sent its position
+            assert nearest_two(i, q[0], q[1], pos, valid, grid) == nearest_two(i, q[0], q[1], pos, valid, scan)
+            v = rng.normal(0, 1, 2)
+            for radius in (0.4, 1.6):
+                assert (nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, pos, _grid(pos, np.ones(n, bool), h))
+                        == nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, pos, no_grid(n)))
+            step = q + 0.05 * v
+            assert (any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, _grid(pos, np.ones(n, bool), h))
+                    == any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, no_grid(n)))
+
+
+@pytest.mark.parametrize("layout", ["random", "circle", "ties"])
+def test_angular_index_gives_the_same_gaps_as_a_full_scan(layout):
+    rng = np.random.default_rng(8)
+    n = 300
+    if layout == "random":
+        pos = rng.uniform(-10, 10, size=(n, 2))
+    elif layout == "circle":
+        th = 2 * np.pi * np.arange(n) / n
+        pos = 5 * np.column_stack([np.cos(th), np.sin(th)])
+    else:
+        pos = np.repeat(rng.uniform(-10, 10, size=(n // 3, 2)), 3, axis=0)  # robots sharing bearings
+    valid = rng.uniform(size=n) > 0.05
+    c = rng.normal(0, 1, 2)
+    index = (np.zeros(n), np.zeros(n, np.int64), np.zeros(3))
+    build_angles(c[0], c[1], pos, valid, *index)
+    for i in range(n):
+        q = pos[i] + (0 if layout == "ties" else rng.normal(0, 0.05, 2))
+        fast = angular_gaps(i, q[0], q[1], c[0], c[1], pos, valid, index)
+        assert fast == angular_gaps(i, q[0], q[1], c[0], c[1], pos, valid, no_angles(n))
+    # An index built around another centre is not used.
+    assert angular_gaps(0, 1.0, 0.0, 50.0, 0.0, pos, valid, index) == angular_gaps(0, 1.0, 0.0, 50.0, 0.0, pos,
+                                                                                   valid, no_angles(n))

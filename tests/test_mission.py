@@ -8,12 +8,12 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import random_scenario
 
 from airground import Status, load_scenario, simulate
 from airground.metrics import angular_neighbours, summary
 from airground.mission import DONE, ORIENT, PARK
 from airground.sim.io import UAV_COLUMNS, UGV_COLUMNS, load_result, save_result
+from helpers import random_scenario
 
 PAPER_MAX = {"paper-3": 7.51, "paper-5": 9.18}
 PAPER_MEAN = {"paper-3": (6.64 + 7.51 + 5.78) / 3, "paper-5": (7.14 + 0.34 + 9.18 + 2.72 + 8.50) / 5}
@@ -128,3 +128,21 @@ def test_cli_run_twice_gives_byte_identical_files(tmp_path):
                         "--no-figures", "--seed", "3"], capture_output=True, text=True)
     assert p.returncode == 2 and "--force" in p.stderr and "Traceback" not in p.stderr
     assert (outs[0] / "summary.json").read_bytes() == before
+
+
+def test_grid_and_threads_change_speed_not_answers():
+    from airground.swarm import swarm_scenario
+
+    sc = swarm_scenario(120, seed=3).replace(duration=40.0, **{"log.ugv_rate_hz": 10.0})
+    runs = [simulate(sc.replace(**{"sim.neighbour_search": search, "sim.parallel": par}))
+            for search, par in (("grid", "on"), ("scan", "off"), ("grid", "off"))]
+    for other in runs[1:]:
+        for name in ("ugv_pose", "ugv_u", "ugv_phase", "uav_x", "broadcasts"):
+            assert np.array_equal(getattr(runs[0], name), getattr(other, name)), name
+        assert other.min_separation == runs[0].min_separation
+    assert np.any(runs[0].ugv_phase[-1] > 0)  # the comparison covered coordination and parking
+
+
+def test_swarm_builtin_scenario_is_a_valid_large_team():
+    sc = load_scenario("swarm-1000")
+    assert sc.n_ugv == 1000 and sc.d_neigh == pytest.approx(1.5)

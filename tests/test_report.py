@@ -14,8 +14,14 @@ from airground import load_scenario, simulate
 from airground.geometry import wrap
 from airground.report import FIGURES, write_animation, write_figures, write_mcap, write_report, write_rerun
 from airground.report.animation import frame_times
-from airground.report.figures import (plot_distances, plot_trajectories_3d, plot_trajectories_xy,
-                                      plot_uav_position, received_broadcast, snapshot_times)
+from airground.report.figures import (
+    plot_distances,
+    plot_trajectories_3d,
+    plot_trajectories_xy,
+    plot_uav_position,
+    received_broadcast,
+    snapshot_times,
+)
 from airground.sim.io import save_result
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -105,8 +105,12 @@ def test_round_trip_and_replace():
         sc.replace(**{"network.uav_delay_s": -1.0})
 
 
-def test_every_key_is_documented():
+def test_every_key_is_documented_and_the_page_is_current():
+    sys.path.insert(0, str(DOCS.parents[1] / "tools"))
+    import scenario_doc
+
     text = DOCS.read_text()
+    assert scenario_doc.render(text) == text, "run: python tools/scenario_doc.py"
     for k in TOP_LEVEL:
         assert f"`{k}`" in text, k
     for name, cls in SECTIONS.items():

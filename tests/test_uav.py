@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from airground.uav import (QuadrotorParams, UAVGains, fly, quadrotor_params, quadrotor_rhs,
-                           rotor_inputs, rotor_speeds, tilt)
+from airground.uav import (
+    QuadrotorParams,
+    UAVGains,
+    fly,
+    quadrotor_params,
+    quadrotor_rhs,
+    rotor_inputs,
+    rotor_speeds,
+    tilt,
+)
 from airground.uav.control import N_INTEGRATORS
 from airground.uav.dynamics import rk4_step
 from airground.uav.flight import uav_step

@@ -7,7 +7,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from airground.geometry import robot_frame_errors, sinc, wrap
-from airground.ugv import UnicycleLimits, parking_law, reference_inputs, tracking_law, unicycle_rhs, unicycle_step
+from airground.ugv import (
+    UnicycleLimits,
+    parking_law,
+    reference_inputs,
+    tracking_law,
+    unicycle_rhs,
+    unicycle_step,
+)
 
 
 def test_wrap_and_sinc():

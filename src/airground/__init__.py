@@ -1,8 +1,8 @@
 """airground: coordinated motion of UGVs and a quadrotor UAV (Ulun and Unel)."""
 
-from . import _jit_cache
+from . import jit
 
-_jit_cache.configure()
+jit.configure()
 
 __version__ = "0.1.0"
 

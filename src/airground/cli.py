@@ -134,6 +134,18 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+
+    try:
+        out = run_sweep(args.sweep, out_dir=args.out, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.no_progress, plot=not args.no_plot)
+    except KeyboardInterrupt:
+        return 130
+    print(f"wrote {out / 'runs.csv'}" + ("" if args.no_plot else f" and {out / 'sweep.png'}"))
+    return 0
+
+
 def _cmd_check(args) -> int:
     from .check import check_run
 
@@ -190,6 +202,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mcap", action="store_true")
     p.add_argument("--rerun", action="store_true")
     p.set_defaults(func=_cmd_export)
+    p = sub.add_parser("sweep", help="run a base scenario over parameter axes and seeds; one table of metrics")
+    p.add_argument("sweep", help="a sweep file or a built-in sweep name (see docs/sweep.md)")
+    p.add_argument("--out", help="results directory (default results/sweep-<name>/)")
+    p.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://host:8786 (extra 'dask')")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per CPU)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plot", action="store_true", help="do not draw sweep.png")
+    p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("check", help="check a saved run against safety rules; exit 1 if one is broken")
     p.add_argument("run_dir", help="a results folder written by 'airground run'")
     p.add_argument("--near-miss", type=float, help="near-miss separation, m (default 2 radius + 0.05)")

@@ -2,16 +2,16 @@
 
 import math
 
-from numba import njit
+from .jit import kernel
 
 
-@njit(cache=True)
+@kernel
 def wrap(a):
     """Map an angle to (-pi, pi]."""
     return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
-@njit(cache=True)
+@kernel
 def sinc(e):
     """sin(e)/e with sinc(0) = 1 (unnormalised)."""
     if abs(e) < 1e-8:
@@ -19,7 +19,7 @@ def sinc(e):
     return math.sin(e) / e
 
 
-@njit(cache=True)
+@kernel
 def sat(v, limit):
     """Clip a scalar to [-limit, limit]."""
     if v > limit:
@@ -29,7 +29,7 @@ def sat(v, limit):
     return v
 
 
-@njit(cache=True)
+@kernel
 def rotate(vx, vy, angle):
     """Rotate the planar vector (vx, vy) by angle (radians, counter-clockwise)."""
     c = math.cos(angle)
@@ -37,7 +37,7 @@ def rotate(vx, vy, angle):
     return c * vx - s * vy, s * vx + c * vy
 
 
-@njit(cache=True)
+@kernel
 def robot_frame_errors(x, y, psi, xr, yr, psir):
     """Pose errors in the robot frame (SPEC 5, eq 5): e1 longitudinal, e2 lateral, e3 heading."""
     dx = x - xr

@@ -9,14 +9,32 @@ decide() for every row; a real robot calls it for its own row.
 import math
 
 import numpy as np
-from numba import njit
 
 from .coordination.avoidance import avoid, brake
+from .coordination.index import neighbours_within
 from .coordination.velocity import coordination_velocity
 from .geometry import robot_frame_errors, sat
-from .sim.layout import (D_TARG, FALLBACK_S, HEADING_TOL, K1, K2, K3, K4, K_PSI, RADIUS_DONE_TOL,
-                         RADIUS_TOL, RELAX_FALLBACK, REF_FRACTION, SAFE_DISTANCE, TURN_TOL, UGV_DT, V_MAX,
-                         W_MAX)
+from .jit import kernel
+from .sim.layout import (
+    D_TARG,
+    FALLBACK_S,
+    HEADING_TOL,
+    K1,
+    K2,
+    K3,
+    K4,
+    K_PSI,
+    RADIUS_DONE_TOL,
+    RADIUS_TOL,
+    REF_FRACTION,
+    RELAX_FALLBACK,
+    SAFE_DISTANCE,
+    SENSE_RADIUS,
+    TURN_TOL,
+    UGV_DT,
+    V_MAX,
+    W_MAX,
+)
 from .ugv.control import parking_law, reference_inputs, tracking_law
 
 COORD, PARK, ORIENT, DONE = 0, 1, 2, 3
@@ -24,10 +42,11 @@ PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE")
 
 # Columns of one UGV's memory: pose, reference robot pose, parking goal, phase, the virtual leader it
 # knows (and whether it has heard one), the latched park flag and when it first heard it, the commands
-# it applies (u1, u2) and those of its reference robot (u1r, u2r).
+# it applies (u1, u2) and those of its reference robot (u1r, u2r), and the distance to the nearest robot it
+# senses (inf when none is within its sensing radius).
 (X, Y, PSI, XR, YR, PSIR, XG, YG, PSIG, PHASE, VLX, VLY, HAS_VL, FLAG, FLAG_T,
- U1, U2, U1R, U2R) = range(19)
-N_COLUMNS = 19
+ U1, U2, U1R, U2R, NEAREST) = range(20)
+N_COLUMNS = 20
 
 
 def new_agents(poses) -> np.ndarray:
@@ -40,26 +59,34 @@ def new_agents(poses) -> np.ndarray:
     a[:, XR:PSIR + 1] = poses
     a[:, XG:PSIG + 1] = poses
     a[:, PHASE] = COORD
+    a[:, NEAREST] = np.inf
     return a
 
 
-@njit(cache=True)
-def _others_parked(i, rx_phase, rx_valid):
+@kernel
+def count_parked(rx_phase, rx_valid):
+    """How many received messages say PARK or later (the team's parked count as this inbox sees it)."""
+    n = 0
     for j in range(rx_phase.shape[0]):
-        if j != i and (not rx_valid[j] or rx_phase[j] < PARK):
-            return False
-    return True
+        if rx_valid[j] and rx_phase[j] >= PARK:
+            n += 1
+    return n
 
 
-@njit(cache=True)
-def decide(i, t, a, rx_pos, rx_phase, rx_valid, sensed, c):
+@kernel
+def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, sensed, sensed_grid, near, c):
     """One control step of UGV i: phase transition and commands, written into its row a[i].
 
     t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_phase (N,), rx_valid (N,): the last
-    messages it received from the others; sensed (N, 2): positions it senses now (collision sensing).
+    messages it received from the others, with their neighbour indexes rx_grid, rx_angular and parked
+    count rx_parked (count_parked); sensed (N, 2): positions it senses now (collision sensing) and their
+    grid; near (K, 4): scratch for the neighbours it senses. The indexes (coordination.index) only make
+    the queries fast; the answers are a full scan's.
     """
     r = a[i]
     px, py, psi = r[X], r[Y], r[PSI]
+    m, nearest = neighbours_within(i, px, py, c[SENSE_RADIUS], sensed, sensed_grid, near)
+    r[NEAREST] = nearest
     u1 = 0.0
     u2 = 0.0
     u1r = 0.0
@@ -71,8 +98,8 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, sensed, c):
         late = r[FLAG] > 0 and t - r[FLAG_T] > c[FALLBACK_S]
         relax = not (late and c[RELAX_FALLBACK] > 0)
         tol_scale = 2.0 if late and c[RELAX_FALLBACK] == 0 else 1.0
-        vx, vy, d_vl, spaced = coordination_velocity(i, px, py, r[VLX], r[VLY], rx_pos, rx_valid, relax,
-                                                     tol_scale, c)
+        vx, vy, d_vl, spaced = coordination_velocity(i, px, py, r[VLX], r[VLY], rx_pos, rx_valid, rx_grid,
+                                                     rx_angular, relax, tol_scale, c)
         # Park when every objective of this UGV holds within tolerance; a parked UGV whose neighbours
         # drift out of tolerance coordinates again (parking is not a trap for the others).
         ok = r[FLAG] > 0 and abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL] and spaced
@@ -83,11 +110,12 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, sensed, c):
             phase = COORD
             r[XR], r[YR], r[PSIR] = px, py, psi
         if phase == COORD:
-            vx, vy = avoid(i, px, py, vx, vy, sensed, c)
+            vx, vy = avoid(i, px, py, vx, vy, near, m, sensed, sensed_grid, c)
             u1r, u2r = reference_inputs(vx, vy, r[PSIR], c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])
             e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c[K1], c[K2])
-    if phase == PARK and _others_parked(i, rx_phase, rx_valid):
+    others_parked = rx_parked - (1 if rx_valid[i] and rx_phase[i] >= PARK else 0)
+    if phase == PARK and others_parked == a.shape[0] - 1:
         phase = ORIENT
     if phase == PARK:
         e1, e2, e3 = robot_frame_errors(px, py, psi, r[XG], r[YG], r[PSIG])
@@ -113,7 +141,7 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, sensed, c):
     if phase != COORD:
         r[XR], r[YR], r[PSIR] = px, py, psi
     r[PHASE] = phase
-    r[U1] = brake(i, px, py, psi, sat(u1, c[V_MAX]), c[UGV_DT], sensed, c[SAFE_DISTANCE])
+    r[U1] = brake(i, px, py, psi, sat(u1, c[V_MAX]), c[UGV_DT], near, m, sensed, sensed_grid, c[SAFE_DISTANCE])
     r[U2] = sat(u2, c[W_MAX])
     r[U1R] = u1r
     r[U2R] = u2r

@@ -10,6 +10,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from scipy.spatial import cKDTree
+
 from .uav.control import UAVGains
 
 BUILTIN_PACKAGE = "airground.scenarios"
@@ -148,6 +151,11 @@ class Network:
 class Sim:
     uav_dt: float = key(0.001, "UAV integration step (RK4), s", gt=0, le=0.01)
     ugv_dt: float = key(0.01, "UGV control and integration step, s; a whole multiple of uav_dt", gt=0, le=0.1)
+    neighbour_search: str = key("auto", "how neighbour queries find robots: a grid of cells, a scan of every "
+                                "robot, or auto (the grid from 64 UGVs on); the answers are the same",
+                                choices=("auto", "grid", "scan"))
+    parallel: str = key("auto", "UGVs decide on all CPU threads: on, off, or auto (from 64 UGVs on); the "
+                        "answers are the same", choices=("auto", "on", "off"))
 
 
 @dataclass(frozen=True)
@@ -352,14 +360,14 @@ def _check_consistency(sc: Scenario):
     for sec, rate in (("log.ugv_rate_hz", sc.log.ugv_rate_hz), ("log.uav_rate_hz", sc.log.uav_rate_hz)):
         if rate * sc.sim.ugv_dt > 1 + 1e-9:
             _fail(src, sec, rate, f"it must be at most the control rate 1/sim.ugv_dt = {1 / sc.sim.ugv_dt:g} Hz")
-    poses = sc.ugv.poses
-    for i in range(len(poses)):
-        for j in range(i):
-            gap = math.dist(poses[i][:2], poses[j][:2])
-            if gap < 2 * sc.ugv.radius:
-                _fail(src, f"ugv.poses[{i}]", list(poses[i]),
-                      f"UGVs {j + 1} and {i + 1} start {gap:.3g} m apart, closer than 2 ugv.radius = "
-                      f"{2 * sc.ugv.radius:g} m")
+    poses = np.array(sc.ugv.poses)[:, :2]
+    pairs = cKDTree(poses).query_pairs(2 * sc.ugv.radius, output_type="ndarray")
+    if len(pairs):
+        j, i = sorted(map(int, min(pairs, key=lambda p: (max(p), min(p)))))
+        gap = math.dist(poses[i], poses[j])
+        _fail(src, f"ugv.poses[{i}]", list(sc.ugv.poses[i]),
+              f"UGVs {j + 1} and {i + 1} start {gap:.3g} m apart, closer than 2 ugv.radius = "
+              f"{2 * sc.ugv.radius:g} m")
     if sc.d_neigh <= 2 * sc.ugv.radius:
         _fail(src, "formation.d_targ", sc.formation.d_targ,
               f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "

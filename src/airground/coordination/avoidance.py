@@ -2,36 +2,41 @@
 
 import math
 
-from numba import njit
-
 from ..geometry import rotate
+from ..jit import kernel
 from ..sim.layout import AV_BASE, AV_GAIN, AV_HALF_ANGLE, AV_METHOD, AV_TURNS
+from .index import any_closer_after, nearest_in_sector
 
 NONE, REGION, REGION_NEAREST = 0, 1, 2  # index in sim.layout.AVOIDANCE_METHODS
 
 
-@njit(cache=True)
-def region_blocker(i, px, py, vx, vy, radius, half_angle, sensed):
-    """Index of the nearest other UGV whose centre lies in the sector at (px, py) along (vx, vy) of the
-    given radius and half-angle (the collision prediction region), or -1 if the region is free."""
+@kernel
+def _nearest_in_sector(vx, vy, radius, half_angle, near, m):
+    """Index (into near) of the nearest of the m gathered robots inside the sector of the given radius and
+    half-angle along (vx, vy), or -1."""
     speed = math.hypot(vx, vy)
     cos_half = math.cos(half_angle)
     best = -1
-    best_d = math.inf
-    for j in range(sensed.shape[0]):
-        if j == i:
-            continue
-        dx = sensed[j, 0] - px
-        dy = sensed[j, 1] - py
-        d = math.hypot(dx, dy)
-        if d < radius and d < best_d and (d < 1e-12 or (dx * vx + dy * vy) >= cos_half * d * speed):
-            best = j
-            best_d = d
+    for k in range(m):
+        dx, dy, d = near[k, 0], near[k, 1], near[k, 2]
+        if d < radius and (d < 1e-12 or (dx * vx + dy * vy) >= cos_half * d * speed):
+            if best < 0 or d < near[best, 2] or (d == near[best, 2] and near[k, 3] < near[best, 3]):
+                best = k
     return best
 
 
-@njit(cache=True)
-def avoid(i, px, py, vx, vy, sensed, c):
+@kernel
+def _blocked(i, px, py, vx, vy, radius, half, sensed, grid, near, m):
+    """Index of the nearest robot in the prediction region along (vx, vy), or -1: from the gathered
+    neighbours, or by a grid query when there were too many to gather."""
+    if m >= 0:
+        k = _nearest_in_sector(vx, vy, radius, half, near, m)
+        return -1 if k < 0 else int(near[k, 3])
+    return nearest_in_sector(i, px, py, vx, vy, radius, half, sensed, grid)
+
+
+@kernel
+def avoid(i, px, py, vx, vy, near, m, sensed, grid, c):
     """Collision-free velocity for UGV i from its collision prediction region of radius base + gain |v|.
 
     "region" (SPEC 4): while the region holds another UGV, rotate v by -90 degrees (the same sense for
@@ -39,6 +44,9 @@ def avoid(i, px, py, vx, vy, sensed, c):
     "region-nearest": try turns of 45, 90, 135 and 180 degrees, at each size first away from the nearest
     robot in the region, and take the first free one; the smallest turn that clears the region, so a robot
     never chases a neighbour that is making way for it. None free -> stop.
+
+    near (K, 4), m: the sensed neighbours within the sensing radius (index.neighbours_within), or m = -1
+    when there were more than K, and then sensed (N, 2) and its grid are queried instead.
     """
     method = c[AV_METHOD]
     if method == NONE:
@@ -48,13 +56,13 @@ def avoid(i, px, py, vx, vy, sensed, c):
         return 0.0, 0.0
     radius = c[AV_BASE] + c[AV_GAIN] * speed
     half = c[AV_HALF_ANGLE]
-    j = region_blocker(i, px, py, vx, vy, radius, half, sensed)
+    j = _blocked(i, px, py, vx, vy, radius, half, sensed, grid, near, m)
     if j < 0:
         return vx, vy
     if method == REGION:
         for _ in range(int(c[AV_TURNS])):
             vx, vy = rotate(vx, vy, -0.5 * math.pi)
-            if region_blocker(i, px, py, vx, vy, radius, half, sensed) < 0:
+            if _blocked(i, px, py, vx, vy, radius, half, sensed, grid, near, m) < 0:
                 return vx, vy
         return 0.0, 0.0
     # Turn away from the blocker first: left if it lies to the right of v.
@@ -64,22 +72,24 @@ def avoid(i, px, py, vx, vy, sensed, c):
             if step == 4 and sign != side:
                 continue
             wx, wy = rotate(vx, vy, sign * step * 0.25 * math.pi)
-            if region_blocker(i, px, py, wx, wy, radius, half, sensed) < 0:
+            if _blocked(i, px, py, wx, wy, radius, half, sensed, grid, near, m) < 0:
                 return wx, wy
     return 0.0, 0.0
 
 
-@njit(cache=True)
-def brake(i, px, py, psi, u1, dt, sensed, d_safe):
+@kernel
+def brake(i, px, py, psi, u1, dt, near, m, sensed, grid, d_safe):
     """Safety layer under every strategy: u1 = 0 if driving on for one step would bring UGV i closer than
-    d_safe to another sensed UGV. Turning in place never moves the centre, so it is always allowed."""
+    d_safe to another sensed UGV. Turning in place never moves the centre, so it is always allowed.
+    near, m: as for avoid."""
     nx = px + u1 * dt * math.cos(psi)
     ny = py + u1 * dt * math.sin(psi)
-    for j in range(sensed.shape[0]):
-        if j == i:
-            continue
-        d_now = math.hypot(sensed[j, 0] - px, sensed[j, 1] - py)
-        d_next = math.hypot(sensed[j, 0] - nx, sensed[j, 1] - ny)
-        if d_next < d_safe and d_next < d_now:
+    if m < 0:
+        return 0.0 if any_closer_after(i, px, py, nx, ny, d_safe, sensed, grid) else u1
+    for k in range(m):
+        qx = px + near[k, 0]
+        qy = py + near[k, 1]
+        d_next = math.hypot(qx - nx, qy - ny)
+        if d_next < d_safe and d_next < near[k, 2]:
             return 0.0
     return u1

@@ -2,13 +2,13 @@
 each receiver, and UGV-to-UGV messages sent every control step and delivered a fixed number of steps late.
 """
 
-from numba import njit
+from ..jit import kernel
 
 # Columns of the UAV broadcast log: send time, virtual leader x, y, park flag.
 B_T, B_X, B_Y, B_FLAG = range(4)
 
 
-@njit(cache=True)
+@kernel
 def deliverable(bcast, n_sent, first, t, delay):
     """Index one past the last broadcast, from index first on, that has arrived by time t
     (send time + delay <= t). Broadcasts are in send order."""
@@ -18,7 +18,7 @@ def deliverable(bcast, n_sent, first, t, delay):
     return k
 
 
-@njit(cache=True)
+@kernel
 def publish(hist, hist_phase, k, positions, phases):
     """Store the messages the UGVs send at control step k (their positions and phases)."""
     slot = k % hist.shape[0]
@@ -26,7 +26,7 @@ def publish(hist, hist_phase, k, positions, phases):
     hist_phase[slot] = phases
 
 
-@njit(cache=True)
+@kernel
 def received_slot(k, delay_steps, n_slots):
     """Slot of the messages delivered at step k (sent at step k - delay_steps), or -1 before any arrives."""
     if k < delay_steps:

@@ -6,18 +6,59 @@ import math
 import signal
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, get_thread_id, prange
 
-from ..mission import (DONE, FLAG, FLAG_T, HAS_VL, PHASE, PSI, PSIR, U1, U1R, U2, U2R, VLX, VLY, X, XR, Y,
-                       YR, decide, new_agents)
+from ..coordination.index import build_angles, build_grid, closest_pair_below, empty_grid
+from ..coordination.velocity import EVEN, PAPER
+from ..jit import kernel
+from ..mission import (
+    DONE,
+    FLAG,
+    FLAG_T,
+    HAS_VL,
+    NEAREST,
+    PHASE,
+    PSI,
+    PSIR,
+    U1,
+    U1R,
+    U2,
+    U2R,
+    VLX,
+    VLY,
+    XR,
+    YR,
+    X,
+    Y,
+    count_parked,
+    decide,
+    new_agents,
+)
 from ..network.links import B_FLAG, B_T, B_X, B_Y, deliverable, publish, received_slot
 from ..scenario import Scenario
 from ..uav.control import N_INTEGRATORS
 from ..uav.flight import transfer_path, uav_step
 from ..uav.params import quadrotor_params
 from ..ugv.kinematics import unicycle_step
-from .layout import (ALTITUDE, DURATION, N_SUB, ON_TARGET_SPEED, ON_TARGET_TOL, RADIUS, TARGET_X, TARGET_Y,
-                     UAV_DELAY, UAV_DT, UAV_PERIOD, UGV_DELAY_STEPS, UGV_DT, pack_config)
+from .layout import (
+    DURATION,
+    GRID_H,
+    N_SUB,
+    ON_TARGET_SPEED,
+    ON_TARGET_TOL,
+    PARALLEL,
+    RADIUS,
+    SENSE_RADIUS,
+    SPACING,
+    TARGET_X,
+    TARGET_Y,
+    UAV_DELAY,
+    UAV_DT,
+    UAV_PERIOD,
+    UGV_DELAY_STEPS,
+    UGV_DT,
+    pack_config,
+)
 from .result import SimResult, Status
 
 # Slots of the engine's scalar state.
@@ -28,10 +69,11 @@ N_STATE = 15
 RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
     int(Status.INTERRUPTED))
-UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
+UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3
+  # t, state, rotor speeds, position reference, attitude reference
 
 
-@njit(cache=True)
+@kernel
 def _log_ugv(st, t, a, ugv_log, ugv_phase):
     row = int(st[S_N_UGV_LOG])
     ugv_log[row, :, 0] = t
@@ -44,7 +86,7 @@ def _log_ugv(st, t, a, ugv_log, ugv_phase):
     st[S_N_UGV_LOG] = row + 1
 
 
-@njit(cache=True)
+@kernel
 def _log_uav(st, t, x, w, ref, att, uav_log):
     row = int(st[S_N_UAV_LOG])
     uav_log[row, 0] = t
@@ -55,7 +97,7 @@ def _log_uav(st, t, x, w, ref, att, uav_log):
     st[S_N_UAV_LOG] = row + 1
 
 
-@njit(cache=True)
+@kernel
 def _maybe_broadcast(st, tu, uav, bcast, c):
     """The UAV broadcasts its ground projection and park flag when its period comes round."""
     if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
@@ -68,34 +110,54 @@ def _maybe_broadcast(st, tu, uav, bcast, c):
         st[S_NEXT_BCAST] += 1
 
 
-@njit(cache=True)
-def _separation(a, c, st):
-    """Smallest centre distance between two UGVs now; counts a collision below two body radii."""
-    n = a.shape[0]
-    best = math.inf
-    for i in range(n):
-        for j in range(i):
-            d = math.hypot(a[i, X] - a[j, X], a[i, Y] - a[j, Y])
-            if d < best:
-                best = d
-    if best < st[S_MIN_SEP]:
-        st[S_MIN_SEP] = best
-    return best < 2.0 * c[RADIUS]
+@kernel
+def _separation(a, grid, c, st):
+    """Track the smallest centre distance between two UGVs, from what each sensed of its nearest
+    neighbour, or by a search when nobody sensed anybody (only pairs closer than the smallest so far can
+    change it); True if two UGVs are closer than two body radii (a collision)."""
+    d = a[:, NEAREST].min()
+    if not d < c[SENSE_RADIUS] and st[S_MIN_SEP] > c[SENSE_RADIUS]:
+        d = closest_pair_below(a[:, X:Y + 1], st[S_MIN_SEP], grid)
+    if d < st[S_MIN_SEP]:
+        st[S_MIN_SEP] = d
+    return d < 2.0 * c[RADIUS]
 
 
-@njit(cache=True)
-def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log):
-    """Log the final state once the run has stopped, whatever stopped it."""
+@kernel
+def _grid_of_positions(a, c, grid):
+    keys, order, meta, table = grid
+    if c[GRID_H] > 0.0:
+        build_grid(a[:, X:Y + 1], np.ones(a.shape[0], dtype=np.bool_), c[GRID_H], keys, order, meta, table)
+
+
+@kernel(parallel=True)
+def decide_all(t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near, c):
+    """Every UGV decides (mission.decide), in parallel: each reads what it received and senses, and writes
+    only its own row, so the order does not matter and the result is the same on any number of threads."""
+    for i in prange(a.shape[0]):
+        decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near[get_thread_id()], c)
+
+
+@kernel
+def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c):
+    """Check and log the final state once the run has stopped, whatever stopped it."""
+    d = closest_pair_below(a[:, X:Y + 1], max(st[S_MIN_SEP], 2.0 * c[RADIUS]), grid)
+    if d < st[S_MIN_SEP]:
+        st[S_MIN_SEP] = d
+    if d < 2.0 * c[RADIUS] and st[S_STATUS] != COLLISION:
+        st[S_COLLISIONS] += 1
+        st[S_STATUS] = COLLISION
     _log_ugv(st, st[S_T_END], a, ugv_log, ugv_phase)
     _log_uav(st, st[S_T_END], uav, w, ref, att, uav_log)
 
 
-@njit(cache=True)
+@kernel
 def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
-              ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att):
+              ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near):
     """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place.
 
-    w (4,), ref (9,), att (3,) hold what the UAV applied over its last step (kept across calls)."""
+    w (4,), ref (9,), att (3,) hold what the UAV applied over its last step (kept across calls); near
+    (threads, K, 4) is scratch for the neighbours each thread's UGV senses."""
     n = a.shape[0]
     dt = c[UGV_DT]
     uav_dt = c[UAV_DT]
@@ -104,6 +166,14 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
     n_max = int(round(c[DURATION] / dt))
     rx_valid = np.zeros(n, dtype=np.bool_)
     x_before = np.zeros(12)
+    h = c[GRID_H]
+    cap = 1
+    while cap < 2 * n:
+        cap *= 2
+    sgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
+    rgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
+    rang = (np.zeros(n), np.arange(n), np.zeros(3))
+    _grid_of_positions(a, c, sgrid)
     k = int(st[S_K])
     while k < k_end and st[S_STATUS] == RUNNING:
         t = k * dt
@@ -127,8 +197,23 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         rx_valid[:] = slot >= 0
         s = max(slot, 0)
         sensed = a[:, X:Y + 1]
-        for i in range(n):
-            decide(i, t, a, hist[s], hist_phase[s], rx_valid, sensed, c)
+        rx_pos = hist[s]
+        # Indexes of the received positions for the spacing law in use: nearest neighbours for the
+        # paper's, bearings around the (shared) known target for even spacing.
+        if h > 0.0 and c[SPACING] == PAPER:
+            build_grid(rx_pos, rx_valid, h, rgrid[0], rgrid[1], rgrid[2], rgrid[3])
+        if h > 0.0 and c[SPACING] == EVEN and a[0, HAS_VL] > 0:
+            build_angles(a[0, VLX], a[0, VLY], rx_pos, rx_valid, rang[0], rang[1], rang[2])
+        parked = count_parked(hist_phase[s], rx_valid)
+        if c[PARALLEL] > 0:
+            decide_all(t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near, c)
+        else:
+            for i in range(n):
+                decide(i, t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near[0], c)
+        if _separation(a, sgrid, c, st):
+            st[S_COLLISIONS] += 1
+            st[S_STATUS] = COLLISION
+            break
         all_done = True
         for i in range(n):
             if a[i, PHASE] != DONE:
@@ -160,7 +245,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         t = k * dt
         st[S_K] = k
         st[S_T_END] = t
-        collided = _separation(a, c, st)
+        _grid_of_positions(a, c, sgrid)
         bad = -2
         for v in range(12):
             if not math.isfinite(uav[v]):
@@ -172,16 +257,13 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         if bad != -2:
             st[S_STATUS] = DIVERGED
             st[S_BAD] = bad
-        elif collided:
-            st[S_COLLISIONS] += 1
-            st[S_STATUS] = COLLISION
         elif all_done:
             st[S_STATUS] = DONE_
             st[S_T_FORMATION] = t - dt
         elif k >= n_max:
             st[S_STATUS] = TIMEOUT
     if st[S_STATUS] != RUNNING:
-        finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log)
+        finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, sgrid, c)
 
 
 @contextlib.contextmanager
@@ -253,15 +335,18 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
         st[S_N_UGV_LOG] = 0
         st[S_N_UAV_LOG] = 0
 
-    _separation(a, c, st)
+    near = np.empty((get_num_threads(), 64, 4))
+    grid = empty_grid(n)
+    st[S_MIN_SEP] = closest_pair_below(a[:, X:Y + 1], math.inf, grid)
     with _sigint_as_flag() as interrupted:
         while st[S_STATUS] == RUNNING:
             run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
-                      hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att)
+                      hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near)
             keep_chunk()
             if interrupted() and st[S_STATUS] == RUNNING:
                 st[S_STATUS] = INTERRUPTED
-                finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log)
+                _grid_of_positions(a, c, grid)
+                finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c)
                 keep_chunk()
     ugv_all = np.concatenate(ugv_parts)
     uav_all = np.concatenate(uav_parts)

@@ -11,8 +11,8 @@ from ..scenario import Scenario
  W_MAX, RADIUS, K1, K2, K_PSI, REF_FRACTION, K3, K4, RADIUS_TOL, NEIGH_TOL, FALLBACK_S, TURN_TOL,
  HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
  UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
- GAP_TOL, RELAX_FALLBACK) = range(41)
-N_CONFIG = 41
+ GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL) = range(44)
+N_CONFIG = 44
 
 AVOIDANCE_METHODS = ("none", "region", "region-nearest")
 SPACING_METHODS = ("paper", "even")
@@ -21,6 +21,24 @@ SPACING_METHODS = ("paper", "even")
 def delay_steps(delay_s: float, dt: float) -> int:
     """Control steps between sending and delivery: the first step at or after send time + delay."""
     return int(math.ceil(delay_s / dt - 1e-9))
+
+
+def sense_radius(sc: Scenario) -> float:
+    """How far a UGV senses others, m: the largest radius its queries reach (the collision prediction
+    region at full speed, the safety distance plus one step). Also the cell size of the neighbour grid, so
+    that a sensing query looks one ring of cells out."""
+    av, ug = sc.avoidance, sc.ugv
+    return max(av.base_radius + av.speed_gain * ug.v_max, 2 * ug.radius + av.safety_margin + ug.v_max *
+               sc.sim.ugv_dt, 0.5)
+
+
+GRID_FROM = 64  # UGVs: below this a scan of every robot is cheaper than building a grid each step
+PARALLEL_FROM = 64  # UGVs: below this, waking the threads costs more than deciding in parallel saves
+
+
+def uses_grid(sc: Scenario) -> bool:
+    """Whether neighbour queries go through a grid (sim.neighbour_search, "auto" by team size)."""
+    return sc.sim.neighbour_search == "grid" or (sc.sim.neighbour_search == "auto" and sc.n_ugv >= GRID_FROM)
 
 
 def pack_config(sc: Scenario) -> np.ndarray:
@@ -44,6 +62,8 @@ def pack_config(sc: Scenario) -> np.ndarray:
         DURATION: sc.duration, SPACING: SPACING_METHODS.index(f.spacing),
         SAFE_DISTANCE: 2.0 * ug.radius + av.safety_margin, GAP_TOL: pk.gap_tol,
         RELAX_FALLBACK: pk.fallback == "restore-second-neighbour",
+        GRID_H: sense_radius(sc) if uses_grid(sc) else 0.0, SENSE_RADIUS: sense_radius(sc),
+        PARALLEL: sm.parallel == "on" or (sm.parallel == "auto" and sc.n_ugv >= PARALLEL_FROM),
     }
     assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
     for index, v in values.items():

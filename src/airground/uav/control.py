@@ -5,10 +5,10 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit
 
+from ..jit import kernel
 from .dynamics import inverse_mixer
-from .params import G, IXX, IYY, IZZ, M
+from .params import IXX, IYY, IZZ, G, M
 
 # Index of each gain in the packed array handed to compiled kernels.
 (KP_XY, KI_XY, KD_XY, KP_Z, KI_Z, KD_Z, POS_INT_LIMIT,
@@ -50,12 +50,12 @@ class UAVGains:
         return np.array([getattr(self, f.name) for f in fields(self)], dtype=np.float64)
 
 
-@njit(cache=True)
+@kernel
 def _clamp(v, lo, hi):
     return lo if v < lo else (hi if v > hi else v)
 
 
-@njit(cache=True)
+@kernel
 def control(x, integ, ref, dt, p, k, w_out, att_ref):
     """One controller update. x (12,) state; integ (6,) integrators, updated in place; ref (9,) position,
     velocity, acceleration references; writes rotor speeds into w_out (4,) and [phi_d, theta_d, psi_d]

@@ -3,15 +3,15 @@
 import math
 
 import numpy as np
-from numba import njit
 
-from .params import B, D, G, IXX, IYY, IZZ, JP, L, M, W_MAX, QuadrotorParams
+from ..jit import kernel
+from .params import IXX, IYY, IZZ, JP, W_MAX, B, D, G, L, M, QuadrotorParams
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
                "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot")
 
 
-@njit(cache=True)
+@kernel
 def mixer(w, p):
     """Rotor speeds (4,) rad/s -> (U1, U2, U3, U4, Omega), eq 9."""
     w1s = w[0] * w[0]
@@ -26,7 +26,7 @@ def mixer(w, p):
     return U1, U2, U3, U4, Omega
 
 
-@njit(cache=True)
+@kernel
 def inverse_mixer(U1, U2, U3, U4, p, out):
     """(U1..U4) -> rotor speeds in out (4,), each squared speed clipped to [0, w_max^2] (eq 9 inverted).
 
@@ -52,7 +52,7 @@ def inverse_mixer(U1, U2, U3, U4, p, out):
     return clipped
 
 
-@njit(cache=True)
+@kernel
 def rhs(x, w, p, out):
     """State derivative of eqs 7-8 written into out (12,); x is [X Y Z phi theta psi] and their rates."""
     U1, U2, U3, U4, Omega = mixer(w, p)
@@ -87,7 +87,7 @@ def rhs(x, w, p, out):
     out[11] = (Ixx - Iyy) / Izz * dphi * dtheta + U4 / Izz
 
 
-@njit(cache=True)
+@kernel
 def rk4_step(x, w, dt, p):
     """One classical Runge-Kutta step of eqs 7-8 with the rotor speeds w held over the step; in place."""
     k1 = np.empty(12)

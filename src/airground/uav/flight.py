@@ -1,18 +1,17 @@
 """Closed-loop quadrotor flight: reference path -> cascaded controller -> rotor speeds -> RK4 plant."""
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ..jit import kernel
 from .control import N_INTEGRATORS, UAVGains, control
 from .dynamics import rk4_step
 from .params import QuadrotorParams
 from .path import min_jerk, min_jerk_duration
 
 
-@njit(cache=True)
+@kernel
 def uav_step(t, x, integ, path, dt, p, k, ref, w, att_ref):
     """Advance the closed-loop UAV by one step dt from time t, in place.
 
@@ -25,7 +24,7 @@ def uav_step(t, x, integ, path, dt, p, k, ref, w, att_ref):
     return clipped
 
 
-@njit(cache=True)
+@kernel
 def _fly(x, integ, path, n_steps, dt, p, k, log_x, log_w, log_ref, log_att):
     ref = np.empty(9)
     w = np.empty(4)

@@ -2,7 +2,7 @@
 
 import math
 
-from numba import njit
+from ..jit import kernel
 
 # Peak |acceleration| of a minimum-jerk transfer of length D and duration T is this * D / T^2;
 # peak speed is 1.875 D / T.
@@ -15,7 +15,7 @@ def min_jerk_duration(distance: float, v_max: float, a_max: float, t_min: float 
     return max(t_min, MIN_JERK_PEAK_VEL * distance / v_max, math.sqrt(MIN_JERK_PEAK_ACC * distance / a_max))
 
 
-@njit(cache=True)
+@kernel
 def min_jerk(t, path, ref):
     """Reference at time t into ref (9,) = position, velocity, acceleration (3 each).
 

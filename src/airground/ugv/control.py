@@ -2,12 +2,11 @@
 
 import math
 
-from numba import njit
-
 from ..geometry import sat, sinc, wrap
+from ..jit import kernel
 
 
-@njit(cache=True)
+@kernel
 def reference_inputs(vx, vy, psi_r, v_max, w_max, k_psi, frac):
     """Inputs (u1r, u2r) of the virtual reference robot that steers along the coordination velocity.
 
@@ -20,7 +19,7 @@ def reference_inputs(vx, vy, psi_r, v_max, w_max, k_psi, frac):
     return u1r, sat(k_psi * wrap(math.atan2(vy, vx) - psi_r), frac * w_max)
 
 
-@njit(cache=True)
+@kernel
 def tracking_law(e1, e2, e3, u1r, u2r, k1, k2):
     """Eq 5 (Morin and Samson): u1 = -k1 e1 + u1r cos e3, u2 = -u1r sinc(e3) e2 - k2 e3 + u2r.
 
@@ -29,7 +28,7 @@ def tracking_law(e1, e2, e3, u1r, u2r, k1, k2):
     return -k1 * e1 + u1r * math.cos(e3), -u1r * sinc(e3) * e2 - k2 * e3 + u2r
 
 
-@njit(cache=True)
+@kernel
 def parking_law(e1, e2, e3, t, k3, k4):
     """Eq 6, parking at a fixed pose: u1 = -k3 e1, u2 = -k4 e3 + e2^2 sin(t)."""
     return -k3 * e1, -k4 * e3 + e2 * e2 * math.sin(t)

@@ -4,7 +4,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from ..jit import kernel
 
 
 @dataclass(frozen=True)
@@ -15,7 +16,7 @@ class UnicycleLimits:
     w_max: float = math.pi / 3
 
 
-@njit(cache=True)
+@kernel
 def unicycle_step(x, y, psi, u1, u2, dt):
     """Pose after dt with (u1, u2) held: the exact arc of eq 4 (straight line when u2 = 0)."""
     if abs(u2) < 1e-9:

@@ -1,0 +1,369 @@
+"""Neighbour queries for the coordination laws, in two interchangeable forms that give the same answers:
+a straightforward scan of every other robot (O(N) per query) and a uniform grid of cells (O(1) per query
+for a bounded radius), so that a step of N robots costs O(N log N), not O(N^2).
+
+A grid is a tuple (keys, order, meta, table): order lists the robots sorted by cell key, keys their sorted
+keys, meta = [x0, y0, h, n_rows, n_valid], table a hash table of the occupied cells ([key, lo, hi] rows,
+key -1 for a free slot; capacity a power of two). h = 0 means "no grid": every query scans all robots.
+Ties between equal distances go to the lower robot index in both forms.
+"""
+
+import math
+
+import numpy as np
+
+from ..geometry import wrap
+from ..jit import kernel
+
+# Cell coordinates are clamped to this range so that far-away robots cannot overflow a key.
+_MAX_CELL = 1 << 30
+_INVALID = np.iinfo(np.int64).max
+
+
+def no_grid(n):
+    """The grid that makes every query a full scan."""
+    return np.zeros(n, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(5), np.full((1, 3), -1, np.int64)
+
+
+def empty_grid(n):
+    """Storage for a grid of n robots, filled by build_grid."""
+    cap = 1
+    while cap < 2 * n:
+        cap *= 2
+    return np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(5), np.full((cap, 3), -1, np.int64)
+
+
+@kernel
+def _cell(v, v0, h):
+    c = math.floor((v - v0) / h)
+    if c != c:  # NaN
+        return 0
+    return int(max(-_MAX_CELL, min(c, _MAX_CELL)))
+
+
+@kernel
+def _slot(key, mask):
+    return ((key * 0x9E3779B1) ^ (key >> 29)) & mask
+
+
+@kernel
+def build_grid(pos, valid, h, keys, order, meta, table):
+    """Fill (keys, order, meta, table) with a grid of cell size h over the valid rows of pos (N, 2)."""
+    n = pos.shape[0]
+    x0 = math.inf
+    y0 = math.inf
+    for j in range(n):
+        if valid[j]:
+            x0 = min(x0, pos[j, 0])
+            y0 = min(y0, pos[j, 1])
+    rows = _MAX_CELL + 1
+    raw = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        if valid[j] and math.isfinite(pos[j, 0]) and math.isfinite(pos[j, 1]):
+            raw[j] = _cell(pos[j, 0], x0, h) * rows + _cell(pos[j, 1], y0, h)
+        else:
+            raw[j] = _INVALID
+    srt = np.argsort(raw, kind="mergesort")
+    for k in range(n):
+        order[k] = srt[k]
+        keys[k] = raw[srt[k]]
+    meta[0] = x0
+    meta[1] = y0
+    meta[2] = h
+    meta[3] = rows
+    table[:, 0] = -1
+    mask = table.shape[0] - 1
+    k = 0
+    while k < n and keys[k] != _INVALID:
+        lo = k
+        while k < n and keys[k] == keys[lo]:
+            k += 1
+        s = _slot(keys[lo], mask)
+        while table[s, 0] != -1:
+            s = (s + 1) & mask
+        table[s, 0] = keys[lo]
+        table[s, 1] = lo
+        table[s, 2] = k
+    meta[4] = k
+
+
+@kernel
+def _cell_members(table, cx, cy, rows):
+    """Range [lo, hi) of the sorted robots in cell (cx, cy)."""
+    if cx < 0 or cy < 0 or cx > _MAX_CELL or cy > _MAX_CELL:
+        return 0, 0
+    key = cx * int(rows) + cy
+    mask = table.shape[0] - 1
+    s = _slot(key, mask)
+    while True:
+        stored = table[s, 0]
+        if stored == key:
+            return table[s, 1], table[s, 2]
+        if stored == -1:
+            return 0, 0
+        s = (s + 1) & mask
+
+
+@kernel
+def _better(d, j, best_d, best_j):
+    return d < best_d or (d == best_d and j < best_j)
+
+
+@kernel
+def nearest_two(i, px, py, pos, valid, grid):
+    """Indices and distances (j1, d1, j2, d2) of the two nearest valid rows of pos other than i;
+    j = -1 and d = inf where there is none."""
+    keys, order, meta, table = grid
+    j1 = -1
+    j2 = -1
+    d1 = math.inf
+    d2 = math.inf
+    h = meta[2]
+    if h == 0.0:
+        for j in range(pos.shape[0]):
+            if j == i or not valid[j]:
+                continue
+            d = math.hypot(pos[j, 0] - px, pos[j, 1] - py)
+            if _better(d, j, d1, j1):
+                j2, d2 = j1, d1
+                j1, d1 = j, d
+            elif _better(d, j, d2, j2):
+                j2, d2 = j, d
+        return j1, d1, j2, d2
+    cx = _cell(px, meta[0], h)
+    cy = _cell(py, meta[1], h)
+    n_valid = int(meta[4])
+    seen = 0
+    ring = 0
+    while True:
+        for ix in range(cx - ring, cx + ring + 1):
+            for iy in range(cy - ring, cy + ring + 1):
+                if max(abs(ix - cx), abs(iy - cy)) != ring:
+                    continue
+                lo, hi = _cell_members(table, ix, iy, meta[3])
+                for k in range(lo, hi):
+                    seen += 1
+                    j = order[k]
+                    if j == i:
+                        continue
+                    d = math.hypot(pos[j, 0] - px, pos[j, 1] - py)
+                    if _better(d, j, d1, j1):
+                        j2, d2 = j1, d1
+                        j1, d1 = j, d
+                    elif _better(d, j, d2, j2):
+                        j2, d2 = j, d
+        # Every robot not yet seen is at least ring * h away (the robot sits inside its own cell).
+        if (j2 >= 0 and d2 <= ring * h) or seen >= n_valid:
+            return j1, d1, j2, d2
+        ring += 1
+        if ring * ring > 4 * n_valid + 16:  # far from everybody: a scan is cheaper than more rings
+            return nearest_two(i, px, py, pos, valid, (keys, order, np.zeros(5), table))
+
+
+@kernel
+def _rings(radius, h):
+    return int(math.ceil(radius / h))
+
+
+@kernel
+def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, pos, grid):
+    """Index of the nearest other robot whose centre lies within radius of (px, py) and within half_angle
+    of the direction (vx, vy), or -1 (the collision prediction region of SPEC 4)."""
+    keys, order, meta, table = grid
+    speed = math.hypot(vx, vy)
+    cos_half = math.cos(half_angle)
+    best = -1
+    best_d = math.inf
+    h = meta[2]
+    if h == 0.0:
+        lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
+    else:
+        r = _rings(radius, h)
+        cx = _cell(px, meta[0], h)
+        cy = _cell(py, meta[1], h)
+        lo_x, hi_x, lo_y, hi_y = cx - r, cx + r, cy - r, cy + r
+    for ix in range(lo_x, hi_x + 1):
+        for iy in range(lo_y, hi_y + 1):
+            if h == 0.0:
+                lo, hi = 0, pos.shape[0]
+            else:
+                lo, hi = _cell_members(table, ix, iy, meta[3])
+            for k in range(lo, hi):
+                j = order[k]
+                if j == i:
+                    continue
+                dx = pos[j, 0] - px
+                dy = pos[j, 1] - py
+                d = math.hypot(dx, dy)
+                if d < radius and _better(d, j, best_d, best) and (
+                        d < 1e-12 or (dx * vx + dy * vy) >= cos_half * d * speed):
+                    best = j
+                    best_d = d
+    return best
+
+
+@kernel
+def any_closer_after(i, px, py, nx, ny, d_safe, pos, grid):
+    """True if moving robot i from (px, py) to (nx, ny) brings it within d_safe of another robot and
+    closer to it than it is now."""
+    keys, order, meta, table = grid
+    h = meta[2]
+    if h == 0.0:
+        lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
+    else:
+        r = _rings(d_safe + math.hypot(nx - px, ny - py), h)
+        cx = _cell(px, meta[0], h)
+        cy = _cell(py, meta[1], h)
+        lo_x, hi_x, lo_y, hi_y = cx - r, cx + r, cy - r, cy + r
+    for ix in range(lo_x, hi_x + 1):
+        for iy in range(lo_y, hi_y + 1):
+            if h == 0.0:
+                lo, hi = 0, pos.shape[0]
+            else:
+                lo, hi = _cell_members(table, ix, iy, meta[3])
+            for k in range(lo, hi):
+                j = order[k]
+                if j == i:
+                    continue
+                d_next = math.hypot(pos[j, 0] - nx, pos[j, 1] - ny)
+                if d_next < d_safe and d_next < math.hypot(pos[j, 0] - px, pos[j, 1] - py):
+                    return True
+    return False
+
+
+@kernel
+def build_angles(cx, cy, pos, valid, angles, order, meta):
+    """Sort the valid rows of pos by bearing from (cx, cy): angles[k] is the bearing of robot order[k]
+    (invalid rows last, bearing +inf); meta = [cx, cy, 1]."""
+    n = pos.shape[0]
+    raw = np.empty(n)
+    for j in range(n):
+        raw[j] = math.atan2(pos[j, 1] - cy, pos[j, 0] - cx) if valid[j] else math.inf
+    srt = np.argsort(raw, kind="mergesort")
+    for k in range(n):
+        order[k] = srt[k]
+        angles[k] = raw[srt[k]]
+    meta[0] = cx
+    meta[1] = cy
+    meta[2] = 1.0
+
+
+def no_angles(n):
+    """The angular index that makes every gap query a full scan."""
+    return np.zeros(n), np.arange(n, dtype=np.int64), np.zeros(3)
+
+
+@kernel
+def angular_gaps(i, px, py, cx, cy, pos, valid, angular):
+    """Angles (rad) to the nearest other robot ahead (counter-clockwise) and behind, seen from (cx, cy),
+    each taken as 2 pi when no robot lies within half a turn on that side. angular is an index from
+    build_angles; it is used when it was built around (cx, cy), otherwise every robot is scanned."""
+    angles, order, meta = angular
+    theta = math.atan2(py - cy, px - cx)
+    ahead = 2.0 * math.pi
+    behind = 2.0 * math.pi
+    if not (meta[2] == 1.0 and meta[0] == cx and meta[1] == cy):
+        for j in range(pos.shape[0]):
+            if j == i or not valid[j]:
+                continue
+            ahead, behind = _gap_update(wrap(math.atan2(pos[j, 1] - cy, pos[j, 0] - cx) - theta), ahead, behind)
+        return ahead, behind
+    n = np.searchsorted(angles, math.inf, side="left")
+    if n == 0:
+        return ahead, behind
+    p = np.searchsorted(angles[:n], theta, side="right")
+    # The cyclic successor gives the gap ahead; going back past equal bearings, the predecessor the gap behind.
+    for step in range(n):
+        k = (p + step) % n
+        if order[k] != i:
+            ahead, behind = _gap_update(wrap(angles[k] - theta), ahead, behind)
+            break
+    for step in range(n):
+        k = (p - 1 - step) % n
+        if order[k] == i:
+            continue
+        dth = wrap(angles[k] - theta)
+        ahead, behind = _gap_update(dth, ahead, behind)
+        if dth != 0.0:
+            break
+    return ahead, behind
+
+
+@kernel
+def _gap_update(dth, ahead, behind):
+    if dth > 0.0:
+        ahead = min(ahead, dth)
+    elif dth < 0.0:
+        behind = min(behind, -dth)
+    else:
+        ahead = min(ahead, 1e-9)
+    return ahead, behind
+
+
+@kernel
+def closest_pair_below(pos, radius, grid):
+    """Smallest distance between two rows of pos (N, 2) if it is below radius, else inf."""
+    keys, order, meta, table = grid
+    n = pos.shape[0]
+    best = math.inf
+    h = meta[2]
+    if h == 0.0 or not math.isfinite(radius):
+        for i in range(n):
+            for j in range(i):
+                best = min(best, math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]))
+        return best if best < radius else math.inf
+    r = _rings(radius, h)
+    for i in range(n):
+        cx = _cell(pos[i, 0], meta[0], h)
+        cy = _cell(pos[i, 1], meta[1], h)
+        for ix in range(cx - r, cx + r + 1):
+            for iy in range(cy - r, cy + r + 1):
+                lo, hi = _cell_members(table, ix, iy, meta[3])
+                for k in range(lo, hi):
+                    j = order[k]
+                    if j < i:
+                        best = min(best, math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]))
+    return best if best < radius else math.inf
+
+
+@kernel
+def neighbours_within(i, px, py, radius, pos, grid, out):
+    """Fill out (K, 4) with [dx, dy, distance, index] of the other robots closer than radius to (px, py).
+
+    Returns (m, nearest): how many (-1 if there are more than K: then the caller asks per query) and the
+    distance to the nearest of them (inf if none)."""
+    keys, order, meta, table = grid
+    h = meta[2]
+    if h == 0.0:
+        lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
+    else:
+        r = _rings(radius, h)
+        cx = _cell(px, meta[0], h)
+        cy = _cell(py, meta[1], h)
+        lo_x, hi_x, lo_y, hi_y = cx - r, cx + r, cy - r, cy + r
+    m = 0
+    nearest = math.inf
+    for ix in range(lo_x, hi_x + 1):
+        for iy in range(lo_y, hi_y + 1):
+            if h == 0.0:
+                lo, hi = 0, pos.shape[0]
+            else:
+                lo, hi = _cell_members(table, ix, iy, meta[3])
+            for k in range(lo, hi):
+                j = order[k]
+                if j == i:
+                    continue
+                dx = pos[j, 0] - px
+                dy = pos[j, 1] - py
+                d = math.hypot(dx, dy)
+                if d < radius:
+                    nearest = min(nearest, d)
+                    if 0 <= m < out.shape[0]:
+                        out[m, 0] = dx
+                        out[m, 1] = dy
+                        out[m, 2] = d
+                        out[m, 3] = j
+                        m += 1
+                    else:
+                        m = -1
+    return m, nearest

@@ -1,0 +1,45 @@
+"""The compiled kernels: one decorator for all of them, and where numba keeps them (a folder named by a
+hash of this package's source).
+
+Numba's own cache checks only the file that defines each kernel, so editing a law in one module could
+leave a stale compiled caller in another. Keying the cache folder on the source files means any edit
+recompiles everything that depends on it. Front-end modules that no kernel reads are left out of the key
+(a new module is in it until listed here: the safe side). AIRGROUND_CACHE_DIR moves the cache;
+NUMBA_CACHE_DIR wins.
+"""
+
+import hashlib
+import os
+from pathlib import Path
+
+
+FRONT_END = {"cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swarm.py", "sim/io.py"}
+
+
+def configure() -> None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        rel = path.relative_to(package).as_posix()
+        if rel in FRONT_END or rel.startswith("report/"):
+            continue
+        digest.update(str(path.relative_to(package)).encode())
+        digest.update(path.read_bytes())
+    base = os.environ.get("AIRGROUND_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "airground")
+    import numba
+
+    numba.config.CACHE_DIR = os.path.join(base, "numba-" + digest.hexdigest()[:16])
+
+
+def kernel(fn=None, **options):
+    """numba.njit with this project's settings: cached, and the numpy error model (a division by zero
+    gives inf or NaN, which the engine reports as a diverged run, instead of raising in a compiled loop)."""
+    import numba
+
+    settings = {"cache": True, "error_model": "numpy", **options}
+    if fn is None:
+        return lambda f: numba.njit(**settings)(f)
+    return numba.njit(**settings)(fn)

@@ -1,0 +1,529 @@
+"""Many runs (seeds x parameters) of one base scenario on a parallel engine: one tidy table and a plot.
+
+A sweep file (docs/sweep.md) names a base scenario, the seeds and the axes (dotted scenario keys ->
+values). load_sweep() validates it and builds every run's scenario up front; run_sweep() runs what is
+not already in DIR/runs.partial.jsonl on local processes or a Dask cluster, through one function
+run_one(task) -> row, and writes DIR/runs.csv (one row per run, in task order) and DIR/sweep.png.
+"""
+
+import csv
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import Scenario, ScenarioError, load_scenario
+
+BUILTIN_PACKAGE = "airground.sweeps"
+PARTIAL = "runs.partial.jsonl"
+TABLE = "runs.csv"
+FIGURE = "sweep.png"
+N_UGV = "n_ugv"
+TOP_LEVEL = {"name": "sweep name, used in the default output folder results/sweep-<name>/",
+             "description": "free text",
+             "base": "built-in scenario name or path to a scenario file (relative to the sweep file)",
+             "seeds": "a count n (seeds 0..n-1) or a list of seeds",
+             "set": "table of dotted scenario keys -> one value, applied to the base for every run",
+             "axes": "table of dotted scenario keys (or n_ugv) -> list of values"}
+MIN_START_SIDE = 2.0  # m, the n_ugv start rectangle is at least this wide and tall
+MIN_START_GAP = 1.0  # m, and UGVs start at least this (and 4 ugv.radius) apart
+# Summary keys that describe a run rather than measure it: in the table, not plotted.
+NOT_PLOTTED = {"seed", "n_ugv", "d_targ", "d_neigh"}
+
+
+class SweepError(ScenarioError):
+    """A sweep file or sweep option that cannot be used; the message is one sentence for people."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run: the axis values, the seed and the scenario they make; key identifies it for resuming."""
+
+    params: dict
+    seed: int
+    scenario: Scenario = field(repr=False)
+    key: str
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file with every run's scenario built (tasks in the deterministic task order)."""
+
+    name: str
+    description: str
+    source: str
+    base: Scenario = field(repr=False)
+    seeds: tuple
+    axes: dict
+    tasks: tuple = field(repr=False)
+
+
+# ---------------------------------------------------------------------------------------------------
+# The sweep file
+
+def builtin_sweeps() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files(BUILTIN_PACKAGE).iterdir() if p.name.endswith(".toml"))
+
+
+def load_sweep(path_or_name) -> Sweep:
+    """A built-in sweep by name (e.g. "delay-vs-team") or a sweep file by path, validated; raises SweepError.
+
+    Every run's scenario is built and validated here, so a bad axis value fails before anything runs.
+    """
+    path = Path(path_or_name)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise SweepError(f"{path}: no such sweep file.")
+        text, source, folder = path.read_bytes(), str(path), path.resolve().parent
+    elif str(path_or_name) in builtin_sweeps():
+        text = resources.files(BUILTIN_PACKAGE).joinpath(f"{path_or_name}.toml").read_bytes()
+        source, folder = f"built-in sweep {path_or_name}", None
+    else:
+        raise SweepError(f"{path_or_name}: no such sweep file or built-in sweep; built-ins: "
+                         f"{', '.join(builtin_sweeps())}.")
+    try:
+        raw = tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SweepError(f"{source}: not valid TOML ({e}).") from None
+    return sweep_from_dict(raw, source, folder, default_name=path.stem)
+
+
+def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
+                    default_name: str = "sweep") -> Sweep:
+    """Validate a plain dictionary (as read from TOML) into a Sweep; base paths are relative to folder."""
+    for k in d:
+        if k not in TOP_LEVEL:
+            raise SweepError(f"{source}: unknown key {k}; allowed keys: {', '.join(TOP_LEVEL)}.")
+    for k in ("base", "seeds"):
+        if k not in d:
+            raise SweepError(f"{source}: missing required key {k} ({TOP_LEVEL[k]}).")
+    name = d.get("name", default_name)
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name:
+        _fail(source, "name", name, "it must be a non-empty string without slashes")
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        _fail(source, "description", description, "it must be a string")
+    seeds = _seeds(source, d["seeds"])
+    base = _base(source, d["base"], folder)
+    changes = _flat_table(source, "set", d.get("set", {}))
+    if changes:
+        base = _changed(base, changes, f"{source} [set]")
+    axes = {k: _axis_values(source, k, v) for k, v in _flat_table(source, "axes", d.get("axes", {})).items()}
+    if "seed" in axes:
+        raise SweepError(f"{source}: [axes] cannot sweep seed; list the seeds in the top-level key seeds.")
+    if N_UGV in axes and "ugv.poses" in axes:
+        raise SweepError(f"{source}: [axes] cannot sweep both n_ugv and ugv.poses; n_ugv places the UGVs.")
+    return Sweep(name=name, description=description, source=source, base=base, seeds=seeds, axes=axes,
+                 tasks=tuple(_tasks(source, base, axes, seeds)))
+
+
+def _fail(source, keypath, value, allowed):
+    raise SweepError(f"{source}: {keypath} = {value!r} is not allowed; {allowed}.")
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _seeds(source, v) -> tuple:
+    if _is_int(v) and v >= 1:
+        return tuple(range(v))
+    if (isinstance(v, list) and v and all(_is_int(s) and s >= 0 for s in v) and len(set(v)) == len(v)):
+        return tuple(v)
+    _fail(source, "seeds", v, "it must be a count >= 1 or a non-empty list of distinct integers >= 0")
+
+
+def _base(source, v, folder) -> Scenario:
+    if not isinstance(v, str) or not v:
+        _fail(source, "base", v, "it must be a built-in scenario name or a path to a scenario file")
+    path = Path(v)
+    if path.suffix == ".toml" and folder is not None and not path.is_absolute():
+        path = folder / path
+    try:
+        return load_scenario(path if path.suffix == ".toml" else v)
+    except ScenarioError as e:
+        raise SweepError(f"{source}: base = {v!r} cannot be used: {e}") from None
+
+
+def _flat_table(source, name, t) -> dict:
+    """A table of dotted keys; nested tables (network.uav_delay_s written unquoted) are flattened."""
+    if not isinstance(t, dict):
+        _fail(source, f"[{name}]", t, "it must be a table of dotted scenario keys")
+    out = {}
+    for k, v in t.items():
+        if isinstance(v, dict):
+            out.update({f"{k}.{kk}": vv for kk, vv in _flat_table(source, name, v).items()})
+        else:
+            out[k] = v
+    return out
+
+
+def _axis_values(source, k, v) -> tuple:
+    if not isinstance(v, list) or not v:
+        _fail(source, f"axes.{k}", v, "it must be a non-empty list of values")
+    if len({json.dumps(x, sort_keys=True) for x in v}) != len(v):
+        _fail(source, f"axes.{k}", v, "its values must be distinct")
+    if k == N_UGV and not all(_is_int(n) and n >= 2 for n in v):
+        _fail(source, f"axes.{k}", v, "it must be a list of integers >= 2")
+    return tuple(v)
+
+
+def _changed(sc: Scenario, changes: dict, where: str) -> Scenario:
+    """sc with dotted keys changed and validated; a ScenarioError names `where`."""
+    try:
+        return dataclasses.replace(sc, source=where).replace(**changes)
+    except ScenarioError as e:
+        raise SweepError(str(e)) from None
+
+
+def place_ugvs(base: Scenario, n: int, seed: int, radius: float) -> tuple:
+    """Start poses ((x, y, psi), ...) of n UGVs, uniform in the base scenario's start rectangle.
+
+    The rectangle is the bounding box of the base's start positions, widened about its centre to at
+    least MIN_START_SIDE per side. Positions are at least max(4 radius, MIN_START_GAP) apart (rejection
+    sampling, 100 n draws at most), headings uniform in [-pi, pi). The generator is seeded from
+    (seed, n), so the poses are reproducible.
+    """
+    xy = np.array([p[:2] for p in base.ugv.poses])
+    centre = (xy.min(axis=0) + xy.max(axis=0)) / 2
+    half = np.maximum((xy.max(axis=0) - xy.min(axis=0)) / 2, MIN_START_SIDE / 2)
+    lo, hi = centre - half, centre + half
+    gap = max(4 * radius, MIN_START_GAP)
+    rng = np.random.default_rng((seed, n))
+    placed = np.empty((0, 2))
+    for _ in range(100 * n):
+        p = rng.uniform(lo, hi)
+        if np.all(np.hypot(*(placed - p).T) >= gap):
+            placed = np.vstack([placed, p])
+            if len(placed) == n:
+                break
+    else:
+        raise ValueError(f"cannot place {n} UGVs {gap:g} m apart in the start rectangle x in "
+                         f"[{lo[0]:g}, {hi[0]:g}], y in [{lo[1]:g}, {hi[1]:g}] m (seed {seed})")
+    psi = rng.uniform(-math.pi, math.pi, size=n)
+    return tuple((float(p[0]), float(p[1]), float(a)) for p, a in zip(placed, psi))
+
+
+def _tasks(source, base, axes, seeds):
+    """Every (combination, seed) in order: the first axis varies slowest, the seed fastest."""
+    for combo in itertools.product(*axes.values()):
+        params = dict(zip(axes, combo))
+        where = f"{source} [axes] " + ", ".join(f"{k} = {v!r}" for k, v in params.items())
+        sc = _changed(base, {k: v for k, v in params.items() if k != N_UGV}, where)
+        for seed in seeds:
+            run_sc = sc
+            if N_UGV in params:
+                try:
+                    poses = place_ugvs(base, params[N_UGV], seed, sc.ugv.radius)
+                except ValueError as e:
+                    raise SweepError(f"{where}: {e}.") from None
+                # The published numbers in [paper] belong to the base's own UGVs.
+                run_sc = _changed(sc, {"ugv.poses": [list(p) for p in poses], "paper": {}}, where)
+            yield Task(params=params, seed=seed, scenario=run_sc, key=_task_key(params, seed, run_sc))
+
+
+def _task_key(params, seed, sc) -> str:
+    """Hash of the axis values, the seed and the whole scenario of the run (base and [set] included)."""
+    text = json.dumps([params, seed, sc.to_dict()], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+# ---------------------------------------------------------------------------------------------------
+# One run
+
+def _plain(v):
+    """numpy scalars -> Python scalars, so rows pickle, serialise and repr the same everywhere."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def run_one(task: Task) -> dict:
+    """Run one task and return its row; an exception becomes status "error" with a message, never raised."""
+    from .metrics import summary
+    from .sim.engine import simulate
+
+    start = time.perf_counter()
+    try:
+        s = summary(simulate(task.scenario, seed=task.seed))
+        metrics = {k: _plain(v) for k, v in s.items()
+                   if k not in ("scenario", "seed") and not isinstance(v, (list, dict, tuple))}
+        message = ""
+    except Exception as e:  # noqa: BLE001 - any failure of a run is data, not a crash of the sweep
+        metrics = {"status": "error"}
+        message = f"{type(e).__name__}: {e}".replace("\n", " ")
+    return _row(task, metrics, time.perf_counter() - start, message)
+
+
+def _row(task: Task, metrics: dict, wall_time_s: float, message: str) -> dict:
+    return {**task.params, "seed": task.seed, **metrics, "wall_time_s": wall_time_s, "message": message}
+
+
+# ---------------------------------------------------------------------------------------------------
+# The engines and the whole sweep
+
+@contextmanager
+def _engine(scheduler, workers, n_tasks):
+    """A concurrent.futures Executor: local processes (spawn), or a Dask cluster at the scheduler address."""
+    if scheduler is None:
+        n = min(workers or os.cpu_count() or 1, n_tasks)
+        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as ex:
+            yield ex
+        return
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise SweepError("a Dask scheduler was given but Dask is not installed; install the extra with "
+                         "pip install 'airground[dask]'.") from None
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as e:
+        raise SweepError(f"cannot connect to the Dask scheduler at {scheduler} ({e}).") from None
+    with client, client.get_executor(pure=False) as ex:
+        yield ex
+
+
+def read_partial(path: Path) -> dict:
+    """Rows already finished, by task key, from a runs.partial.jsonl (a line cut short is ignored)."""
+    rows = {}
+    if path.exists():
+        for line in path.read_text(encoding="utf-8").splitlines():
+            try:
+                rec = json.loads(line)
+                rows[rec["key"]] = rec["row"]
+            except (ValueError, KeyError, TypeError):
+                continue
+    return rows
+
+
+def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, plot=True) -> Path:
+    """Run a sweep (a Sweep, a sweep file path or a built-in sweep name); return the output folder.
+
+    out_dir defaults to results/sweep-<name>/. scheduler: a Dask scheduler address ("tcp://host:8786")
+    to run on that cluster instead of local processes; workers: local processes (default os.cpu_count()).
+    Runs found in out_dir/runs.partial.jsonl are not run again. Writes runs.csv and, if plot, sweep.png.
+    """
+    if workers is not None and (not _is_int(workers) or workers < 1):
+        raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer >= 1.")
+    if workers is not None and scheduler is not None:
+        raise SweepError(f"workers = {workers} applies to local processes only; a Dask cluster has its own "
+                         "workers.")
+    sw = sweep if isinstance(sweep, Sweep) else load_sweep(sweep)
+    out = Path(out_dir) if out_dir is not None else Path("results") / f"sweep-{sw.name}"
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / PARTIAL
+    stored = read_partial(partial)
+    rows = {t.key: stored[t.key] for t in sw.tasks if t.key in stored}
+    todo = [t for t in sw.tasks if t.key not in rows]
+    bar = Progress(len(sw.tasks), len(rows), f"sweep {sw.name}", enabled=progress)
+    if todo:
+        with _engine(scheduler, workers, len(todo)) as ex, _append(partial) as log:
+            futures = {ex.submit(run_one, t): t for t in todo}
+            try:
+                for fut in as_completed(futures):
+                    task = futures[fut]
+                    try:
+                        row = fut.result()
+                    except Exception as e:  # noqa: BLE001 - the engine failed, not the run
+                        # Not saved in the partial file, so that a resume runs it again.
+                        row = _row(task, {"status": "error"}, math.nan, f"engine: {type(e).__name__}: {e}")
+                    else:
+                        log.write(json.dumps({"key": task.key, "row": row}) + "\n")
+                        log.flush()
+                    rows[task.key] = row
+                    bar.step()
+            except KeyboardInterrupt:
+                for f in futures:
+                    f.cancel()
+                bar.close(f"interrupted; finished runs are in {partial}, run again to resume")
+                raise
+    bar.close()
+    table = [rows[t.key] for t in sw.tasks]
+    write_table(table, list(sw.axes), out / TABLE)
+    if plot:
+        plot_sweep(table, sw, out / FIGURE)
+    return out
+
+
+@contextmanager
+def _append(path: Path):
+    with open(path, "a+", encoding="utf-8") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() > 0:  # a line cut short by an interrupt must not swallow the next row
+            f.seek(f.tell() - 1)
+            if f.read(1) != "\n":
+                f.write("\n")
+        yield f
+
+
+class Progress:
+    """A one-line progress bar on stderr: runs done of all, elapsed time and an estimate of time left."""
+
+    def __init__(self, total: int, done: int, label: str, enabled: bool = True, stream=None):
+        self.total, self.done, self.skipped, self.label = total, done, done, label
+        self.enabled = enabled
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.start = time.monotonic()
+        self.last_draw = -math.inf
+        if enabled and done:
+            self.stream.write(f"{label}: {done} of {total} runs already done\n")
+
+    def step(self):
+        self.done += 1
+        now = time.monotonic()
+        if self.done == self.total or now - self.last_draw >= (0.2 if self.tty else 10.0):
+            self.last_draw = now
+            self._draw(now)
+
+    def _draw(self, now):
+        if not self.enabled:
+            return
+        elapsed = now - self.start
+        new = self.done - self.skipped
+        left = elapsed / new * (self.total - self.done) if new else math.nan
+        filled = int(30 * self.done / max(self.total, 1))
+        line = (f"{self.label}: {self.done}/{self.total} runs [{'#' * filled}{'.' * (30 - filled)}] "
+                f"{_duration(elapsed)} elapsed, {_duration(left)} left")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        self.stream.flush()
+
+    def close(self, message: str = ""):
+        if self.enabled:
+            if self.tty and self.done > self.skipped:
+                self.stream.write("\n")
+            if message:
+                self.stream.write(f"{self.label}: {message}\n")
+            self.stream.flush()
+
+
+def _duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+# ---------------------------------------------------------------------------------------------------
+# Outputs
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v)
+    return str(v)
+
+
+def table_columns(rows: list[dict], axes: list[str]) -> list[str]:
+    """Axes, seed, status, then every other key in order of first appearance, then wall_time_s, message."""
+    head = [*axes, "seed", "status"]
+    tail = ["wall_time_s", "message"]
+    middle: dict[str, None] = {}
+    for r in rows:
+        middle.update({k: None for k in r if k not in head and k not in tail})
+    return head + list(middle) + tail
+
+
+def write_table(rows: list[dict], axes: list[str], path: Path):
+    """runs.csv: one row per run, floats as repr (they read back exactly), missing values empty."""
+    columns = table_columns(rows, axes)
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(columns)
+        for r in rows:
+            w.writerow([_cell(r.get(c)) for c in columns])
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
+    """sweep.png: the fraction of runs done and each varying metric against each axis.
+
+    Each series is one combination of the other axes (or all runs, past 8 combinations); markers are
+    medians over seeds, thick bars the interquartile range, thin bars min to max.
+    """
+    from matplotlib.figure import Figure
+
+    axes = list(sw.axes) or ["seed"]
+    columns = table_columns(rows, list(sw.axes))
+    metrics, constant = [], {}
+    statuses = {r["status"] for r in rows}
+    if len(statuses) == 1:
+        constant["status"] = rows[0]["status"]
+    for c in columns:
+        values = [r.get(c) for r in rows if r.get(c) is not None]
+        if c in axes or c in NOT_PLOTTED or c == "wall_time_s" or not values:
+            continue
+        if not all(map(_is_number, values)):
+            continue
+        if len(set(values)) == 1:
+            constant[c] = values[0]
+        else:
+            metrics.append(c)
+    panels = (["done"] if len(statuses) > 1 or not metrics else []) + metrics
+    fig = Figure(figsize=(5.5 * len(axes), 2.3 * len(panels) + 0.8), layout="constrained")
+    grid = fig.subplots(len(panels), len(axes), squeeze=False, sharex="col")
+    title = f"sweep {sw.name}: {len(rows)} runs of {sw.base.name}, {len(sw.seeds)} seeds each point"
+    if constant:
+        title += "\nthe same in every run: " + ", ".join(f"{c} = {_cell(v)}" for c, v in constant.items())
+    fig.suptitle(title, fontsize=10)
+    for j, a in enumerate(axes):
+        _plot_axis(grid[:, j], rows, a, [b for b in axes if b != a and b != "seed"], panels)
+    fig.savefig(path, dpi=dpi)
+
+
+def _plot_axis(column, rows, a, others, panels):
+    import matplotlib
+
+    values = list(dict.fromkeys(r[a] for r in rows))
+    numeric = all(map(_is_number, values))
+    xs = [float(v) for v in values] if numeric else list(range(len(values)))
+    gap = min(np.diff(sorted(xs)), default=1.0) or 1.0
+    groups = list(dict.fromkeys(tuple(r[b] for b in others) for r in rows))
+    if len(groups) > 8:
+        others, groups = [], [()]
+    cmap = matplotlib.colormaps["viridis"]
+    for k, g in enumerate(groups):
+        label = ", ".join(f"{b} = {_cell(v)}" for b, v in zip(others, g)) or "all runs"
+        color = cmap(0.9 * k / max(len(groups) - 1, 1))
+        dx = (k - (len(groups) - 1) / 2) * 0.4 * gap / len(groups)
+        sel = [[r for r in rows if r[a] == v and tuple(r[b] for b in others) == g] for v in values]
+        for ax, m in zip(column, panels):
+            if m == "done":
+                ys = [np.mean([r["status"] == "done" for r in s]) if s else math.nan for s in sel]
+                ax.plot([x + dx for x in xs], ys, "o-", color=color, ms=3, lw=1, label=label)
+                continue
+            stats = [np.percentile(v, [0, 25, 50, 75, 100]) if v else [math.nan] * 5
+                     for v in ([r[m] for r in s if r.get(m) is not None] for s in sel)]
+            lo, q1, med, q3, hi = np.array(stats, dtype=float).T
+            x = np.array(xs) + dx
+            ax.errorbar(x, med, yerr=[med - lo, hi - med], fmt="none", ecolor=color, elinewidth=0.6, alpha=0.6)
+            ax.errorbar(x, med, yerr=[med - q1, q3 - med], fmt="o-", color=color, ms=3, lw=1,
+                        elinewidth=2.0, capsize=0, label=label)
+    for ax, m in zip(column, panels):
+        ax.set_ylabel("fraction done" if m == "done" else m, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    column[0].legend(fontsize=6, ncol=2, loc="best")
+    bottom = column[-1]
+    bottom.set_xlabel(a)
+    if not numeric:
+        bottom.set_xticks(xs, [_cell(v) for v in values])

@@ -1,0 +1,1 @@
+"""Built-in sweep files (package data): airground sweep NAME."""

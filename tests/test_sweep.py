@@ -1,0 +1,253 @@
+"""Sweeps: the file's validation, n_ugv placement, the same table on every engine, resume, failing runs."""
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from airground import ScenarioError, load_scenario
+from airground.sweep import (
+    PARTIAL,
+    Progress,
+    SweepError,
+    builtin_sweeps,
+    load_sweep,
+    place_ugvs,
+    read_partial,
+    run_one,
+    run_sweep,
+)
+
+# 2 team sizes x 2 seeds; even spacing finishes in about 40 s of simulated time (a few ms per run).
+SMALL = """
+base = "paper-3"
+seeds = 2
+[set]
+"formation.spacing" = "even"
+duration = 80.0
+[axes]
+n_ugv = [3, 4]
+"""
+
+
+def write(tmp_path, text, name="small.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def table(out: Path) -> list[dict]:
+    with open(out / "runs.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def without_wall_time(rows):
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+# --- the sweep file ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, match", [
+    ('base = "paper-3"\nseeds = 2\nrepeats = 3\n', "unknown key repeats"),
+    ('seeds = 2\n', "missing required key base"),
+    ('base = "paper-3"\n', "missing required key seeds"),
+    ('base = "paper-9"\nseeds = 2\n', "base = 'paper-9' cannot be used"),
+    ('base = "nothere.toml"\nseeds = 2\n', "nothere.toml: no such scenario file"),
+    ('base = "paper-3"\nseeds = 0\n', "seeds = 0 is not allowed"),
+    ('base = "paper-3"\nseeds = [1, 1]\n', "seeds = \\[1, 1\\] is not allowed"),
+    ('base = "paper-3"\nseeds = 2\nname = "a/b"\n', "name = 'a/b' is not allowed"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\n"network.nope" = [1.0]\n', "unknown key network.nope"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = [0.5, -1.0]\n',
+     "network.uav_delay_s = -1.0 is not allowed; it must be a number >= 0"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = 0.5\n', "must be a non-empty list"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = []\n', "must be a non-empty list"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\n"coordination.k_lin" = [0.3, 0.3]\n', "must be distinct"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [1, 3]\n', "integers >= 2"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nseed = [1, 2]\n', "cannot sweep seed"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [3]\n"ugv.poses" = [[[0, 0, 0], [1, 1, 0]]]\n',
+     "cannot sweep both n_ugv and ugv.poses"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [400]\n', "cannot place 400 UGVs 1 m apart"),
+    ('base = "paper-3"\nseeds = 2\n[set]\nduration = -1.0\n', "\\[set\\]: duration = -1.0 is not allowed"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\n"ugv.radius" = [0.2, 1.0]\n"formation.d_targ" = [2.0, 1.0]\n',
+     "ugv.radius = 1.0, formation.d_targ = 1.0: formation.d_targ = 1.0 is not allowed; with 3 UGVs"),
+    ('base = "paper-3"\nseeds = [\n', "not valid TOML"),
+])
+def test_bad_sweep_files_are_one_sentence_naming_file_and_key(tmp_path, text, match):
+    path = write(tmp_path, text, "bad.toml")
+    with pytest.raises(SweepError, match=match) as e:
+        load_sweep(path)
+    msg = str(e.value)
+    assert isinstance(e.value, ScenarioError) and isinstance(e.value, ValueError)
+    assert msg.startswith(str(path)) and msg.endswith(".") and "\n" not in msg
+
+
+def test_missing_file_and_unknown_builtin():
+    with pytest.raises(SweepError, match="no such sweep file"):
+        load_sweep("nope/none.toml")
+    with pytest.raises(SweepError, match="built-ins: delay-vs-team"):
+        load_sweep("no-such-sweep")
+
+
+def test_builtin_example_loads_with_every_run_built():
+    assert "delay-vs-team" in builtin_sweeps()
+    sw = load_sweep("delay-vs-team")
+    assert sw.base.name == "paper-3" and sw.seeds == tuple(range(10))
+    assert sw.axes == {"network.uav_delay_s": (0.0, 0.5, 1.0, 1.5, 2.0), "n_ugv": (3, 4, 5, 6, 7, 8)}
+    assert len(sw.tasks) == 300 and len({t.key for t in sw.tasks}) == 300
+    t = sw.tasks[-1]
+    assert t.params == {"network.uav_delay_s": 2.0, "n_ugv": 8} and t.seed == 9
+    assert t.scenario.n_ugv == 8 and t.scenario.network.uav_delay_s == 2.0
+    assert t.scenario.formation.spacing == "even"
+
+
+def test_base_path_is_relative_to_the_sweep_file_and_tables_flatten(tmp_path, monkeypatch):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "mine.toml").write_text(
+        '[target]\nposition = [0.0, 0.0]\n[ugv]\nposes = [[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]]\n'
+        '[uav]\nposition = [0.0, -5.0, 3.0]\n')
+    path = write(tmp_path / "sub",
+                 'base = "mine.toml"\nseeds = [4, 7]\n[axes]\nnetwork.uav_delay_s = [0.0, 1.0]\n')
+    monkeypatch.chdir(tmp_path)
+    sw = load_sweep(path)
+    assert sw.name == "small" and sw.base.name == "mine" and sw.seeds == (4, 7)
+    assert [(t.params["network.uav_delay_s"], t.seed) for t in sw.tasks] == [
+        (0.0, 4), (0.0, 7), (1.0, 4), (1.0, 7)]
+
+
+def test_task_keys_change_with_the_base_and_not_otherwise(tmp_path):
+    a = load_sweep(write(tmp_path, SMALL, "a.toml"))
+    b = load_sweep(write(tmp_path, SMALL, "b.toml"))
+    c = load_sweep(write(tmp_path, SMALL.replace("duration = 80.0", "duration = 81.0"), "c.toml"))
+    assert [t.key for t in a.tasks] == [t.key for t in b.tasks]
+    assert not {t.key for t in a.tasks} & {t.key for t in c.tasks}
+
+
+# --- n_ugv placement -----------------------------------------------------------------------------
+
+def test_n_ugv_places_reproducibly_inside_the_start_rectangle():
+    base = load_scenario("paper-3")
+    poses = place_ugvs(base, 8, seed=3, radius=0.2)
+    assert poses == place_ugvs(base, 8, seed=3, radius=0.2)
+    assert poses != place_ugvs(base, 8, seed=4, radius=0.2)
+    assert place_ugvs(base, 7, seed=3, radius=0.2)[0] != poses[0]  # seeded from (seed, n)
+    assert len(poses) == 8
+    assert all(-10 <= x <= 10 and -8 <= y <= 8 and -math.pi <= psi < math.pi for x, y, psi in poses)
+    assert min(math.dist(p[:2], q[:2]) for i, p in enumerate(poses) for q in poses[:i]) >= 1.0
+    big = place_ugvs(base, 3, seed=0, radius=0.5)  # min gap 4 radius = 2 m
+    assert min(math.dist(p[:2], q[:2]) for i, p in enumerate(big) for q in big[:i]) >= 2.0
+
+
+def test_a_degenerate_start_rectangle_is_widened_to_2_m():
+    base = load_scenario("paper-3").replace(**{"ugv.poses": [[5.0, -3.0, 0.0], [5.0, 3.0, 0.0]]})
+    poses = place_ugvs(base, 4, seed=1, radius=0.2)
+    assert all(4.0 <= x <= 6.0 and -3.0 <= y <= 3.0 for x, y, _ in poses)
+
+
+# --- engines, determinism, resume, failures -------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The small sweep on one local process: its folder and table."""
+    d = tmp_path_factory.mktemp("ref")
+    out = run_sweep(write(d, SMALL), out_dir=d / "out", workers=1, progress=False)
+    return out, table(out)
+
+
+def test_small_sweep_table_and_plot(reference):
+    out, rows = reference
+    assert (out / "sweep.png").stat().st_size > 10_000
+    assert [(r["n_ugv"], r["seed"]) for r in rows] == [("3", "0"), ("3", "1"), ("4", "0"), ("4", "1")]
+    cols = list(rows[0])
+    assert cols[:3] == ["n_ugv", "seed", "status"] and cols[-2:] == ["wall_time_s", "message"]
+    for k in ("t_end", "t_formation", "max_distance_error_pct", "max_neighbour_error_pct", "min_separation",
+              "collisions", "uav_final_error", "uav_saturated_time"):
+        assert k in cols
+    assert all(r["status"] == "done" and r["message"] == "" for r in rows)
+    # Floats are written with repr: they read back to the very row the run returned.
+    stored = read_partial(out / PARTIAL)
+    assert len(stored) == 4
+    first = next(r for r in stored.values() if r["n_ugv"] == 3 and r["seed"] == 0)
+    assert repr(first["min_separation"]) == rows[0]["min_separation"]
+
+
+def test_two_local_workers_give_the_same_table(reference, tmp_path):
+    out = run_sweep(write(tmp_path, SMALL), out_dir=tmp_path / "out", workers=2, progress=False)
+    assert without_wall_time(table(out)) == without_wall_time(reference[1])
+
+
+def test_dask_cluster_gives_the_same_table(reference, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        out = run_sweep(write(tmp_path, SMALL), out_dir=tmp_path / "out", scheduler=cluster.scheduler_address,
+                        progress=False)
+    assert without_wall_time(table(out)) == without_wall_time(reference[1])
+
+
+def test_dask_missing_is_one_sentence_naming_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)  # makes the import fail
+    with pytest.raises(SweepError, match=r"Dask is not installed; install the extra .*airground\[dask\]"):
+        run_sweep(write(tmp_path, SMALL), out_dir=tmp_path / "out", scheduler="tcp://127.0.0.1:1",
+                  progress=False)
+
+
+def test_resume_runs_only_what_is_missing(reference, tmp_path):
+    first = run_sweep(write(tmp_path, SMALL.replace("seeds = 2", "seeds = [0]")), out_dir=tmp_path / "out",
+                      workers=1, progress=False)
+    before = {(r["n_ugv"], r["seed"]): r["wall_time_s"] for r in table(first)}
+    # A marker row pre-written for (n_ugv 4, seed 1), and a line cut short by an interrupt.
+    sw = load_sweep(write(tmp_path, SMALL))
+    marked = sw.tasks[3]
+    fake = {**marked.params, "seed": marked.seed, "status": "done", "t_end": -1.0, "wall_time_s": 0.0,
+            "message": ""}
+    with open(first / PARTIAL, "a") as f:
+        f.write(json.dumps({"key": marked.key, "row": fake}) + "\n" + '{"key": "cut sh')
+    out = run_sweep(sw, out_dir=tmp_path / "out", workers=1, progress=False)
+    rows = table(out)
+    lines = (out / PARTIAL).read_text().splitlines()
+    assert len(lines) == 2 + 1 + 1 + 1  # seed 0 runs, the marker, the cut line, the one run left
+    assert rows[3]["t_end"] == "-1.0"  # the marker was taken, not re-run
+    assert {(r["n_ugv"], r["seed"]): r["wall_time_s"] for r in rows if r["seed"] == "0"} == before
+    assert without_wall_time(rows[:3]) == without_wall_time(reference[1][:3])
+    again = run_sweep(sw, out_dir=tmp_path / "out", workers=1, progress=False)  # all done: nothing runs
+    assert (again / PARTIAL).read_text().splitlines() == lines
+
+
+def test_a_failing_run_is_a_row_not_a_crash(tmp_path):
+    sw = load_sweep(write(tmp_path, SMALL.replace("duration = 80.0", "duration = 5.0")))
+    t = sw.tasks[1]
+    broken = dataclasses.replace(t.scenario, uav=dataclasses.replace(t.scenario.uav, params="nope"))
+    tasks = list(sw.tasks)
+    tasks[1] = dataclasses.replace(t, scenario=broken)
+    out = run_sweep(dataclasses.replace(sw, tasks=tuple(tasks)), out_dir=tmp_path / "out", workers=2,
+                    progress=False)
+    rows = table(out)
+    assert [r["status"] for r in rows] == ["timeout", "error", "timeout", "timeout"]
+    assert "unknown quadrotor parameter set 'nope'" in rows[1]["message"]
+    assert rows[1]["t_end"] == "" and rows[0]["t_end"] == "5.0"
+    assert (out / "sweep.png").exists()
+    row = run_one(tasks[1])  # in this process too
+    assert row["status"] == "error" and row["message"].startswith("ValueError:")
+
+
+def test_progress_shows_runs_done_and_time_left():
+    s = io.StringIO()
+    bar = Progress(4, 1, "sweep x", stream=s)
+    for _ in range(3):
+        bar.step()
+    bar.close()
+    text = s.getvalue()
+    assert "1 of 4 runs already done" in text and "4/4 runs" in text and "left" in text
+
+
+def test_bad_engine_options_are_one_sentence(tmp_path):
+    path = write(tmp_path, SMALL)
+    with pytest.raises(SweepError, match=r"workers = 0 is not allowed; it must be an integer >= 1\.$"):
+        run_sweep(path, out_dir=tmp_path / "out", workers=0)
+    with pytest.raises(SweepError, match="applies to local processes only"):
+        run_sweep(path, out_dir=tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")
