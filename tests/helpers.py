@@ -5,6 +5,7 @@ import math
 import numpy as np
 
 from airground.scenario import scenario_from_dict
+from airground.swarm import random_poses
 
 
 def random_scenario(n: int, seed: int, slow_links: bool = False):
@@ -14,11 +15,7 @@ def random_scenario(n: int, seed: int, slow_links: bool = False):
     target = rng.uniform(-20, 20, size=2)
     radius = float(rng.uniform(0.1, 0.3))
     d_targ = float(max(rng.uniform(1.5, 4.0), 1.3 * (2 * radius + 0.5) / (2 * math.sin(math.pi / n))))
-    poses = []
-    while len(poses) < n:
-        p = target + rng.uniform([-12, -10], [12, 10])
-        if np.hypot(*(p - target)) > d_targ + 1.0 and all(np.hypot(*(p - q[:2])) > 1.0 for q in poses):
-            poses.append([float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi))])
+    poses = random_poses(rng, n, target - [12, 10], target + [12, 10], 1.0, keep_out=(target, d_targ + 1.0)).tolist()
     d = {
         "name": f"random-{n}-{seed}", "seed": seed,
         "ugv": {"poses": poses, "radius": radius},

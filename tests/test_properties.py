@@ -12,6 +12,7 @@ from airground import ScenarioError, Status, load_scenario, simulate
 from airground.cli import main
 from airground.metrics import summary
 from airground.scenario import scenario_from_dict
+from airground.swarm import random_poses
 
 BASE = load_scenario("paper-3").replace(duration=3.0).to_dict()
 
@@ -94,13 +95,8 @@ def test_mutated_scenario_files_through_the_cli(tmp_path_factory, capsys, d):
 def random_team(draw):
     n = draw(st.integers(3, 12))
     seed = draw(st.integers(0, 2**31 - 1))
-    rng = np.random.default_rng(seed)
-    poses = []
-    while len(poses) < n:
-        p = rng.uniform([-12, -10], [12, 10])
-        if np.hypot(*p) > 4.5 and all(np.hypot(*(p - q[:2])) > 0.8 for q in poses):
-            poses.append([float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi))])
-    return n, poses
+    poses = random_poses(np.random.default_rng(seed), n, [-12, -10], [12, 10], 0.8, keep_out=([0, 0], 4.5))
+    return n, poses.tolist()
 
 
 @settings(max_examples=200, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])

@@ -12,7 +12,6 @@ import hashlib
 import os
 from pathlib import Path
 
-
 FRONT_END = {"cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swarm.py", "sim/io.py"}
 
 

@@ -1,11 +1,33 @@
-"""Large teams: n UGVs started in a band outside a circle sized for them (the built-in swarm-N scenarios,
-and the benchmarks' scaling runs)."""
+"""Teams made up for experiments: random start poses (sweeps, soak runs, property tests) and large teams
+started in a band outside a circle sized for them (the built-in swarm-N scenarios, the scaling runs)."""
 
 import math
 
 import numpy as np
 
 from .scenario import Scenario, scenario_from_dict
+
+
+def random_poses(rng: np.random.Generator, n: int, lo, hi, gap: float, keep_out=None,
+                 tries_per_ugv: int = 100) -> np.ndarray:
+    """Start poses (n, 3) [x, y, psi]: positions uniform in the rectangle lo..hi (x, y), at least gap
+    apart and, with keep_out = (centre, radius), outside that disc (rejection sampling); then headings
+    uniform in [-pi, pi). Raises ValueError if they do not fit in tries_per_ugv n draws."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    placed = np.empty((0, 2))
+    for _ in range(tries_per_ugv * n):
+        p = rng.uniform(lo, hi)
+        if keep_out is not None and np.hypot(*(p - np.asarray(keep_out[0]))) < keep_out[1]:
+            continue
+        if np.all(np.hypot(*(placed - p).T) >= gap):
+            placed = np.vstack([placed, p])
+            if len(placed) == n:
+                break
+    else:
+        raise ValueError(f"cannot place {n} UGVs {gap:g} m apart in the start rectangle x in "
+                         f"[{lo[0]:g}, {hi[0]:g}], y in [{lo[1]:g}, {hi[1]:g}] m")
+    return np.column_stack([placed, rng.uniform(-math.pi, math.pi, size=n)])
 
 
 def swarm_scenario(n: int, seed: int = 0, d_neigh: float = 1.5, band: tuple[float, float] = (5.0, 15.0),

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .scenario import Scenario, ScenarioError, load_scenario
+from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
 PARTIAL = "runs.partial.jsonl"
@@ -202,19 +203,11 @@ def place_ugvs(base: Scenario, n: int, seed: int, radius: float) -> tuple:
     half = np.maximum((xy.max(axis=0) - xy.min(axis=0)) / 2, MIN_START_SIDE / 2)
     lo, hi = centre - half, centre + half
     gap = max(4 * radius, MIN_START_GAP)
-    rng = np.random.default_rng((seed, n))
-    placed = np.empty((0, 2))
-    for _ in range(100 * n):
-        p = rng.uniform(lo, hi)
-        if np.all(np.hypot(*(placed - p).T) >= gap):
-            placed = np.vstack([placed, p])
-            if len(placed) == n:
-                break
-    else:
-        raise ValueError(f"cannot place {n} UGVs {gap:g} m apart in the start rectangle x in "
-                         f"[{lo[0]:g}, {hi[0]:g}], y in [{lo[1]:g}, {hi[1]:g}] m (seed {seed})")
-    psi = rng.uniform(-math.pi, math.pi, size=n)
-    return tuple((float(p[0]), float(p[1]), float(a)) for p, a in zip(placed, psi))
+    try:
+        poses = random_poses(np.random.default_rng((seed, n)), n, lo, hi, gap)
+    except ValueError as e:
+        raise ValueError(f"{e} (seed {seed})") from None
+    return tuple(tuple(float(v) for v in p) for p in poses)
 
 
 def _tasks(source, base, axes, seeds):
@@ -339,8 +332,9 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
                         # Not saved in the partial file, so that a resume runs it again.
                         row = _row(task, {"status": "error"}, math.nan, f"engine: {type(e).__name__}: {e}")
                     else:
-                        log.write(json.dumps({"key": task.key, "row": row}) + "\n")
-                        log.flush()
+                        if row.get("status") != "interrupted":  # cut short by Ctrl-C: run it again on resume
+                            log.write(json.dumps({"key": task.key, "row": row}) + "\n")
+                            log.flush()
                     rows[task.key] = row
                     bar.step()
             except KeyboardInterrupt:
