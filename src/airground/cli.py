@@ -55,6 +55,7 @@ def format_table(s: dict, paper) -> str:
 
 
 def _cmd_run(args) -> int:
+    from .jit import cache_is_warm
     from .metrics import summary
     from .sim.engine import simulate
     from .sim.io import ResultsExistError, save_result
@@ -66,6 +67,9 @@ def _cmd_run(args) -> int:
     if (out / "summary.json").exists() and not args.force:
         raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
                                 f"another directory.")
+    if not cache_is_warm():
+        print("airground: compiling the simulator, once after installing or editing it (about half a minute)...",
+              file=sys.stderr)
     result = simulate(sc, seed=args.seed)
     s = summary(result)
     tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"

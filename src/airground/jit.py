@@ -33,6 +33,14 @@ def configure() -> None:
     numba.config.CACHE_DIR = os.path.join(base, "numba-" + digest.hexdigest()[:16])
 
 
+def cache_is_warm() -> bool:
+    """Whether compiled kernels for this source are already cached (else the first run compiles them)."""
+    import numba
+
+    folder = Path(numba.config.CACHE_DIR or "")
+    return folder.is_dir() and any(folder.rglob("*.nbi"))
+
+
 def kernel(fn=None, **options):
     """numba.njit with this project's settings: cached, and the numpy error model (a division by zero
     gives inf or NaN, which the engine reports as a diverged run, instead of raising in a compiled loop)."""

@@ -375,25 +375,35 @@ def _check_consistency(sc: Scenario):
 
 
 def builtin_names() -> list[str]:
+    """Names of the built-in scenarios."""
     return sorted(p.name[:-5] for p in resources.files(BUILTIN_PACKAGE).iterdir() if p.name.endswith(".toml"))
+
+
+def read_toml(name_or_path, package: str, kind: str, error=None):
+    """Read a TOML file by path, or a built-in one of package by name.
+
+    Returns (table, source, folder, stem): source names it in messages, folder is where a relative path
+    in it points (None for a built-in). kind ("scenario", "sweep") words the errors, raised as error.
+    """
+    error = error or ScenarioError
+    path = Path(name_or_path)
+    names = sorted(p.name[:-5] for p in resources.files(package).iterdir() if p.name.endswith(".toml"))
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise error(f"{path}: no such {kind} file.")
+        text, source, folder = path.read_bytes(), str(path), path.resolve().parent
+    elif str(name_or_path) in names:
+        text = resources.files(package).joinpath(f"{name_or_path}.toml").read_bytes()
+        source, folder = f"built-in {kind} {name_or_path}", None
+    else:
+        raise error(f"{name_or_path}: no such {kind} file or built-in {kind}; built-ins: {', '.join(names)}.")
+    try:
+        return tomllib.loads(text.decode("utf-8")), source, folder, path.stem
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise error(f"{source}: not valid TOML ({e}).") from None
 
 
 def load_scenario(name_or_path) -> Scenario:
     """A built-in scenario by name (e.g. "paper-3") or a scenario file by path; raises ScenarioError."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ScenarioError(f"{path}: no such scenario file.")
-        text = path.read_bytes()
-        source = str(path)
-    elif str(name_or_path) in builtin_names():
-        text = resources.files(BUILTIN_PACKAGE).joinpath(f"{name_or_path}.toml").read_bytes()
-        source = f"built-in scenario {name_or_path}"
-    else:
-        raise ScenarioError(f"{name_or_path}: no such scenario file or built-in scenario; built-ins: "
-                            f"{', '.join(builtin_names())}.")
-    try:
-        raw = tomllib.loads(text.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{source}: not valid TOML ({e}).") from None
-    return scenario_from_dict(raw, source, default_name=path.stem)
+    raw, source, _, stem = read_toml(name_or_path, BUILTIN_PACKAGE, "scenario")
+    return scenario_from_dict(raw, source, default_name=stem)

@@ -16,7 +16,6 @@ import multiprocessing
 import os
 import sys
 import time
-import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import Scenario, ScenarioError, load_scenario
+from .scenario import Scenario, ScenarioError, load_scenario, read_toml
 from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
@@ -84,22 +83,8 @@ def load_sweep(path_or_name) -> Sweep:
 
     Every run's scenario is built and validated here, so a bad axis value fails before anything runs.
     """
-    path = Path(path_or_name)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise SweepError(f"{path}: no such sweep file.")
-        text, source, folder = path.read_bytes(), str(path), path.resolve().parent
-    elif str(path_or_name) in builtin_sweeps():
-        text = resources.files(BUILTIN_PACKAGE).joinpath(f"{path_or_name}.toml").read_bytes()
-        source, folder = f"built-in sweep {path_or_name}", None
-    else:
-        raise SweepError(f"{path_or_name}: no such sweep file or built-in sweep; built-ins: "
-                         f"{', '.join(builtin_sweeps())}.")
-    try:
-        raw = tomllib.loads(text.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SweepError(f"{source}: not valid TOML ({e}).") from None
-    return sweep_from_dict(raw, source, folder, default_name=path.stem)
+    raw, source, folder, stem = read_toml(path_or_name, BUILTIN_PACKAGE, "sweep", SweepError)
+    return sweep_from_dict(raw, source, folder, default_name=stem)
 
 
 def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,

@@ -166,6 +166,27 @@ def _rings(radius, h):
 
 
 @kernel
+def _cells_around(px, py, radius, meta):
+    """Cell ranges (x_lo, x_hi, y_lo, y_hi) that hold every robot within radius of (px, py); a single
+    pseudo-cell (everyone) when there is no grid."""
+    h = meta[2]
+    if h == 0.0:
+        return 0, 0, 0, 0
+    r = _rings(radius, h)
+    cx = _cell(px, meta[0], h)
+    cy = _cell(py, meta[1], h)
+    return cx - r, cx + r, cy - r, cy + r
+
+
+@kernel
+def _members(table, ix, iy, meta, n):
+    """Range [lo, hi) into the grid's order of the robots in cell (ix, iy); all n when there is no grid."""
+    if meta[2] == 0.0:
+        return 0, n
+    return _cell_members(table, ix, iy, meta[3])
+
+
+@kernel
 def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, pos, grid):
     """Index of the nearest other robot whose centre lies within radius of (px, py) and within half_angle
     of the direction (vx, vy), or -1 (the collision prediction region of SPEC 4)."""
@@ -174,20 +195,10 @@ def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, pos, grid):
     cos_half = math.cos(half_angle)
     best = -1
     best_d = math.inf
-    h = meta[2]
-    if h == 0.0:
-        lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
-    else:
-        r = _rings(radius, h)
-        cx = _cell(px, meta[0], h)
-        cy = _cell(py, meta[1], h)
-        lo_x, hi_x, lo_y, hi_y = cx - r, cx + r, cy - r, cy + r
+    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, radius, meta)
     for ix in range(lo_x, hi_x + 1):
         for iy in range(lo_y, hi_y + 1):
-            if h == 0.0:
-                lo, hi = 0, pos.shape[0]
-            else:
-                lo, hi = _cell_members(table, ix, iy, meta[3])
+            lo, hi = _members(table, ix, iy, meta, pos.shape[0])
             for k in range(lo, hi):
                 j = order[k]
                 if j == i:
@@ -207,20 +218,10 @@ def any_closer_after(i, px, py, nx, ny, d_safe, pos, grid):
     """True if moving robot i from (px, py) to (nx, ny) brings it within d_safe of another robot and
     closer to it than it is now."""
     keys, order, meta, table = grid
-    h = meta[2]
-    if h == 0.0:
-        lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
-    else:
-        r = _rings(d_safe + math.hypot(nx - px, ny - py), h)
-        cx = _cell(px, meta[0], h)
-        cy = _cell(py, meta[1], h)
-        lo_x, hi_x, lo_y, hi_y = cx - r, cx + r, cy - r, cy + r
+    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, d_safe + math.hypot(nx - px, ny - py), meta)
     for ix in range(lo_x, hi_x + 1):
         for iy in range(lo_y, hi_y + 1):
-            if h == 0.0:
-                lo, hi = 0, pos.shape[0]
-            else:
-                lo, hi = _cell_members(table, ix, iy, meta[3])
+            lo, hi = _members(table, ix, iy, meta, pos.shape[0])
             for k in range(lo, hi):
                 j = order[k]
                 if j == i:
