@@ -324,6 +324,17 @@ def _section(source, name, cls, raw):
     return cls(**values)
 
 
+def name_and_description(d: dict, source: str, default_name: str) -> tuple[str, str]:
+    """The validated name (a folder name: no slashes) and description of a scenario or sweep file."""
+    name = d.get("name", default_name)
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name:
+        _fail(source, "name", name, "it must be a non-empty string without slashes")
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        _fail(source, "description", description, "it must be a string")
+    return name, description
+
+
 def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "scenario") -> Scenario:
     """Validate a plain dictionary (as read from TOML) into a Scenario; raises ScenarioError."""
     if not isinstance(d, dict):
@@ -332,12 +343,7 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
         if k not in TOP_LEVEL and k not in SECTIONS:
             raise ScenarioError(f"{source}: unknown key {k}; allowed top-level keys: "
                                 f"{', '.join(list(TOP_LEVEL) + list(SECTIONS))}.")
-    name = d.get("name", default_name)
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name:
-        _fail(source, "name", name, "it must be a non-empty string without slashes")
-    description = d.get("description", "")
-    if not isinstance(description, str):
-        _fail(source, "description", description, "it must be a string")
+    name, description = name_and_description(d, source, default_name)
     seed = _number(source, "seed", d.get("seed", 0), {"ge": 0}, integer=True)
     duration = _number(source, "duration", d.get("duration", 300.0), {"gt": 0, "le": MAX_DURATION})
     for required in ("target", "ugv", "uav"):

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import Scenario, ScenarioError, load_scenario, read_toml
+from .scenario import Scenario, ScenarioError, load_scenario, name_and_description, read_toml
 from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
@@ -96,12 +96,10 @@ def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
     for k in ("base", "seeds"):
         if k not in d:
             raise SweepError(f"{source}: missing required key {k} ({TOP_LEVEL[k]}).")
-    name = d.get("name", default_name)
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name:
-        _fail(source, "name", name, "it must be a non-empty string without slashes")
-    description = d.get("description", "")
-    if not isinstance(description, str):
-        _fail(source, "description", description, "it must be a string")
+    try:
+        name, description = name_and_description(d, source, default_name)
+    except ScenarioError as e:
+        raise SweepError(str(e)) from None
     seeds = _seeds(source, d["seeds"])
     base = _base(source, d["base"], folder)
     changes = _flat_table(source, "set", d.get("set", {}))

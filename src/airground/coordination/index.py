@@ -110,6 +110,16 @@ def _better(d, j, best_d, best_j):
 
 
 @kernel
+def _keep_two(d, j, j1, d1, j2, d2):
+    """The two nearest so far, (j1, d1) before (j2, d2), after seeing robot j at distance d."""
+    if _better(d, j, d1, j1):
+        return j, d, j1, d1
+    if _better(d, j, d2, j2):
+        return j1, d1, j, d
+    return j1, d1, j2, d2
+
+
+@kernel
 def nearest_two(i, px, py, pos, valid, grid):
     """Indices and distances (j1, d1, j2, d2) of the two nearest valid rows of pos other than i;
     j = -1 and d = inf where there is none."""
@@ -123,12 +133,7 @@ def nearest_two(i, px, py, pos, valid, grid):
         for j in range(pos.shape[0]):
             if j == i or not valid[j]:
                 continue
-            d = math.hypot(pos[j, 0] - px, pos[j, 1] - py)
-            if _better(d, j, d1, j1):
-                j2, d2 = j1, d1
-                j1, d1 = j, d
-            elif _better(d, j, d2, j2):
-                j2, d2 = j, d
+            j1, d1, j2, d2 = _keep_two(math.hypot(pos[j, 0] - px, pos[j, 1] - py), j, j1, d1, j2, d2)
         return j1, d1, j2, d2
     cx = _cell(px, meta[0], h)
     cy = _cell(py, meta[1], h)
@@ -146,12 +151,7 @@ def nearest_two(i, px, py, pos, valid, grid):
                     j = order[k]
                     if j == i:
                         continue
-                    d = math.hypot(pos[j, 0] - px, pos[j, 1] - py)
-                    if _better(d, j, d1, j1):
-                        j2, d2 = j1, d1
-                        j1, d1 = j, d
-                    elif _better(d, j, d2, j2):
-                        j2, d2 = j, d
+                    j1, d1, j2, d2 = _keep_two(math.hypot(pos[j, 0] - px, pos[j, 1] - py), j, j1, d1, j2, d2)
         # Every robot not yet seen is at least ring * h away (the robot sits inside its own cell).
         if (j2 >= 0 and d2 <= ring * h) or seen >= n_valid:
             return j1, d1, j2, d2
