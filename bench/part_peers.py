@@ -2,7 +2,7 @@
 
 * N = 50: the Robotarium simulator (barrier certificates), its maximum team size;
 * N = 500: ir-sim with its 'dash' and its 'rvo' behaviour;
-* N = 1,000: pyrvo (ORCA in C++).
+* N = 1,000: pyrvo (ORCA in C++), driven from Python as its users do, and its do_step() alone.
 
 Each round measures airground at that N, then the peer(s), A B A B. airground's side is the same
 measurement as the scaling part: simulate(swarm_scenario(N).replace(duration=D)), the full mission law.
@@ -30,6 +30,7 @@ def swarm_task(n: int):
     """Poses (N, 3) of airground's swarm-N, each robot's slot on the circle around the target (N, 2), and
     the UGVs' dt, radius, v_max, w_max."""
     import numpy as np
+
     from airground.swarm import swarm_scenario
 
     sc = swarm_scenario(n)
@@ -69,10 +70,12 @@ def plan(folder):
     if not missing("pyrvo", peer_pyrvo.MODULE):
         n = 1000
 
-        def make(n=n):
-            poses, goals, dt, radius, v_max, _ = swarm_task(n)
-            return peer_pyrvo.make(poses, goals, dt, radius, v_max)
-        items.append(("pyrvo", n, "pyrvo (ORCA, C++)", peer_pyrvo.DISTRIBUTION, make, peer_pyrvo.COMPUTES))
+        for core in (False, True):
+            def make(n=n, core=core):
+                poses, goals, dt, radius, v_max, _ = swarm_task(n)
+                return peer_pyrvo.make(poses, goals, dt, radius, v_max, core_only=core)
+            items.append(("pyrvo_core" if core else "pyrvo", n, "pyrvo do_step alone" if core else "pyrvo (ORCA)",
+                          peer_pyrvo.DISTRIBUTION, make, peer_pyrvo.COMPUTES_CORE if core else peer_pyrvo.COMPUTES))
     return items
 
 

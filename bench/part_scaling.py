@@ -22,19 +22,42 @@ TARGETS = {"steps_per_s_at_1000": 1000.0, "steps_per_s_at_10000": 100.0, "cost_g
 MIN_SECONDS = 1.0
 
 MEMORY = r"""
-import json, resource, sys, time
+import dataclasses, json, resource, sys, time
+import numpy as np
 from airground import simulate
 from airground.swarm import swarm_scenario
+
+
+def status_mb(key):
+    # VmHWM is this process's own high-water mark; ru_maxrss after exec can carry the parent's size.
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 n, duration = int(sys.argv[1]), float(sys.argv[2])
 sc = swarm_scenario(n).replace(duration=duration)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = status_mb("VmHWM")
 t0 = time.perf_counter()
 r = simulate(sc)
 seconds = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+arrays = [getattr(r, f.name) for f in dataclasses.fields(r)]
+result_mb = sum(a.nbytes for a in arrays if isinstance(a, np.ndarray)) / 2**20
 print(json.dumps({"n": n, "duration": duration, "t_end": r.t_end, "status": r.status.label, "seconds": seconds,
-                  "rss_before_simulate_mb": before / 1024, "peak_rss_mb": peak / 1024}))
+                  "hwm_before_simulate_mb": before, "peak_rss_mb": status_mb("VmHWM"),
+                  "rss_after_mb": status_mb("VmRSS"), "result_mb": result_mb}))
 """
+
+def swarm_scenario_duration() -> float:
+    """The swarm scenarios' default duration (what `airground run swarm-N` simulates)."""
+    from airground.swarm import swarm_scenario
+
+    return swarm_scenario(10).duration
 
 
 def duration_for(n: int) -> float:
@@ -112,13 +135,15 @@ def run(rounds: int, ns=NS, memory_durations=(3.0, 30.0)) -> dict:
         result["memory_10000"] = mem
         for m in mem:
             print(f"   peak RSS, N = 10,000, D = {m['duration']:g} s (subprocess): {m['peak_rss_mb']:,.0f} MB "
-                  f"({m['rss_before_simulate_mb']:,.0f} MB after import and scenario)")
-        if len(mem) >= 2 and mem[-1]["duration"] > mem[0]["duration"]:
-            from airground.swarm import swarm_scenario
-
-            slope = (mem[-1]["peak_rss_mb"] - mem[0]["peak_rss_mb"]) / (mem[-1]["duration"] - mem[0]["duration"])
-            full = swarm_scenario(10).duration  # the swarm scenarios' default duration
-            result["memory_10000_extrapolated"] = {
-                "duration": full, "mb_per_simulated_s": slope,
-                "peak_rss_mb": mem[-1]["peak_rss_mb"] + slope * (full - mem[-1]["duration"])}
+                  f"({m['hwm_before_simulate_mb']:,.0f} MB after import and scenario; the result holds "
+                  f"{m['result_mb']:,.1f} MB)")
+        first, last = mem[0], mem[-1]
+        full = swarm_scenario_duration()
+        if last["duration"] < full and last["duration"] > first["duration"]:
+            # The logs grow linearly with simulated time: extend the line through the two measured peaks.
+            per_s = (last["peak_rss_mb"] - first["peak_rss_mb"]) / (last["duration"] - first["duration"])
+            result["memory_10000_estimate"] = {
+                "duration": full, "peak_mb_per_simulated_s": per_s,
+                "peak_rss_mb": last["peak_rss_mb"] + per_s * (full - last["duration"]),
+                "how": f"straight line through the peaks at D = {first['duration']:g} s and {last['duration']:g} s"}
     return result

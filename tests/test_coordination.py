@@ -18,6 +18,7 @@ from airground.coordination.index import (
     neighbours_within,
     no_angles,
     no_grid,
+    sort_rows,
 )
 from airground.coordination.velocity import even_velocity, paper_velocity
 from airground.sim.layout import SENSE_RADIUS, pack_config
@@ -206,7 +207,7 @@ def test_angular_index_gives_the_same_gaps_as_a_full_scan(layout):
         pos = np.repeat(rng.uniform(-10, 10, size=(n // 3, 2)), 3, axis=0)  # robots sharing bearings
     valid = rng.uniform(size=n) > 0.05
     c = rng.normal(0, 1, 2)
-    index = (np.zeros(n), np.zeros(n, np.int64), np.zeros(3))
+    index = no_angles(n)
     build_angles(c[0], c[1], pos, valid, *index)
     for i in range(n):
         q = pos[i] + (0 if layout == "ties" else rng.normal(0, 0.05, 2))
@@ -215,3 +216,17 @@ def test_angular_index_gives_the_same_gaps_as_a_full_scan(layout):
     # An index built around another centre is not used.
     assert angular_gaps(0, 1.0, 0.0, 50.0, 0.0, pos, valid, index) == angular_gaps(0, 1.0, 0.0, 50.0, 0.0, pos,
                                                                                    valid, no_angles(n))
+
+
+@pytest.mark.parametrize("start", ["sorted", "near", "shuffled"])
+def test_sort_rows_gives_the_stable_sort_from_any_starting_order(start):
+    rng = np.random.default_rng(9)
+    raw = np.round(rng.normal(size=500), 1)  # many ties
+    stable = np.argsort(raw, kind="stable")
+    order = {"sorted": stable.copy(), "shuffled": rng.permutation(500),
+             "near": stable.copy()}[start]
+    if start == "near":
+        raw = raw + rng.normal(0, 0.01, 500)  # last step's order, after a small move
+        stable = np.argsort(raw, kind="stable")
+    sort_rows(raw, order)
+    assert np.array_equal(order, stable)

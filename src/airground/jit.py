@@ -16,6 +16,9 @@ FRONT_END = {"cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swa
 
 
 def configure() -> None:
+    # OpenMP threads spin a short while between parallel steps, then sleep: spinning forever (the default)
+    # is fastest on an idle machine but collapses to a crawl when another process shares the cores.
+    os.environ.setdefault("GOMP_SPINCOUNT", "20000")
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     package = Path(__file__).resolve().parent

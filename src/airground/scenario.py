@@ -154,7 +154,7 @@ class Sim:
     neighbour_search: str = key("auto", "how neighbour queries find robots: a grid of cells, a scan of every "
                                 "robot, or auto (the grid from 64 UGVs on); the answers are the same",
                                 choices=("auto", "grid", "scan"))
-    parallel: str = key("auto", "UGVs decide on all CPU threads: on, off, or auto (from 64 UGVs on); the "
+    parallel: str = key("auto", "UGVs decide on all CPU threads: on, off, or auto (from 256 UGVs on); the "
                         "answers are the same", choices=("auto", "on", "off"))
 
 

@@ -26,11 +26,11 @@ def no_grid(n):
 
 
 def empty_grid(n):
-    """Storage for a grid of n robots, filled by build_grid."""
+    """Storage for a grid of n robots, filled by build_grid (its order starts as a permutation)."""
     cap = 1
     while cap < 2 * n:
         cap *= 2
-    return np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(5), np.full((cap, 3), -1, np.int64)
+    return np.zeros(n, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(5), np.full((cap, 3), -1, np.int64)
 
 
 @kernel
@@ -42,13 +42,41 @@ def _cell(v, v0, h):
 
 
 @kernel
+def sort_rows(raw, order):
+    """Sort order (a permutation of the rows) by (raw[row], row), in place.
+
+    Robots move little between steps, so last step's order is nearly sorted: insertion sort finishes in
+    about N moves. When it would take more than 4 N, a full stable sort takes over. Either way the result
+    is the same order."""
+    n = order.shape[0]
+    budget = 4 * n
+    moves = 0
+    for k in range(1, n):
+        j = order[k]
+        key = raw[j]
+        m = k - 1
+        while m >= 0 and (raw[order[m]] > key or (raw[order[m]] == key and order[m] > j)):
+            order[m + 1] = order[m]
+            m -= 1
+            moves += 1
+            if moves > budget:
+                order[m + 1] = j  # a permutation again, then sort it all
+                srt = np.argsort(raw, kind="mergesort")
+                for q in range(n):
+                    order[q] = srt[q]
+                return
+        order[m + 1] = j
+
+
+@kernel
 def _slot(key, mask):
     return ((key * 0x9E3779B1) ^ (key >> 29)) & mask
 
 
 @kernel
 def build_grid(pos, valid, h, keys, order, meta, table):
-    """Fill (keys, order, meta, table) with a grid of cell size h over the valid rows of pos (N, 2)."""
+    """Fill (keys, order, meta, table) with a grid of cell size h over the valid rows of pos (N, 2); order
+    must hold a permutation of the rows (the last step's order, or any)."""
     n = pos.shape[0]
     x0 = math.inf
     y0 = math.inf
@@ -63,10 +91,9 @@ def build_grid(pos, valid, h, keys, order, meta, table):
             raw[j] = _cell(pos[j, 0], x0, h) * rows + _cell(pos[j, 1], y0, h)
         else:
             raw[j] = _INVALID
-    srt = np.argsort(raw, kind="mergesort")
+    sort_rows(raw, order)
     for k in range(n):
-        order[k] = srt[k]
-        keys[k] = raw[srt[k]]
+        keys[k] = raw[order[k]]
     meta[0] = x0
     meta[1] = y0
     meta[2] = h
@@ -235,15 +262,15 @@ def any_closer_after(i, px, py, nx, ny, d_safe, pos, grid):
 @kernel
 def build_angles(cx, cy, pos, valid, angles, order, meta):
     """Sort the valid rows of pos by bearing from (cx, cy): angles[k] is the bearing of robot order[k]
-    (invalid rows last, bearing +inf); meta = [cx, cy, 1]."""
+    (invalid rows last, bearing +inf); meta = [cx, cy, 1]. order must hold a permutation of the rows (the
+    last step's order, or any)."""
     n = pos.shape[0]
     raw = np.empty(n)
     for j in range(n):
         raw[j] = math.atan2(pos[j, 1] - cy, pos[j, 0] - cx) if valid[j] else math.inf
-    srt = np.argsort(raw, kind="mergesort")
+    sort_rows(raw, order)
     for k in range(n):
-        order[k] = srt[k]
-        angles[k] = raw[srt[k]]
+        angles[k] = raw[order[k]]
     meta[0] = cx
     meta[1] = cy
     meta[2] = 1.0

@@ -33,7 +33,7 @@ def sense_radius(sc: Scenario) -> float:
 
 
 GRID_FROM = 64  # UGVs: below this a scan of every robot is cheaper than building a grid each step
-PARALLEL_FROM = 64  # UGVs: below this, waking the threads costs more than deciding in parallel saves
+PARALLEL_FROM = 256  # UGVs: below this, waking the threads costs more than deciding in parallel saves
 
 
 def uses_grid(sc: Scenario) -> bool:
