@@ -12,6 +12,7 @@ from airground.coordination.index import (
     any_closer_after,
     build_angles,
     build_grid,
+    closest_pair,
     empty_grid,
     nearest_in_sector,
     nearest_two,
@@ -230,3 +231,13 @@ def test_sort_rows_gives_the_stable_sort_from_any_starting_order(start):
         stable = np.argsort(raw, kind="stable")
     sort_rows(raw, order)
     assert np.array_equal(order, stable)
+
+
+@pytest.mark.parametrize("h", [0.0, 0.7, 1.6])
+def test_closest_pair_is_the_smallest_pairwise_distance(h):
+    rng = np.random.default_rng(10)
+    pos = rng.uniform(-20, 20, size=(300, 2))
+    pos[17] = pos[203] + [0.01, -0.02]
+    d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    assert closest_pair(pos, h, empty_grid(300)) == pytest.approx(d.min(), rel=0, abs=0)

@@ -395,3 +395,19 @@ def neighbours_within(i, px, py, radius, pos, grid, out):
                     else:
                         m = -1
     return m, nearest
+
+
+@kernel
+def closest_pair(pos, h, grid):
+    """Smallest distance between two rows of pos (N, 2): each row's nearest neighbour, found through a
+    grid of cell size h built here (h = 0: a scan of every pair)."""
+    n = pos.shape[0]
+    everyone = np.ones(n, dtype=np.bool_)
+    if h > 0.0:
+        build_grid(pos, everyone, h, grid[0], grid[1], grid[2], grid[3])
+    else:
+        grid[2][2] = 0.0
+    best = math.inf
+    for i in range(n):
+        best = min(best, nearest_two(i, pos[i, 0], pos[i, 1], pos, everyone, grid)[1])
+    return best

@@ -8,7 +8,7 @@ import signal
 import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
-from ..coordination.index import build_angles, build_grid, closest_pair_below, empty_grid
+from ..coordination.index import build_angles, build_grid, closest_pair, closest_pair_below, empty_grid
 from ..coordination.velocity import EVEN, PAPER
 from ..jit import kernel
 from ..mission import (
@@ -337,7 +337,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
 
     near = np.empty((get_num_threads(), 64, 4))
     grid = empty_grid(n)
-    st[S_MIN_SEP] = closest_pair_below(a[:, X:Y + 1], math.inf, grid)
+    st[S_MIN_SEP] = closest_pair(a[:, X:Y + 1], c[GRID_H], grid)
     with _sigint_as_flag() as interrupted:
         while st[S_STATUS] == RUNNING:
             run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
