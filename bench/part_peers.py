@@ -19,11 +19,13 @@ import peer_robotarium
 from common import median, missing, time_steps, version
 from part_scaling import airground_swarm
 
+from airground.sim.layout import PARALLEL_FROM
+
 MIN_SECONDS = 1.5
 AIRGROUND_COMPUTES = ("full mission law per UGV (desired velocity eqs 1-3 with spacing, collision avoidance, "
                       "safety brake, delayed UAV and neighbour messages, phases COORD/PARK/ORIENT) and the UAV "
                       "at 1 ms (10 RK4 steps with its controller per 10 ms control step); decides on all CPU "
-                      "threads from 64 UGVs on (its default); peers run on one thread")
+                      f"threads from {PARALLEL_FROM} UGVs on (its default); peers run on one thread")
 
 
 def swarm_task(n: int):
