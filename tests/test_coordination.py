@@ -136,6 +136,11 @@ def test_region_avoidance_rotates_clockwise_then_stops(gathered):
     assert _avoid(far, 0.5, 0.0, gathered=gathered) == (0.5, 0.0)
     sensed_not_in_region = np.array([[0.0, 0.0], [1.3, 0.0]])  # within sensing (1.6 m), beyond 0.6 + 0.5 m
     assert _avoid(sensed_not_in_region, 0.5, 0.0, gathered=gathered) == (0.5, 0.0)
+    # Inside the safety distance, a robot off the sector still blocks a velocity that approaches it (the
+    # brake would stop that), but not one that leaves it.
+    beside = np.array([[0.0, 0.0], [0.1, 0.45]])  # 77 degrees off +x, 0.46 m away
+    assert _avoid(beside, 0.5, 0.0, gathered=gathered) != (0.5, 0.0)
+    assert _avoid(beside, -0.5, 0.0, gathered=gathered) == (-0.5, 0.0)
 
 
 @pytest.mark.parametrize("gathered", [True, False])
@@ -188,8 +193,9 @@ def test_grid_queries_give_the_same_answers_as_a_full_scan(layout):
             assert nearest_two(i, q[0], q[1], pos, valid, grid) == nearest_two(i, q[0], q[1], pos, valid, scan)
             v = rng.normal(0, 1, 2)
             for radius in (0.4, 1.6):
-                assert (nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, pos, _grid(pos, np.ones(n, bool), h))
-                        == nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, pos, no_grid(n)))
+                everyone = _grid(pos, np.ones(n, bool), h)
+                assert (nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, 0.5, pos, everyone)
+                        == nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, 0.5, pos, no_grid(n)))
             step = q + 0.05 * v
             assert (any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, _grid(pos, np.ones(n, bool), h))
                     == any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, no_grid(n)))

@@ -4,35 +4,35 @@ import math
 
 from ..geometry import rotate
 from ..jit import kernel
-from ..sim.layout import AV_BASE, AV_GAIN, AV_HALF_ANGLE, AV_METHOD, AV_TURNS
-from .index import any_closer_after, nearest_in_sector
+from ..sim.layout import AV_BASE, AV_GAIN, AV_HALF_ANGLE, AV_METHOD, AV_TURNS, SAFE_DISTANCE, UGV_DT, V_MAX
+from .index import any_closer_after, in_region, nearest_in_sector
 
 NONE, REGION, REGION_NEAREST = 0, 1, 2  # index in sim.layout.AVOIDANCE_METHODS
 
 
 @kernel
-def _nearest_in_sector(vx, vy, radius, half_angle, near, m):
-    """Index (into near) of the nearest of the m gathered robots inside the sector of the given radius and
-    half-angle along (vx, vy), or -1."""
+def _nearest_in_sector(vx, vy, radius, half_angle, guard, near, m):
+    """Index (into near) of the nearest of the m gathered robots in the collision prediction region along
+    (vx, vy) (index.nearest_in_sector), or -1."""
     speed = math.hypot(vx, vy)
     cos_half = math.cos(half_angle)
     best = -1
     for k in range(m):
         dx, dy, d = near[k, 0], near[k, 1], near[k, 2]
-        if d < radius and (d < 1e-12 or (dx * vx + dy * vy) >= cos_half * d * speed):
+        if in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
             if best < 0 or d < near[best, 2] or (d == near[best, 2] and near[k, 3] < near[best, 3]):
                 best = k
     return best
 
 
 @kernel
-def _blocked(i, px, py, vx, vy, radius, half, sensed, grid, near, m):
+def _blocked(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m):
     """Index of the nearest robot in the prediction region along (vx, vy), or -1: from the gathered
     neighbours, or by a grid query when there were too many to gather."""
     if m >= 0:
-        k = _nearest_in_sector(vx, vy, radius, half, near, m)
+        k = _nearest_in_sector(vx, vy, radius, half, guard, near, m)
         return -1 if k < 0 else int(near[k, 3])
-    return nearest_in_sector(i, px, py, vx, vy, radius, half, sensed, grid)
+    return nearest_in_sector(i, px, py, vx, vy, radius, half, guard, sensed, grid)
 
 
 @kernel
@@ -56,13 +56,16 @@ def avoid(i, px, py, vx, vy, near, m, sensed, grid, c):
         return 0.0, 0.0
     radius = c[AV_BASE] + c[AV_GAIN] * speed
     half = c[AV_HALF_ANGLE]
-    j = _blocked(i, px, py, vx, vy, radius, half, sensed, grid, near, m)
+    # Inside the safety distance the brake stops any approach, so the region holds those robots too: the
+    # velocity it lets through is one the robot can drive.
+    guard = c[SAFE_DISTANCE] + c[V_MAX] * c[UGV_DT]
+    j = _blocked(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m)
     if j < 0:
         return vx, vy
     if method == REGION:
         for _ in range(int(c[AV_TURNS])):
             vx, vy = rotate(vx, vy, -0.5 * math.pi)
-            if _blocked(i, px, py, vx, vy, radius, half, sensed, grid, near, m) < 0:
+            if _blocked(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m) < 0:
                 return vx, vy
         return 0.0, 0.0
     # Turn away from the blocker first: left if it lies to the right of v.
@@ -72,7 +75,7 @@ def avoid(i, px, py, vx, vy, near, m, sensed, grid, c):
             if step == 4 and sign != side:
                 continue
             wx, wy = rotate(vx, vy, sign * step * 0.25 * math.pi)
-            if _blocked(i, px, py, wx, wy, radius, half, sensed, grid, near, m) < 0:
+            if _blocked(i, px, py, wx, wy, radius, half, guard, sensed, grid, near, m) < 0:
                 return wx, wy
     return 0.0, 0.0
 

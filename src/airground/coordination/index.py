@@ -214,15 +214,16 @@ def _members(table, ix, iy, meta, n):
 
 
 @kernel
-def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, pos, grid):
-    """Index of the nearest other robot whose centre lies within radius of (px, py) and within half_angle
-    of the direction (vx, vy), or -1 (the collision prediction region of SPEC 4)."""
+def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, guard, pos, grid):
+    """Index of the nearest other robot in the collision prediction region of SPEC 4 seen from (px, py)
+    along (vx, vy), or -1. The region is the sector of that radius and half_angle, and the half of the
+    disc of radius guard that (vx, vy) approaches (where the safety brake would stop the robot)."""
     keys, order, meta, table = grid
     speed = math.hypot(vx, vy)
     cos_half = math.cos(half_angle)
     best = -1
     best_d = math.inf
-    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, radius, meta)
+    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, max(radius, guard), meta)
     for ix in range(lo_x, hi_x + 1):
         for iy in range(lo_y, hi_y + 1):
             lo, hi = _members(table, ix, iy, meta, pos.shape[0])
@@ -233,11 +234,18 @@ def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, pos, grid):
                 dx = pos[j, 0] - px
                 dy = pos[j, 1] - py
                 d = math.hypot(dx, dy)
-                if d < radius and _better(d, j, best_d, best) and (
-                        d < 1e-12 or (dx * vx + dy * vy) >= cos_half * d * speed):
+                if _better(d, j, best_d, best) and in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
                     best = j
                     best_d = d
     return best
+
+
+@kernel
+def in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
+    """Whether a robot at offset (dx, dy), distance d, lies in the collision prediction region along
+    (vx, vy) of the given speed (see nearest_in_sector)."""
+    approach = dx * vx + dy * vy
+    return (d < radius and (d < 1e-12 or approach >= cos_half * d * speed)) or (d < guard and approach > 0.0)
 
 
 @kernel
