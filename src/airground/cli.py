@@ -4,6 +4,7 @@ Bad input (a scenario file, an argument) gets one sentence on stderr and exit co
 """
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -71,13 +72,13 @@ def _cmd_run(args) -> int:
         print("airground: compiling the simulator, once after installing or editing it (about half a minute)...",
               file=sys.stderr)
     result = simulate(sc, seed=args.seed)
+    save_result(result, out, force=args.force)  # first: the run is kept whatever happens to the printing
     s = summary(result)
     tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
     print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
     if result.diverged_vehicle:
         print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
     print(format_table(s, sc.paper))
-    save_result(result, out, force=args.force)
     _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
                  mcap=args.mcap, rerun=args.rerun)
     print(f"wrote {out}/")
@@ -244,6 +245,9 @@ def main(argv=None) -> int:
     except ImportError as e:  # an optional extra that is not installed; the message names it
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader of our output went away (e.g. | head): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":
