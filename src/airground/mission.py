@@ -123,14 +123,14 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
     elif phase == ORIENT:
         # Goal: the nearest point of the circle around the known target, facing it. Recomputed from the
         # current position, so the remaining error is radial: longitudinal once the robot faces T.
-        dx = px - r[VLX]
-        dy = py - r[VLY]
-        d = math.hypot(dx, dy)
+        d = math.hypot(px - r[VLX], py - r[VLY])
         if d < 1e-9:  # exactly on the target: take the point behind it, so that it already faces T
-            dx, dy, d = -math.cos(psi), -math.sin(psi), 1.0
-        r[XG] = r[VLX] + c[D_TARG] * dx / d
-        r[YG] = r[VLY] + c[D_TARG] * dy / d
-        r[PSIG] = math.atan2(-dy, -dx)
+            ux, uy = -math.cos(psi), -math.sin(psi)
+        else:
+            ux, uy = (px - r[VLX]) / d, (py - r[VLY]) / d
+        r[XG] = r[VLX] + c[D_TARG] * ux
+        r[YG] = r[VLY] + c[D_TARG] * uy
+        r[PSIG] = math.atan2(-uy, -ux)
         e1, e2, e3 = robot_frame_errors(px, py, psi, r[XG], r[YG], r[PSIG])
         if abs(e3) < c[HEADING_TOL] and abs(d - c[D_TARG]) < c[RADIUS_DONE_TOL]:
             phase = DONE
