@@ -20,10 +20,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message}; see '{self.prog} --help'.\n")
 
 
-def _fmt(v, width=8, digits=3):
-    return f"{v:{width}.{digits}f}" if v is not None else " " * (width - 1) + "-"
-
-
 def format_table(s: dict, paper) -> str:
     """The paper's Table I/II layout: desired, actual and error per distance, the paper's numbers beside."""
     has_paper = bool(paper.neighbour_actual)

@@ -1,7 +1,7 @@
 """Quadrotor physical parameters (SPEC 7): the Bresciani set and the Bouabdallah OS4 set."""
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -44,9 +44,6 @@ class QuadrotorParams:
         """Packed float64 array for compiled kernels (index constants M, L, ... in this module)."""
         return np.array([self.m, self.L, self.Ixx, self.Iyy, self.Izz, self.Jp, self.b, self.d,
                          self.g, self.w_max], dtype=np.float64)
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 PARAMETER_SETS = {
