@@ -8,16 +8,15 @@ import pytest
 from airground import load_scenario
 from airground.coordination.avoidance import avoid, brake
 from airground.coordination.index import (
-    angular_gaps,
     any_closer_after,
-    build_angles,
     build_grid,
+    build_slots,
     closest_pair,
     empty_grid,
+    empty_slots,
     nearest_in_sector,
     nearest_two,
     neighbours_within,
-    no_angles,
     no_grid,
     sort_rows,
 )
@@ -93,29 +92,68 @@ def _circle(n, r, offsets=None):
     return np.column_stack([r * np.cos(th), r * np.sin(th)])
 
 
-@pytest.mark.parametrize("n", [3, 5, 12])
+def _slots(pos, centre=(0.0, 0.0), valid=None):
+    slots = empty_slots(len(pos))
+    build_slots(centre[0], centre[1], pos, np.ones(len(pos), bool) if valid is None else valid, slots)
+    return slots
+
+
+@pytest.mark.parametrize("n", [3, 5, 12, 50])
 def test_even_law_rests_only_on_the_even_polygon(n):
-    c = pack_config(SC.replace(**{"ugv.poses": [[10.0 * k, 20.0, 0.0] for k in range(n)]}))
-    d_targ = SC.formation.d_targ
-    pos = _circle(n, d_targ)
-    valid = np.ones(n, bool)
+    sc = SC.replace(**{"ugv.poses": [[10.0 * k, 20.0, 0.0] for k in range(n)], "formation.d_targ": 0.2 * n})
+    c = pack_config(sc)
+    d_targ = sc.formation.d_targ
+    pos = _circle(n, d_targ, offsets=0.3)  # any rotation of the even polygon
     for i in range(n):
-        vx, vy, d_vl, spaced = even_velocity(i, pos[i, 0], pos[i, 1], 0.0, 0.0, pos, valid, no_angles(n), 1.0,
-                                             c)
+        vx, vy, d_vl, spaced = even_velocity(i, pos[i, 0], pos[i, 1], 0.0, 0.0, _slots(pos), 1.0, c)
         assert math.hypot(vx, vy) < 1e-12 and spaced
     # Move one robot along the circle: it is driven back, along the circle, and is no longer "spaced".
-    pos = _circle(n, d_targ, offsets=np.r_[0.2, np.zeros(n - 1)])
-    vx, vy, _, spaced = even_velocity(0, pos[0, 0], pos[0, 1], 0.0, 0.0, pos, valid, no_angles(n), 1.0, c)
+    pos = _circle(n, d_targ, offsets=np.r_[0.2 * np.pi / n, np.zeros(n - 1)])
+    vx, vy, _, spaced = even_velocity(0, pos[0, 0], pos[0, 1], 0.0, 0.0, _slots(pos), 1.0, c)
     tangent = np.array([-pos[0, 1], pos[0, 0]]) / d_targ
     assert np.dot([vx, vy], tangent) < 0 and not spaced
     assert abs(np.dot([vx, vy], pos[0] / d_targ)) < 1e-12  # no radial part on the circle
 
 
-def test_angular_gaps():
-    pos = _circle(4, 2.0, offsets=np.array([0.0, 0.1, 0.0, 0.0]))
-    ahead, behind = angular_gaps(0, pos[0, 0], pos[0, 1], 0.0, 0.0, pos, np.ones(4, bool), no_angles(4))
-    assert ahead == pytest.approx(np.pi / 2 + 0.1)
-    assert behind == pytest.approx(np.pi / 2)
+def reference_slots(pos, centre, valid):
+    """The even slots written out directly: ranks counter-clockwise from the lowest valid index, the
+    reference angle the circular mean of bearing - 2 pi rank / m."""
+    idx = np.flatnonzero(valid)
+    bearing = np.arctan2(pos[idx, 1] - centre[1], pos[idx, 0] - centre[0])
+    order = idx[np.lexsort((idx, bearing))]
+    m = len(idx)
+    start = int(np.flatnonzero(order == idx[0])[0])
+    rank = {int(j): (k - start) % m for k, j in enumerate(order)}
+    offsets = [bearing[list(idx).index(j)] - 2 * np.pi * r / m for j, r in rank.items()]
+    phi = math.atan2(np.mean(np.sin(offsets)), np.mean(np.cos(offsets)))
+    return rank, phi
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_slots_against_an_independent_copy(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 60))
+    pos = rng.uniform(-10, 10, size=(n, 2))
+    valid = rng.uniform(size=n) > 0.2
+    valid[rng.integers(n)] = True
+    centre = rng.normal(0, 1, 2)
+    rank, phi, _, meta = _slots(pos, centre, valid)
+    want_rank, want_phi = reference_slots(pos, centre, valid)
+    assert {j: int(rank[j]) for j in np.flatnonzero(valid)} == want_rank
+    assert np.all(rank[~valid] == -1) and meta[3] == valid.sum()
+    assert math.isclose(meta[2], want_phi, abs_tol=1e-12)
+
+
+def test_slots_sit_where_the_robots_are_on_average():
+    """The sines of the angles from the robots to their slots sum to zero (the circular mean): steering to
+    the slots turns the team neither way, to first order."""
+    rng = np.random.default_rng(3)
+    n = 9
+    th = 2 * np.pi * np.arange(n) / n + rng.normal(0, 0.1, n)
+    pos = np.column_stack([np.cos(th), np.sin(th)])
+    rank, _, _, meta = _slots(pos)
+    slot = meta[2] + 2 * np.pi * rank / n
+    assert abs(np.sin(slot - th).sum()) < 1e-12
 
 
 def _avoid(sensed, vx, vy, c=C, gathered=True):
@@ -179,7 +217,7 @@ def test_grid_queries_give_the_same_answers_as_a_full_scan(layout):
     elif layout == "clustered":
         pos = np.round(rng.normal(0, 2, size=(n, 2)), 1)  # many exact ties and shared cells
     elif layout == "circle":
-        th = np.sort(rng.uniform(-np.pi, np.pi, n))
+        th = 2 * np.pi * np.arange(n) / n + rng.normal(0, 0.1, n)
         pos = 40 * np.column_stack([np.cos(th), np.sin(th)])
     else:
         pos = rng.uniform(-5, 5, size=(n, 2))
@@ -199,30 +237,6 @@ def test_grid_queries_give_the_same_answers_as_a_full_scan(layout):
             step = q + 0.05 * v
             assert (any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, _grid(pos, np.ones(n, bool), h))
                     == any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, no_grid(n)))
-
-
-@pytest.mark.parametrize("layout", ["random", "circle", "ties"])
-def test_angular_index_gives_the_same_gaps_as_a_full_scan(layout):
-    rng = np.random.default_rng(8)
-    n = 300
-    if layout == "random":
-        pos = rng.uniform(-10, 10, size=(n, 2))
-    elif layout == "circle":
-        th = 2 * np.pi * np.arange(n) / n
-        pos = 5 * np.column_stack([np.cos(th), np.sin(th)])
-    else:
-        pos = np.repeat(rng.uniform(-10, 10, size=(n // 3, 2)), 3, axis=0)  # robots sharing bearings
-    valid = rng.uniform(size=n) > 0.05
-    c = rng.normal(0, 1, 2)
-    index = no_angles(n)
-    build_angles(c[0], c[1], pos, valid, *index)
-    for i in range(n):
-        q = pos[i] + (0 if layout == "ties" else rng.normal(0, 0.05, 2))
-        fast = angular_gaps(i, q[0], q[1], c[0], c[1], pos, valid, index)
-        assert fast == angular_gaps(i, q[0], q[1], c[0], c[1], pos, valid, no_angles(n))
-    # An index built around another centre is not used.
-    assert angular_gaps(0, 1.0, 0.0, 50.0, 0.0, pos, valid, index) == angular_gaps(0, 1.0, 0.0, 50.0, 0.0, pos,
-                                                                                   valid, no_angles(n))
 
 
 @pytest.mark.parametrize("start", ["sorted", "near", "shuffled"])

@@ -5,22 +5,55 @@ import pytest
 
 from airground import load_scenario, simulate
 from airground.mission import PARK
-from airground.network.links import deliverable, received_slot
-from airground.sim.layout import delay_steps
+from airground.network.links import link_delay, newest_broadcasts, received_slot
+from airground.sim.layout import JITTER, LOSS, N_CONFIG, UAV_DELAY, delay_steps
+
+
+def _newest(bcast, t, delay, last=-1, n=1, loss=0.0, jitter=0.0, outages=np.zeros((0, 2)), seed=0):
+    c = np.zeros(N_CONFIG)
+    c[UAV_DELAY], c[LOSS], c[JITTER] = delay, loss, jitter
+    got = np.zeros(n, dtype=np.int64)
+    newest_broadcasts(np.asarray(bcast, float), len(bcast), t, np.full(n, last), got, seed, outages, c)
+    return got
+
+
+B = [[0.0, 1, 2, 0, 0, 0], [1.0, 3, 4, 0, 0, 0]]
 
 
 def test_broadcast_with_zero_delay_is_delivered_at_once():
-    b = np.array([[0.0, 1, 2, 0], [1.0, 3, 4, 0]])
-    assert deliverable(b, 2, 0, 0.0, 0.0) == 1
-    assert deliverable(b, 2, 0, 1.0, 0.0) == 2
+    assert _newest(B, 0.0, 0.0)[0] == 0
+    assert _newest(B, 1.0, 0.0)[0] == 1
 
 
 def test_broadcast_with_delay_is_delivered_exactly_that_late():
-    b = np.array([[0.0, 1, 2, 0], [1.0, 3, 4, 0]])
-    assert deliverable(b, 2, 0, 0.49, 0.5) == 0
-    assert deliverable(b, 2, 0, 0.5, 0.5) == 1
-    assert deliverable(b, 2, 1, 1.49, 0.5) == 1
-    assert deliverable(b, 2, 1, 1.5, 0.5) == 2
+    assert _newest(B, 0.49, 0.5)[0] == -1
+    assert _newest(B, 0.5, 0.5)[0] == 0
+    assert _newest(B, 1.49, 0.5, last=0)[0] == -1  # nothing newer than what it holds
+    assert _newest(B, 1.5, 0.5, last=0)[0] == 1
+
+
+def test_broadcasts_in_an_outage_are_lost_for_everybody():
+    bc = [[float(t), t, 0, 0, 0, 0] for t in range(10)]
+    got = _newest(bc, 9.0, 0.0, n=3, outages=np.array([[6.5, 9.5]]))
+    assert list(got) == [6, 6, 6]
+
+
+def test_loss_is_per_link_seeded_and_at_the_rate_asked():
+    bc = [[0.001 * t, 0, 0, 0, 0, 0] for t in range(2000)]
+    lost = np.array([[_newest(bc[:b + 1], 10.0, 0.0, last=b - 1, n=4, loss=0.3, seed=s)
+                      for b in range(0, 2000, 7)] for s in (1, 2)]) < 0
+    assert abs(lost.mean() - 0.3) < 0.03
+    assert (lost[0] != lost[1]).any() and (lost[0, :, 0] != lost[0, :, 1]).any()  # seeds and links differ
+    again = np.array([[_newest(bc[:b + 1], 10.0, 0.0, last=b - 1, n=4, loss=0.3, seed=1)
+                       for b in range(0, 2000, 7)]]) < 0
+    assert (again[0] == lost[0]).all()
+
+
+def test_jitter_delays_within_its_interval():
+    for b in range(200):
+        d = link_delay(7, 3, 1, b, 0.1, 0.2)
+        assert 0.1 <= d < 0.3
+    assert len({link_delay(7, 3, 1, b, 0.1, 0.2) for b in range(200)}) == 200
 
 
 def test_ugv_messages_arrive_delay_steps_later():

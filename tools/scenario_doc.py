@@ -8,7 +8,7 @@ import sys
 from dataclasses import MISSING, fields
 from pathlib import Path
 
-from airground.scenario import SECTIONS
+from airground.scenario import LISTS, SECTIONS
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
 START, END = "<!-- keys -->", "<!-- /keys -->"
@@ -39,8 +39,8 @@ def _allowed(meta) -> str:
 
 def tables() -> str:
     out = []
-    for name, cls in SECTIONS.items():
-        out.append(f"## [{name}]\n")
+    for name, cls in list(SECTIONS.items()) + list(LISTS.items()):
+        out.append(f"## [{name}]\n" if name in SECTIONS else f"## [[{name}]] (a list of tables)\n")
         doc = (cls.__doc__ or "").strip()
         if doc and not doc.startswith(cls.__name__ + "("):
             out.append(doc + "\n")

@@ -1,11 +1,17 @@
-"""Final distance errors (the paper's Tables I and II), collisions, time to formation: summary.json."""
+"""Final distance errors (the paper's Tables I and II), collisions, time to formation, failures and the
+tracking errors over time: summary.json and tracking.csv."""
 
 import math
 
 import numpy as np
 
 from .geometry import wrap
+from .mission import FAILED
 from .sim.result import SimResult
+from .uav.path import target_at
+
+TRACKING_COLUMNS = ["t", "target_x", "target_y", "uav_error", "max_radius_error", "max_neighbour_error_pct",
+                    "centroid_error"]
 
 
 def error_pct(actual: float, desired: float) -> float:
@@ -23,14 +29,60 @@ def angular_neighbours(positions, target) -> list[tuple[int, int]]:
     return [tuple(sorted((int(order[k]), int(order[(k + 1) % n])))) for k in range(n)]
 
 
-def summary(result: SimResult) -> dict:
-    """The metrics of summary.json (see docs/outputs.md)."""
+def target_position(result: SimResult, t) -> np.ndarray:
+    """Where the target is at times t (..., 2), m."""
+    wp = result.scenario.target.path(result.scenario.duration)
+    t = np.asarray(t, dtype=np.float64)
+    return np.array([target_at(float(v), wp)[:2] for v in t.ravel()]).reshape(t.shape + (2,))
+
+
+def survivor_d_neigh(sc, m: int) -> float:
+    """Desired neighbour distance among m surviving UGVs: the chord of an even m-gon, unless the file sets
+    formation.d_neigh."""
+    return sc.formation.d_neigh if sc.formation.d_neigh is not None else 2 * sc.formation.d_targ * math.sin(
+        math.pi / m)
+
+
+def tracking(result: SimResult) -> np.ndarray:
+    """The formation's errors at every logged UGV time (T, 7), columns TRACKING_COLUMNS: the target, the
+    UAV's horizontal distance to it, and over the UGVs still working: the largest |distance to target -
+    d_targ|, the largest neighbour distance error (%) and the distance of their centroid from the target."""
     sc = result.scenario
-    target = np.array(sc.target.position)
-    final = result.final_poses
-    names = sc.ugv_names
+    t = result.ugv_t
+    target = target_position(result, t)
+    uav_xy = np.column_stack([np.interp(t, result.uav_t, result.uav_x[:, k]) for k in (0, 1)])
+    pos = result.ugv_pose[:, :, :2]
+    working = result.ugv_phase != FAILED
+    rel = pos - target[:, None, :]
+    radius_err = np.where(working, np.abs(np.hypot(rel[..., 0], rel[..., 1]) - sc.formation.d_targ), 0.0)
+    bearing = np.where(working, np.arctan2(rel[..., 1], rel[..., 0]), np.inf)
+    order = np.argsort(bearing, axis=1, kind="stable")
+    m = working.sum(axis=1)
+    ordered = np.take_along_axis(pos, order[..., None], axis=1)
+    neighbour = np.zeros(len(t))
+    centroid = np.zeros(len(t))
+    for k in range(len(t)):
+        q = ordered[k, :m[k]]
+        centroid[k] = float(np.hypot(*(q.mean(axis=0) - target[k])))
+        if m[k] >= 2:
+            gaps = np.hypot(*(np.roll(q, -1, axis=0) - q).T)[: (1 if m[k] == 2 else m[k])]
+            d_neigh = survivor_d_neigh(sc, int(m[k]))
+            neighbour[k] = 100.0 * np.abs(gaps - d_neigh).max() / d_neigh
+    return np.column_stack([t, target, np.hypot(*(uav_xy - target).T), radius_err.max(axis=1), neighbour,
+                            centroid])
+
+
+def summary(result: SimResult) -> dict:
+    """The metrics of summary.json (see docs/outputs.md). With failures, the final errors are those of the
+    survivors, around the even polygon of the survivors."""
+    sc = result.scenario
+    target = target_position(result, result.t_end)
+    failed = [sc.ugv_names.index(f.ugv) for f in sc.failures if f.at < result.t_end]
+    alive = [i for i in range(sc.n_ugv) if i not in failed]
+    final = result.final_poses[alive]
+    names = [sc.ugv_names[i] for i in alive]
     d_targ = sc.formation.d_targ
-    d_neigh = sc.d_neigh
+    d_neigh = survivor_d_neigh(sc, len(alive)) if failed else sc.d_neigh
     to_target = []
     headings = []
     for i, (x, y, psi) in enumerate(final):
@@ -44,6 +96,8 @@ def summary(result: SimResult) -> dict:
         neighbours.append({"pair": [names[i], names[j]], "desired": d_neigh, "actual": d,
                            "error_pct": error_pct(d, d_neigh)})
     uav_final = result.uav_x[-1, :3]
+    uav_goal = np.array([target[0], target[1], result.uav_goal[2]])
+    track = tracking(result) if sc.target.moves else None
     return {
         "scenario": sc.name,
         "n_ugv": result.n_ugv,
@@ -64,7 +118,21 @@ def summary(result: SimResult) -> dict:
         "max_heading_error_deg": max(r["value"] for r in headings),
         "min_separation": result.min_separation,
         "collisions": result.collisions,
-        "uav_final_error": float(np.linalg.norm(uav_final - result.uav_goal)),
+        "uav_final_error": float(np.linalg.norm(uav_final - uav_goal)),
         "uav_saturated_time": result.saturated_time,
         "diverged_vehicle": result.diverged_vehicle,
+        "failures": [{"ugv": f.ugv, "at": f.at, "failed": sc.ugv_names.index(f.ugv) in failed,
+                      "position": [float(v) for v in result.final_poses[sc.ugv_names.index(f.ugv), :2]]}
+                     for f in sc.failures],
+        "survivors": names,
+        "tracking": None if track is None else _tracking_summary(track, result.t_formation),
     }
+
+
+def _tracking_summary(track: np.ndarray, t_formation) -> dict:
+    """Final tracking errors, and the largest once the formation was reached (tracking.csv has them all)."""
+    after = track[track[:, 0] >= (math.inf if t_formation is None else t_formation)]
+    out = {"final": dict(zip(TRACKING_COLUMNS[3:], map(float, track[-1, 3:])))}
+    if len(after):
+        out["max_in_formation"] = dict(zip(TRACKING_COLUMNS[3:], map(float, after[:, 3:].max(axis=0))))
+    return out

@@ -24,6 +24,8 @@ from .sim.layout import (
     K3,
     K4,
     K_PSI,
+    MOVING,
+    ON_TARGET_SPEED,
     RADIUS_DONE_TOL,
     RADIUS_TOL,
     REF_FRACTION,
@@ -37,16 +39,17 @@ from .sim.layout import (
 )
 from .ugv.control import parking_law, reference_inputs, tracking_law
 
-COORD, PARK, ORIENT, DONE = 0, 1, 2, 3
-PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE")
+COORD, PARK, ORIENT, DONE, FAILED = 0, 1, 2, 3, 4
+PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE", "FAILED")
 
 # Columns of one UGV's memory: pose, reference robot pose, parking goal, phase, the virtual leader it
 # knows (and whether it has heard one), the latched park flag and when it first heard it, the commands
-# it applies (u1, u2) and those of its reference robot (u1r, u2r), and the distance to the nearest robot it
-# senses (inf when none is within its sensing radius).
+# it applies (u1, u2) and those of its reference robot (u1r, u2r), the distance to the nearest robot it
+# senses (inf when none is within its sensing radius), and the UAV's ground velocity and send time of the
+# broadcast it knows the virtual leader from.
 (X, Y, PSI, XR, YR, PSIR, XG, YG, PSIG, PHASE, VLX, VLY, HAS_VL, FLAG, FLAG_T,
- U1, U2, U1R, U2R, NEAREST) = range(20)
-N_COLUMNS = 20
+ U1, U2, U1R, U2R, NEAREST, VLVX, VLVY, VL_T) = range(23)
+N_COLUMNS = 23
 
 
 def new_agents(poses) -> np.ndarray:
@@ -64,6 +67,16 @@ def new_agents(poses) -> np.ndarray:
 
 
 @kernel
+def known_target(r, t, c):
+    """Where UGV r (its row) places the target at time t: the virtual leader it last received, carried on
+    with the UAV's ground velocity since it was sent when the target moves (target.velocity or way-points;
+    a fixed target is the paper's, the broadcast position as it is)."""
+    if c[MOVING] > 0:
+        return r[VLX] + r[VLVX] * (t - r[VL_T]), r[VLY] + r[VLVY] * (t - r[VL_T])
+    return r[VLX], r[VLY]
+
+
+@kernel
 def count_parked(rx_phase, rx_valid):
     """How many received messages say PARK or later (the team's parked count as this inbox sees it)."""
     n = 0
@@ -74,17 +87,21 @@ def count_parked(rx_phase, rx_valid):
 
 
 @kernel
-def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, sensed, sensed_grid, near, c):
+def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx_team, sensed, sensed_grid, near,
+           c):
     """One control step of UGV i: phase transition and commands, written into its row a[i].
 
-    t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_phase (N,), rx_valid (N,): the last
-    messages it received from the others, with their neighbour indexes rx_grid, rx_angular and parked
-    count rx_parked (count_parked); sensed (N, 2): positions it senses now (collision sensing) and their
-    grid; near (K, 4): scratch for the neighbours it senses. The indexes (coordination.index) only make
-    the queries fast; the answers are a full scan's.
+    t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_phase (N,), rx_valid (N,): the newest
+    messages it received from each UGV (itself too), valid for those heard within the timeout, with the
+    neighbour grid rx_grid and the even slots rx_slots (coordination.index; built around known_target) of
+    those positions, how many of them say PARK or later (rx_parked, count_parked) and how many UGVs it
+    still counts in the team (rx_team, network.links.heard); sensed (N, 2): positions it senses now
+    (collision sensing) and their grid; near (K, 4): scratch for the neighbours it senses. The grids only
+    make the queries fast; the answers are a full scan's.
     """
     r = a[i]
     px, py, psi = r[X], r[Y], r[PSI]
+    tx, ty = known_target(r, t, c)
     m, nearest = neighbours_within(i, px, py, c[SENSE_RADIUS], sensed, sensed_grid, near)
     r[NEAREST] = nearest
     u1 = 0.0
@@ -98,11 +115,16 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
         late = r[FLAG] > 0 and t - r[FLAG_T] > c[FALLBACK_S]
         relax = not (late and c[RELAX_FALLBACK] > 0)
         tol_scale = 2.0 if late and c[RELAX_FALLBACK] == 0 else 1.0
-        vx, vy, d_vl, spaced = coordination_velocity(i, px, py, r[VLX], r[VLY], rx_pos, rx_valid, rx_grid,
-                                                     rx_angular, relax, tol_scale, c)
-        # Park when every objective of this UGV holds within tolerance; a parked UGV whose neighbours
-        # drift out of tolerance coordinates again (parking is not a trap for the others).
+        vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, rx_pos, rx_valid, rx_grid, rx_slots,
+                                                     relax, tol_scale, c)
+        # Park when every objective of this UGV holds within tolerance (and the target it knows is at rest);
+        # a parked UGV whose neighbours drift out of tolerance coordinates again (parking is not a trap for
+        # the others).
         ok = r[FLAG] > 0 and abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL] and spaced
+        if c[MOVING] > 0:
+            ok = ok and math.hypot(r[VLVX], r[VLVY]) < c[ON_TARGET_SPEED]
+            vx += r[VLVX]  # keep up with the target
+            vy += r[VLVY]
         if phase == COORD and ok:
             phase = PARK
             r[XG], r[YG], r[PSIG] = px, py, psi
@@ -115,7 +137,7 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
             e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c[K1], c[K2])
     others_parked = rx_parked - (1 if rx_valid[i] and rx_phase[i] >= PARK else 0)
-    if phase == PARK and others_parked == a.shape[0] - 1:
+    if phase == PARK and others_parked >= rx_team - 1:
         phase = ORIENT
     if phase == PARK:
         e1, e2, e3 = robot_frame_errors(px, py, psi, r[XG], r[YG], r[PSIG])
@@ -123,13 +145,13 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
     elif phase == ORIENT:
         # Goal: the nearest point of the circle around the known target, facing it. Recomputed from the
         # current position, so the remaining error is radial: longitudinal once the robot faces T.
-        d = math.hypot(px - r[VLX], py - r[VLY])
+        d = math.hypot(px - tx, py - ty)
         if d < 1e-9:  # exactly on the target: take the point behind it, so that it already faces T
             ux, uy = -math.cos(psi), -math.sin(psi)
         else:
-            ux, uy = (px - r[VLX]) / d, (py - r[VLY]) / d
-        r[XG] = r[VLX] + c[D_TARG] * ux
-        r[YG] = r[VLY] + c[D_TARG] * uy
+            ux, uy = (px - tx) / d, (py - ty) / d
+        r[XG] = tx + c[D_TARG] * ux
+        r[YG] = ty + c[D_TARG] * uy
         r[PSIG] = math.atan2(-uy, -ux)
         e1, e2, e3 = robot_frame_errors(px, py, psi, r[XG], r[YG], r[PSIG])
         if abs(e3) < c[HEADING_TOL] and abs(d - c[D_TARG]) < c[RADIUS_DONE_TOL]:

@@ -37,7 +37,25 @@ REQUIRED = dataclasses.MISSING
 
 @dataclass(frozen=True)
 class Target:
-    position: tuple = key(REQUIRED, "target position (x, y) on the ground, m", kind="vec2")
+    position: tuple = key(REQUIRED, "target position (x, y) on the ground at t = 0, m", kind="vec2")
+    velocity: tuple | None = key(None, "a target moving at this constant velocity (vx, vy) forever, m/s; the "
+                                 "run then lasts the whole duration", kind="vec2")
+    waypoints: tuple = key((), "a target moving in straight lines through these [t, x, y] (s, m, m; times "
+                           "increasing, the first > 0) and stopping at the last", kind="waypoints")
+
+    @property
+    def moves(self) -> bool:
+        return self.velocity is not None or len(self.waypoints) > 0
+
+    def path(self, duration: float) -> np.ndarray:
+        """The target's way-points (K, 3) = [t, x, y] from t = 0, through which it moves in straight lines;
+        it rests at the last one (a constant velocity is one way-point past the end of the run)."""
+        rows = [(0.0, *self.position)]
+        if self.velocity is not None:
+            t = duration + 1.0
+            rows.append((t, self.position[0] + self.velocity[0] * t, self.position[1] + self.velocity[1] * t))
+        rows += [tuple(w) for w in self.waypoints]
+        return np.array(rows, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -91,15 +109,15 @@ class Parking:
     radius_tol: float = key(0.05, "PARK when |d_i2VL - d_targ| is below this, m", gt=0)
     neigh_tol: float = key(0.03, "paper spacing: PARK when |d_i2cl - d_neigh| is below this fraction of "
                            "d_neigh, for both nearest neighbours", gt=0)
-    gap_tol: float = key(0.001, "even spacing: PARK when the gaps ahead and behind differ by less than this "
-                                "fraction of 2 pi / n", gt=0)
+    gap_tol: float = key(0.0003, "even spacing: PARK when closer to its slot on the circle than this fraction "
+                                 "of the arc between two slots", gt=0)
     fallback_s: float = key(30.0, "the fallback starts if not parked this long after the park flag, s", gt=0)
     fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6) "
                         "or restore the second neighbour near the target",
                         choices=("double-tolerances", "restore-second-neighbour"))
     turn_tol: float = key(0.2, "in ORIENT, turn in place while |e3| exceeds this, rad", gt=0)
-    heading_tol: float = key(0.01, "DONE when |e3| is below this, rad", gt=0)
-    radius_done_tol: float = key(0.002, "and |distance to target - d_targ| below this, m", gt=0)
+    heading_tol: float = key(0.008, "DONE when |e3| is below this, rad", gt=0)
+    radius_done_tol: float = key(0.001, "and |distance to target - d_targ| below this, m", gt=0)
 
 
 @dataclass(frozen=True)
@@ -145,6 +163,29 @@ class Network:
     uav_rate_hz: float = key(1.0, "UAV broadcast rate, Hz", gt=0, le=100)
     uav_delay_s: float = key(0.5, "UAV -> UGV delivery delay, s", ge=0)
     ugv_delay_s: float = key(0.1, "UGV -> UGV delivery delay, s", ge=0)
+    loss: float = key(0.0, "probability that a message is lost, drawn for every message on every link", ge=0,
+                      lt=1)
+    jitter_s: float = key(0.0, "every message is delayed by its link's delay plus a uniform draw in [0, this), s",
+                          ge=0)
+    outages: tuple = key((), "[t0, t1] intervals, s, during which every UAV broadcast is lost", kind="intervals")
+    ugv_range: float | None = key(None, "UGVs hear only UGVs within this distance, m; unlimited when not set",
+                                  gt=0)
+    ugv_timeout_s: float = key(1.0, "a UGV counts another as gone (failed, out of range) after hearing nothing "
+                               "from it for this long, s; more than ugv_delay_s + jitter_s", gt=0)
+
+    @property
+    def per_link(self) -> bool:
+        """Whether receivers hear different messages (loss, jitter or a range limit), so that each needs its
+        own inbox; otherwise every UGV receives the same delayed messages."""
+        return self.loss > 0 or self.jitter_s > 0 or self.ugv_range is not None
+
+
+@dataclass(frozen=True)
+class Failure:
+    """`failures = [{ugv = "R2", at = 40.0}, ...]`: UGVs that fail during the run. A failed UGV stops where it
+    is, stops talking and stays an obstacle; the others notice from its silence (network.ugv_timeout_s)."""
+    ugv: str = key(REQUIRED, "name of the UGV that fails, R1 .. Rn")
+    at: float = key(REQUIRED, "time it fails, s", ge=0)
 
 
 @dataclass(frozen=True)
@@ -178,6 +219,8 @@ SECTIONS = {"target": Target, "formation": Formation, "coordination": Coordinati
             "ugv": UGV, "tracking": Tracking, "parking": Parking, "uav": UAV, "uav_control": UAVControl,
             "network": Network,
             "sim": Sim, "log": Log, "paper": Paper}
+# Top-level lists of tables: key -> the dataclass of one entry.
+LISTS = {"failures": Failure}
 
 
 @dataclass(frozen=True)
@@ -201,6 +244,7 @@ class Scenario:
     sim: Sim
     log: Log
     paper: Paper
+    failures: tuple = ()
     source: str = "<dict>"
 
     @property
@@ -231,6 +275,8 @@ class Scenario:
                 d[f.name] = [list(p) for p in v] if f.metadata["kind"] == "poses" else (
                     list(v) if isinstance(v, tuple) else v)
             out[sec] = d
+        for name_ in LISTS:
+            out[name_] = [{f.name: getattr(e, f.name) for f in fields(e)} for e in getattr(self, name_)]
         return out
 
     def replace(self, **changes) -> "Scenario":
@@ -287,6 +333,22 @@ def _value(source, keypath, v, f):
         if not isinstance(v, (list, tuple)) or len(v) < 2:
             _fail(source, keypath, v, "it must be a list of at least 2 poses [x, y, psi]")
         return tuple(_vector(source, f"{keypath}[{i}]", p, 3, "x, y, psi") for i, p in enumerate(v))
+    if kind == "waypoints":
+        if not isinstance(v, (list, tuple)):
+            _fail(source, keypath, v, "it must be a list of way-points [t, x, y]")
+        rows = tuple(_vector(source, f"{keypath}[{i}]", w, 3, "t, x, y") for i, w in enumerate(v))
+        for i, w in enumerate(rows):
+            if w[0] <= (rows[i - 1][0] if i else 0.0):
+                _fail(source, f"{keypath}[{i}]", list(w), "way-point times must increase, from more than 0")
+        return rows
+    if kind == "intervals":
+        if not isinstance(v, (list, tuple)):
+            _fail(source, keypath, v, "it must be a list of intervals [t0, t1]")
+        rows = tuple(_vector(source, f"{keypath}[{i}]", w, 2, "t0, t1") for i, w in enumerate(v))
+        for i, w in enumerate(rows):
+            if not 0 <= w[0] < w[1]:
+                _fail(source, f"{keypath}[{i}]", list(w), "an interval needs 0 <= t0 < t1")
+        return rows
     if kind == "floats":
         if not isinstance(v, (list, tuple)):
             _fail(source, keypath, v, "it must be a list of numbers")
@@ -340,9 +402,9 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
     if not isinstance(d, dict):
         raise ScenarioError(f"{source}: a scenario must be a table of keys, got {type(d).__name__}.")
     for k in d:
-        if k not in TOP_LEVEL and k not in SECTIONS:
+        if k not in TOP_LEVEL and k not in SECTIONS and k not in LISTS:
             raise ScenarioError(f"{source}: unknown key {k}; allowed top-level keys: "
-                                f"{', '.join(list(TOP_LEVEL) + list(SECTIONS))}.")
+                                f"{', '.join(list(TOP_LEVEL) + list(SECTIONS) + list(LISTS))}.")
     name, description = name_and_description(d, source, default_name)
     seed = _number(source, "seed", d.get("seed", 0), {"ge": 0}, integer=True)
     duration = _number(source, "duration", d.get("duration", 300.0), {"gt": 0, "le": MAX_DURATION})
@@ -350,6 +412,11 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
         if required not in d:
             raise ScenarioError(f"{source}: missing required table [{required}].")
     sections = {name_: _section(source, name_, cls, d.get(name_, {})) for name_, cls in SECTIONS.items()}
+    for name_, cls in LISTS.items():
+        raw = d.get(name_, [])
+        if not isinstance(raw, list):
+            _fail(source, name_, raw, "it must be a list of tables")
+        sections[name_] = tuple(_section(source, f"{name_}[{i}]", cls, e) for i, e in enumerate(raw))
     sc = Scenario(name=name, description=description, seed=seed, duration=duration, source=source,
                   **sections)
     _check_consistency(sc)
@@ -374,10 +441,35 @@ def _check_consistency(sc: Scenario):
         _fail(src, f"ugv.poses[{i}]", list(sc.ugv.poses[i]),
               f"UGVs {j + 1} and {i + 1} start {gap:.3g} m apart, closer than 2 ugv.radius = "
               f"{2 * sc.ugv.radius:g} m")
+    if sc.target.velocity is not None and sc.target.waypoints:
+        _fail(src, "target.waypoints", [list(w) for w in sc.target.waypoints],
+              "set either target.velocity or target.waypoints, not both")
+    nw = sc.network
+    if nw.ugv_timeout_s <= nw.ugv_delay_s + nw.jitter_s:
+        _fail(src, "network.ugv_timeout_s", nw.ugv_timeout_s,
+              f"it must exceed network.ugv_delay_s + network.jitter_s = {nw.ugv_delay_s + nw.jitter_s:g} s, or "
+              "every UGV would count the others as gone")
+    if nw.per_link and sc.n_ugv > MAX_PER_LINK:
+        _fail(src, "network.loss" if nw.loss else ("network.jitter_s" if nw.jitter_s else "network.ugv_range"),
+              nw.loss or nw.jitter_s or nw.ugv_range,
+              f"lossy, jittered or range-limited links are modelled one by one, for at most {MAX_PER_LINK} UGVs "
+              f"(this team has {sc.n_ugv})")
+    seen = set()
+    for i, f in enumerate(sc.failures):
+        if f.ugv not in sc.ugv_names:
+            _fail(src, f"failures[{i}].ugv", f.ugv, f"it must name one of the UGVs, R1 .. R{sc.n_ugv}")
+        if f.ugv in seen:
+            _fail(src, f"failures[{i}].ugv", f.ugv, "each UGV can fail once")
+        seen.add(f.ugv)
+    if sc.failures and len(seen) >= sc.n_ugv:
+        _fail(src, "failures", [f.ugv for f in sc.failures], "at least one UGV must survive")
     if sc.d_neigh <= 2 * sc.ugv.radius:
         _fail(src, "formation.d_targ", sc.formation.d_targ,
               f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "
               f"body radii ({2 * sc.ugv.radius:g} m)")
+
+
+MAX_PER_LINK = 2000  # UGVs: per-link inboxes take N^2 memory and time
 
 
 def builtin_names() -> list[str]:

@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from ..geometry import wrap
 from ..jit import kernel
 
 # Cell coordinates are clamped to this range so that far-away robots cannot overflow a key.
@@ -268,72 +267,52 @@ def any_closer_after(i, px, py, nx, ny, d_safe, pos, grid):
 
 
 @kernel
-def build_angles(cx, cy, pos, valid, angles, order, meta):
-    """Sort the valid rows of pos by bearing from (cx, cy): angles[k] is the bearing of robot order[k]
-    (invalid rows last, bearing +inf); meta = [cx, cy, 1]. order must hold a permutation of the rows (the
-    last step's order, or any)."""
+def build_slots(cx, cy, pos, valid, slots):
+    """The even slots on a circle around (cx, cy) for the valid rows of pos (N, 2), into slots = (rank,
+    order, bearing, meta) from empty_slots.
+
+    rank[j]: place of robot j in the counter-clockwise order of bearings, counted from the valid robot of
+    lowest index (-1 if not valid); meta = [cx, cy, phi, m, 1] with m the number of valid robots and phi
+    the circular mean of bearing_j - 2 pi rank_j / m. The slot of robot j is phi + 2 pi rank_j / m: the even
+    m-gon nearest (in the mean) to where the robots are, keeping their order around the circle. Every robot
+    that received the same messages computes the same slots. order holds last call's order (a permutation
+    of the rows), so the sort is nearly done already."""
+    rank, order, bearing, meta = slots
     n = pos.shape[0]
-    raw = np.empty(n)
+    first = -1
+    m = 0
     for j in range(n):
-        raw[j] = math.atan2(pos[j, 1] - cy, pos[j, 0] - cx) if valid[j] else math.inf
-    sort_rows(raw, order)
-    for k in range(n):
-        angles[k] = raw[order[k]]
+        rank[j] = -1
+        if valid[j]:
+            bearing[j] = math.atan2(pos[j, 1] - cy, pos[j, 0] - cx)
+            m += 1
+            if first < 0:
+                first = j
+        else:
+            bearing[j] = math.inf
+    sort_rows(bearing, order)
+    k0 = 0
+    for k in range(m):
+        if order[k] == first:
+            k0 = k
+    sx = 0.0
+    sy = 0.0
+    for k in range(m):
+        j = order[k]
+        rank[j] = (k - k0) % m
+        offset = bearing[j] - 2.0 * math.pi * rank[j] / m
+        sx += math.cos(offset)
+        sy += math.sin(offset)
     meta[0] = cx
     meta[1] = cy
-    meta[2] = 1.0
+    meta[2] = math.atan2(sy, sx) if math.hypot(sx, sy) > 1e-9 * m else (bearing[first] if m > 0 else 0.0)
+    meta[3] = m
+    meta[4] = 1.0
 
 
-def no_angles(n):
-    """The angular index that makes every gap query a full scan."""
-    return np.zeros(n), np.arange(n, dtype=np.int64), np.zeros(3)
-
-
-@kernel
-def angular_gaps(i, px, py, cx, cy, pos, valid, angular):
-    """Angles (rad) to the nearest other robot ahead (counter-clockwise) and behind, seen from (cx, cy),
-    each taken as 2 pi when no robot lies within half a turn on that side. angular is an index from
-    build_angles; it is used when it was built around (cx, cy), otherwise every robot is scanned."""
-    angles, order, meta = angular
-    theta = math.atan2(py - cy, px - cx)
-    ahead = 2.0 * math.pi
-    behind = 2.0 * math.pi
-    if not (meta[2] == 1.0 and meta[0] == cx and meta[1] == cy):
-        for j in range(pos.shape[0]):
-            if j == i or not valid[j]:
-                continue
-            ahead, behind = _gap_update(wrap(math.atan2(pos[j, 1] - cy, pos[j, 0] - cx) - theta), ahead, behind)
-        return ahead, behind
-    n = np.searchsorted(angles, math.inf, side="left")
-    if n == 0:
-        return ahead, behind
-    p = np.searchsorted(angles[:n], theta, side="right")
-    # The cyclic successor gives the gap ahead; going back past equal bearings, the predecessor the gap behind.
-    for step in range(n):
-        k = (p + step) % n
-        if order[k] != i:
-            ahead, behind = _gap_update(wrap(angles[k] - theta), ahead, behind)
-            break
-    for step in range(n):
-        k = (p - 1 - step) % n
-        if order[k] == i:
-            continue
-        dth = wrap(angles[k] - theta)
-        ahead, behind = _gap_update(dth, ahead, behind)
-        if dth != 0.0:
-            break
-    return ahead, behind
-
-
-@kernel
-def _gap_update(dth, ahead, behind):
-    if dth > 0.0:
-        ahead = min(ahead, dth)
-    elif dth < 0.0:
-        behind = min(behind, -dth)
-    else:
-        ahead = min(ahead, 1e-9)
-    return ahead, behind
+def empty_slots(n):
+    """Storage for the slots of n robots (build_slots)."""
+    return np.full(n, -1, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(n), np.zeros(5)
 
 
 @kernel

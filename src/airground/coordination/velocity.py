@@ -2,9 +2,10 @@
 
 import math
 
+from ..geometry import wrap
 from ..jit import kernel
 from ..sim.layout import D_NEIGH, D_RELAX, D_TARG, EPS, GAP_TOL, K_LIN, NEIGH_TOL, SPACING, V_MAX
-from .index import angular_gaps, nearest_two
+from .index import nearest_two
 
 PAPER, EVEN = 0, 1  # index in sim.layout.SPACING_METHODS
 
@@ -57,37 +58,42 @@ def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale
 
 
 @kernel(inline="always")
-def even_velocity(i, px, py, vlx, vly, positions, valid, angular, tol_scale, c):
+def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
     """Even spacing (our design): towards the circle of radius d_targ around the known target (eq 1) and
-    along it, k_lin d_targ (gap ahead - gap behind)/2, so that the angular gaps to the neighbours ahead
-    and behind become equal. On the circle its only rest point is the even n-gon.
+    along it towards the robot's slot (index.build_slots, from the received positions), k_lin d_targ times
+    the angle to the slot. Every robot steers to the same even polygon, so the angular errors all decay at
+    the rate k_lin whatever the team size, and the robots keep their order around the circle.
 
-    Returns (vx, vy, d_i2VL, spaced): spaced when the two gaps differ by less than tol_scale
-    parking.gap_tol of the even gap 2 pi / n (a local test, so that parked robots never trap the rest)."""
+    Returns (vx, vy, d_i2VL, spaced): spaced when the robot is closer to its slot's point on the circle than
+    tol_scale parking.gap_tol of the arc between two slots, 2 pi d_targ / m, m the robots in the slots (those
+    heard from, and this one)."""
     d_targ = c[D_TARG]
     k_lin = c[K_LIN]
     d_vl = math.hypot(vlx - px, vly - py)
     vx, vy = _pull(px, py, vlx, vly, d_vl, d_targ, k_lin)
-    ahead, behind = angular_gaps(i, px, py, vlx, vly, positions, valid, angular)
-    if d_vl > 1e-9 and ahead < 2.0 * math.pi:
-        vt = 0.5 * k_lin * d_targ * (ahead - behind)
+    rank, _, _, meta = slots
+    spaced = False
+    if rank[i] >= 0 and d_vl > 1e-9:
+        m = meta[3]
+        error = wrap(meta[2] + 2.0 * math.pi * rank[i] / m - math.atan2(py - vly, px - vlx))
+        vt = k_lin * d_targ * error
         # Counter-clockwise tangent at the robot's bearing from the target.
         vx += -vt * (py - vly) / d_vl
         vy += vt * (px - vlx) / d_vl
+        spaced = math.hypot(d_targ * error, d_vl - d_targ) < tol_scale * c[GAP_TOL] * d_targ * 2.0 * math.pi / m
     speed = math.hypot(vx, vy)
     if speed > c[V_MAX]:
         vx *= c[V_MAX] / speed
         vy *= c[V_MAX] / speed
-    even_gap = 2.0 * math.pi / positions.shape[0]
-    spaced = ahead < 2.0 * math.pi and abs(ahead - behind) < tol_scale * c[GAP_TOL] * even_gap
     return vx, vy, d_vl, spaced
 
 
 @kernel(inline="always")
-def coordination_velocity(i, px, py, vlx, vly, positions, valid, grid, angular, relax, tol_scale, c):
+def coordination_velocity(i, px, py, vlx, vly, positions, valid, grid, slots, relax, tol_scale, c):
     """(v_coord x, y, d_i2VL, spaced) of UGV i by the configured spacing strategy (paper or even).
 
-    grid and angular index the received positions (coordination.index); they change speed, not answers."""
+    grid indexes the received positions (coordination.index; it changes speed, not answers); slots are the
+    even slots of the received positions around the known target (index.build_slots)."""
     if c[SPACING] == EVEN:
-        return even_velocity(i, px, py, vlx, vly, positions, valid, angular, tol_scale, c)
+        return even_velocity(i, px, py, vlx, vly, slots, tol_scale, c)
     return paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale, c)

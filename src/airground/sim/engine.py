@@ -8,11 +8,13 @@ import signal
 import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
-from ..coordination.index import build_angles, build_grid, closest_pair, closest_pair_below, empty_grid
+from ..coordination.index import build_grid, build_slots, closest_pair, closest_pair_below, empty_grid
 from ..coordination.velocity import EVEN, PAPER
 from ..jit import kernel
+from ..metrics import tracking
 from ..mission import (
     DONE,
+    FAILED,
     FLAG,
     FLAG_T,
     HAS_VL,
@@ -24,6 +26,9 @@ from ..mission import (
     U1R,
     U2,
     U2R,
+    VL_T,
+    VLVX,
+    VLVY,
     VLX,
     VLY,
     XR,
@@ -32,13 +37,28 @@ from ..mission import (
     Y,
     count_parked,
     decide,
+    known_target,
     new_agents,
 )
-from ..network.links import B_FLAG, B_T, B_X, B_Y, deliverable, publish, received_slot
+from ..network.links import (
+    B_FLAG,
+    B_T,
+    B_VX,
+    B_VY,
+    B_X,
+    B_Y,
+    N_BCAST_COLUMNS,
+    deliver,
+    heard,
+    newest_broadcasts,
+    publish,
+    received_slot,
+)
 from ..scenario import Scenario
 from ..uav.control import N_INTEGRATORS
 from ..uav.flight import transfer_path, uav_step
 from ..uav.params import quadrotor_params
+from ..uav.path import target_at
 from ..ugv.kinematics import unicycle_step
 from .layout import (
     DURATION,
@@ -47,17 +67,18 @@ from .layout import (
     ON_TARGET_SPEED,
     ON_TARGET_TOL,
     PARALLEL,
+    PER_LINK,
     RADIUS,
     SENSE_RADIUS,
     SPACING,
     TARGET_X,
     TARGET_Y,
-    UAV_DELAY,
     UAV_DT,
     UAV_PERIOD,
     UGV_DELAY_STEPS,
     UGV_DT,
     pack_config,
+    ring_steps,
 )
 from .result import SimResult, Status
 
@@ -99,15 +120,51 @@ def _log_uav(st, t, x, w, ref, att, uav_log):
 
 @kernel
 def _maybe_broadcast(st, tu, uav, bcast, c):
-    """The UAV broadcasts its ground projection and park flag when its period comes round."""
+    """The UAV broadcasts its ground projection, ground velocity and park flag when its period comes round."""
     if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
         row = int(st[S_N_BCAST])
         bcast[row, B_T] = tu
         bcast[row, B_X] = uav[0]
         bcast[row, B_Y] = uav[1]
         bcast[row, B_FLAG] = st[S_ON_TARGET]
+        bcast[row, B_VX] = uav[6]
+        bcast[row, B_VY] = uav[7]
         st[S_N_BCAST] = row + 1
         st[S_NEXT_BCAST] += 1
+
+
+@kernel
+def _receive_broadcasts(st, t, a, bcast, last, got, talking, seed, outages, c):
+    """Each UGV that is still working holds the newest broadcast it has received (sample and hold); the park
+    flag latches from the first that carries it."""
+    newest_broadcasts(bcast, int(st[S_N_BCAST]), t, last, got, seed, outages, c)
+    for i in range(a.shape[0]):
+        b = got[i]
+        if b < 0 or not talking[i]:
+            continue
+        last[i] = b
+        a[i, VLX] = bcast[b, B_X]
+        a[i, VLY] = bcast[b, B_Y]
+        a[i, VLVX] = bcast[b, B_VX]
+        a[i, VLVY] = bcast[b, B_VY]
+        a[i, VL_T] = bcast[b, B_T]
+        a[i, HAS_VL] = 1.0
+        if bcast[b, B_FLAG] > 0 and a[i, FLAG] == 0:
+            a[i, FLAG] = 1.0
+            a[i, FLAG_T] = t
+
+
+@kernel
+def _index_inbox(i, t, a, rx_pos, rx_sent, valid, rgrid, slots, c):
+    """Validity, team count and the neighbour indexes of one inbox (what UGV i received); returns the team
+    count (links.heard)."""
+    team = heard(rx_sent, t, valid, c)
+    if c[GRID_H] > 0.0 and c[SPACING] == PAPER:
+        build_grid(rx_pos, valid, c[GRID_H], rgrid[0], rgrid[1], rgrid[2], rgrid[3])
+    if c[SPACING] == EVEN and a[i, HAS_VL] > 0:
+        tx, ty = known_target(a[i], t, c)
+        build_slots(tx, ty, rx_pos, valid, slots)
+    return team
 
 
 @kernel
@@ -131,11 +188,14 @@ def _grid_of_positions(a, c, grid):
 
 
 @kernel(parallel=True)
-def decide_all(t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near, c):
-    """Every UGV decides (mission.decide), in parallel: each reads what it received and senses, and writes
-    only its own row, so the order does not matter and the result is the same on any number of threads."""
+def decide_all(t, a, talking, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid, near, c):
+    """Every working UGV decides (mission.decide) from the same received messages, in parallel: each reads
+    what it received and senses, and writes only its own row, so the order does not matter and the result is
+    the same on any number of threads."""
     for i in prange(a.shape[0]):
-        decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near[get_thread_id()], c)
+        if talking[i]:
+            decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid,
+                   near[get_thread_id()], c)
 
 
 @kernel
@@ -152,72 +212,84 @@ def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c):
 
 
 @kernel
-def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
-              ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near):
+def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase, uav_log, ugv_every, uav_every,
+              w, ref, att, near):
     """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place.
 
-    w (4,), ref (9,), att (3,) hold what the UAV applied over its last step (kept across calls); near
-    (threads, K, 4) is scratch for the neighbours each thread's UGV senses."""
+    net: the network's state (_network_state); w (4,), ref (9,), att (3,) hold what the UAV applied over
+    its last step (kept across calls); near (threads, K, 4) is scratch for the neighbours each thread's UGV
+    senses."""
+    (hist, hist_phase, hist_t, bcast, bc_last, got, inbox_pos, inbox_phase, inbox_t, inbox_step, fail_t,
+     outages, seed) = net
     n = a.shape[0]
     dt = c[UGV_DT]
     uav_dt = c[UAV_DT]
     n_sub = int(c[N_SUB])
     delay_steps = int(c[UGV_DELAY_STEPS])
     n_max = int(round(c[DURATION] / dt))
+    per_link = c[PER_LINK] > 0
+    n_wp = int(path[8])
+    target_path = path[9:9 + 3 * n_wp].reshape((n_wp, 3))
     rx_valid = np.zeros(n, dtype=np.bool_)
+    talking = np.ones(n, dtype=np.bool_)
+    not_heard = np.full(n, -1.0)
     x_before = np.zeros(12)
-    h = c[GRID_H]
     cap = 1
     while cap < 2 * n:
         cap *= 2
     sgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
     rgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
-    rang = (np.zeros(n), np.arange(n), np.zeros(3))
+    slots = (np.full(n, -1, dtype=np.int64), np.arange(n), np.zeros(n), np.zeros(5))
     _grid_of_positions(a, c, sgrid)
     k = int(st[S_K])
     while k < k_end and st[S_STATUS] == RUNNING:
         t = k * dt
+        for i in range(n):
+            talking[i] = t < fail_t[i]
         _maybe_broadcast(st, t, uav, bcast, c)
-        # UAV broadcasts that have arrived: each UGV holds the latest (sample and hold, latched flag).
-        first = int(st[S_RX_NEXT])
-        arrived = deliverable(bcast, int(st[S_N_BCAST]), first, t, c[UAV_DELAY])
-        if arrived > first:
-            m = bcast[arrived - 1]
-            for i in range(n):
-                a[i, VLX] = m[B_X]
-                a[i, VLY] = m[B_Y]
-                a[i, HAS_VL] = 1.0
-                if m[B_FLAG] > 0 and a[i, FLAG] == 0:
-                    a[i, FLAG] = 1.0
-                    a[i, FLAG_T] = t
-            st[S_RX_NEXT] = arrived
-        # UGV messages: publish this step's, read those sent delay_steps ago.
-        publish(hist, hist_phase, k, a[:, X:Y + 1], a[:, PHASE])
-        slot = received_slot(k, delay_steps, hist.shape[0])
-        rx_valid[:] = slot >= 0
-        s = max(slot, 0)
+        _receive_broadcasts(st, t, a, bcast, bc_last, got, talking, seed, outages, c)
+        # UGV messages: publish this step's; deliver what has arrived.
+        publish(hist, hist_phase, hist_t, k, t, a[:, X:Y + 1], a[:, PHASE], talking)
         sensed = a[:, X:Y + 1]
-        rx_pos = hist[s]
-        # Indexes of the received positions for the spacing law in use: nearest neighbours for the
-        # paper's, bearings around the (shared) known target for even spacing.
-        if h > 0.0 and c[SPACING] == PAPER:
-            build_grid(rx_pos, rx_valid, h, rgrid[0], rgrid[1], rgrid[2], rgrid[3])
-        if h > 0.0 and c[SPACING] == EVEN and a[0, HAS_VL] > 0:
-            build_angles(a[0, VLX], a[0, VLY], rx_pos, rx_valid, rang[0], rang[1], rang[2])
-        parked = count_parked(hist_phase[s], rx_valid)
-        if c[PARALLEL] > 0:
-            decide_all(t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near, c)
-        else:
+        if per_link:
+            deliver(k, hist, hist_phase, hist_t, inbox_pos, inbox_phase, inbox_t, inbox_step, seed, c)
             for i in range(n):
-                decide(i, t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near[0], c)
+                if talking[i]:
+                    team = _index_inbox(i, t, a, inbox_pos[i], inbox_t[i], rx_valid, rgrid, slots, c)
+                    parked = count_parked(inbox_phase[i], rx_valid)
+                    decide(i, t, a, inbox_pos[i], inbox_phase[i], rx_valid, rgrid, slots, parked, team, sensed,
+                           sgrid, near[0], c)
+        else:
+            # Every UGV received the same messages, sent delay_steps ago: one shared inbox.
+            slot = received_slot(k, delay_steps, hist.shape[0])
+            s = max(slot, 0)
+            rx_sent = hist_t[s] if slot >= 0 else not_heard
+            first = 0
+            while first < n - 1 and not talking[first]:
+                first += 1
+            team = _index_inbox(first, t, a, hist[s], rx_sent, rx_valid, rgrid, slots, c)
+            parked = count_parked(hist_phase[s], rx_valid)
+            if c[PARALLEL] > 0:
+                decide_all(t, a, talking, hist[s], hist_phase[s], rx_valid, rgrid, slots, parked, team, sensed,
+                           sgrid, near, c)
+            else:
+                for i in range(n):
+                    if talking[i]:
+                        decide(i, t, a, hist[s], hist_phase[s], rx_valid, rgrid, slots, parked, team, sensed,
+                               sgrid, near[0], c)
+        # A failed UGV stands where it is.
+        all_done = True
+        for i in range(n):
+            if not talking[i]:
+                a[i, PHASE] = FAILED
+                for col in (U1, U2, U1R, U2R):
+                    a[i, col] = 0.0
+            elif a[i, PHASE] != DONE:
+                all_done = False
         if _separation(a, sgrid, c, st):
             st[S_COLLISIONS] += 1
             st[S_STATUS] = COLLISION
             break
-        all_done = True
-        for i in range(n):
-            if a[i, PHASE] != DONE:
-                all_done = False
         if k % ugv_every == 0:
             _log_ugv(st, t, a, ugv_log, ugv_phase)
         # UAV substeps, broadcasting at its own rate.
@@ -230,10 +302,11 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
             if sub == 0 and k % uav_every == 0:
                 _log_uav(st, t, x_before, w, ref, att, uav_log)
             if st[S_ON_TARGET] == 0:
-                ex = uav[0] - c[TARGET_X]
-                ey = uav[1] - c[TARGET_Y]
-                if (math.hypot(ex, ey) < c[ON_TARGET_TOL]
-                        and math.sqrt(uav[6] ** 2 + uav[7] ** 2 + uav[8] ** 2) < c[ON_TARGET_SPEED]):
+                gx, gy, gvx, gvy = c[TARGET_X], c[TARGET_Y], 0.0, 0.0
+                if n_wp > 0:
+                    gx, gy, gvx, gvy = target_at(tu + uav_dt, target_path)
+                if (math.hypot(uav[0] - gx, uav[1] - gy) < c[ON_TARGET_TOL]
+                        and math.sqrt((uav[6] - gvx) ** 2 + (uav[7] - gvy) ** 2 + uav[8] ** 2) < c[ON_TARGET_SPEED]):
                     st[S_ON_TARGET] = 1.0
                     st[S_T_ON_TARGET] = tu + uav_dt
         # UGVs move with the commands they chose; reference robots with theirs.
@@ -264,6 +337,23 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
             st[S_STATUS] = TIMEOUT
     if st[S_STATUS] != RUNNING:
         finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, sgrid, c)
+
+
+def _network_state(scenario: Scenario, c: np.ndarray, seed: int) -> tuple:
+    """Arrays of the simulated network: the ring of sent UGV messages (positions, phases, send times), the
+    UAV broadcast log and what each UGV last received of it, per-link inboxes (one per receiver, only when
+    the links differ), failure times, UAV link outages and the seed of the link draws."""
+    n = scenario.n_ugv
+    ring = ring_steps(scenario)
+    m = n if c[PER_LINK] > 0 else 1
+    fail_t = np.full(n, np.inf)
+    for f in scenario.failures:
+        fail_t[scenario.ugv_names.index(f.ugv)] = f.at
+    outages = np.array(scenario.network.outages, dtype=np.float64).reshape(-1, 2)
+    n_bcast = int(math.ceil(scenario.duration * scenario.network.uav_rate_hz)) + 2
+    return (np.zeros((ring, n, 2)), np.zeros((ring, n)), np.full((ring, n), -1.0), np.zeros((n_bcast, N_BCAST_COLUMNS)),
+            np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64), np.zeros((m, m, 2)), np.zeros((m, m)),
+            np.full((m, m), -1.0), np.full((m, m), -1, dtype=np.int64), fail_t, outages, np.int64(seed))
 
 
 @contextlib.contextmanager
@@ -300,16 +390,15 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     qp = quadrotor_params(scenario.uav.params)
     target = np.array(scenario.target.position)
     goal = np.array([target[0], target[1], scenario.uav.altitude])
-    path = transfer_path(scenario.uav.position, goal, scenario.uav.cruise_speed, scenario.uav.max_accel)
+    path = transfer_path(scenario.uav.position, goal, scenario.uav.cruise_speed, scenario.uav.max_accel,
+                         waypoints=scenario.target.path(scenario.duration) if scenario.target.moves else None)
     uav = np.zeros(12)
     uav[:3] = scenario.uav.position
     integ = np.zeros(N_INTEGRATORS)
     dt = scenario.sim.ugv_dt
     n_max = int(round(scenario.duration / dt))
-    delay = int(c[UGV_DELAY_STEPS])
-    hist = np.zeros((delay + 1, n, 2))
-    hist_phase = np.zeros((delay + 1, n))
-    bcast = np.zeros((int(math.ceil(scenario.duration * scenario.network.uav_rate_hz)) + 2, 4))
+    net = _network_state(scenario, c, seed)
+    bcast = net[3]
     ugv_every = _log_every(scenario.log.ugv_rate_hz, dt)
     uav_every = _log_every(scenario.log.uav_rate_hz, dt)
     st = np.zeros(N_STATE)
@@ -340,8 +429,8 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     st[S_MIN_SEP] = closest_pair(a[:, X:Y + 1], c[GRID_H], grid)
     with _sigint_as_flag() as interrupted:
         while st[S_STATUS] == RUNNING:
-            run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
-                      hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near)
+            run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, net, ugv_log,
+                      ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near)
             keep_chunk()
             if interrupted() and st[S_STATUS] == RUNNING:
                 st[S_STATUS] = INTERRUPTED
@@ -351,7 +440,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     ugv_all = np.concatenate(ugv_parts)
     uav_all = np.concatenate(uav_parts)
     nb = int(st[S_N_BCAST])
-    return SimResult(
+    result = SimResult(
         scenario=scenario, seed=seed, status=Status(int(st[S_STATUS])), t_end=float(st[S_T_END]),
         t_formation=None if math.isnan(st[S_T_FORMATION]) else float(st[S_T_FORMATION]),
         t_on_target=None if math.isnan(st[S_T_ON_TARGET]) else float(st[S_T_ON_TARGET]),
@@ -365,3 +454,19 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
         diverged_vehicle=None if st[S_BAD] == -2 else ("UAV" if st[S_BAD] == -1 else f"R{int(st[S_BAD]) + 1}"),
         uav_goal=goal,
     )
+    if scenario.target.velocity is not None and result.status == Status.TIMEOUT:
+        _judge_escort(result)
+    return result
+
+
+def _judge_escort(result: SimResult) -> None:
+    """A target that never stops makes the mission an escort that lasts the whole run: it is done when the
+    formation holds at the end (every working UGV within parking.radius_tol of the circle, neighbour
+    distances within parking.neigh_tol), and t_formation is when it last started to hold."""
+    pk = result.scenario.parking
+    track = tracking(result)
+    held = (track[:, 4] < pk.radius_tol) & (track[:, 5] < 100.0 * pk.neigh_tol)
+    if held[-1]:
+        start = len(held) - np.argmin(held[::-1]) if not held.all() else 0
+        result.status = Status.DONE
+        result.t_formation = float(track[start, 0])

@@ -1,4 +1,4 @@
-"""Writing a SimResult to a results directory: summary.json, ugv.csv, uav.csv, broadcasts.csv and the
+"""Writing a SimResult to a results directory: summary.json, ugv.csv, uav.csv, broadcasts.csv, tracking.csv and the
 resolved scenario.toml. Every file is written to a temporary name and renamed, so a file is whole or
 absent; an existing results directory is only replaced when asked."""
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import tomli_w
 
-from ..metrics import summary
+from ..metrics import TRACKING_COLUMNS, summary, tracking
 from ..mission import PHASE_NAMES
 from .result import SimResult
 
@@ -86,6 +86,7 @@ def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
     _atomic_write(out / "ugv.csv", _csv(UGV_COLUMNS, ugv_rows))
     _atomic_write(out / "uav.csv", _csv(UAV_COLUMNS, uav_rows))
     _atomic_write(out / "broadcasts.csv", _csv(BROADCAST_COLUMNS, b_rows))
+    _atomic_write(out / "tracking.csv", _csv(TRACKING_COLUMNS, [list(map(_f, row)) for row in tracking(result)]))
     _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
     # summary.json last: its presence marks a complete run.
     _atomic_write(out / "summary.json", json.dumps(_finite(summary(result)), indent=2, allow_nan=False) + "\n")

@@ -11,8 +11,9 @@ from ..scenario import Scenario
  W_MAX, RADIUS, K1, K2, K_PSI, REF_FRACTION, K3, K4, RADIUS_TOL, NEIGH_TOL, FALLBACK_S, TURN_TOL,
  HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
  UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
- GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL) = range(44)
-N_CONFIG = 44
+ GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL, UGV_DELAY, LOSS, JITTER, UGV_RANGE, UGV_TIMEOUT,
+ PER_LINK, MOVING) = range(51)
+N_CONFIG = 51
 
 AVOIDANCE_METHODS = ("none", "region", "region-nearest")
 SPACING_METHODS = ("paper", "even")
@@ -41,6 +42,11 @@ def uses_grid(sc: Scenario) -> bool:
     return sc.sim.neighbour_search == "grid" or (sc.sim.neighbour_search == "auto" and sc.n_ugv >= GRID_FROM)
 
 
+def ring_steps(sc: Scenario) -> int:
+    """Length of the ring of sent UGV messages: the longest delivery delay in control steps, plus one."""
+    return delay_steps(sc.network.ugv_delay_s + sc.network.jitter_s, sc.sim.ugv_dt) + 1
+
+
 def pack_config(sc: Scenario) -> np.ndarray:
     c = np.zeros(N_CONFIG)
     f, co, av, ug, tr, pk, ua, nw, sm = (sc.formation, sc.coordination, sc.avoidance, sc.ugv, sc.tracking,
@@ -64,6 +70,9 @@ def pack_config(sc: Scenario) -> np.ndarray:
         RELAX_FALLBACK: pk.fallback == "restore-second-neighbour",
         GRID_H: sense_radius(sc) if uses_grid(sc) else 0.0, SENSE_RADIUS: sense_radius(sc),
         PARALLEL: sm.parallel == "on" or (sm.parallel == "auto" and sc.n_ugv >= PARALLEL_FROM),
+        UGV_DELAY: nw.ugv_delay_s, LOSS: nw.loss, JITTER: nw.jitter_s,
+        UGV_RANGE: math.inf if nw.ugv_range is None else nw.ugv_range, UGV_TIMEOUT: nw.ugv_timeout_s,
+        PER_LINK: nw.per_link, MOVING: sc.target.moves,
     }
     assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
     for index, v in values.items():

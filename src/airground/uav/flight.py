@@ -58,14 +58,16 @@ class Flight:
         return float(np.linalg.norm(self.x[-1, :3] - self.goal))
 
 
-def transfer_path(start, goal, cruise_speed=2.0, max_accel=1.0, t0=0.0) -> np.ndarray:
-    """Packed minimum-jerk path (8,) from start to goal that respects cruise_speed and max_accel."""
+def transfer_path(start, goal, cruise_speed=2.0, max_accel=1.0, t0=0.0, waypoints=None) -> np.ndarray:
+    """Packed minimum-jerk path (path.min_jerk) from start to goal that respects cruise_speed and max_accel;
+    with waypoints (K, 3) = [t, x, y] the goal's x, y then follow a target moving through them."""
     start = np.asarray(start, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
     if start.shape != (3,) or goal.shape != (3,):
         raise ValueError("start and goal must have shape (3,)")
+    wp = np.zeros((0, 3)) if waypoints is None else np.asarray(waypoints, dtype=np.float64)
     T = min_jerk_duration(float(np.linalg.norm(goal - start)), cruise_speed, max_accel)
-    return np.concatenate([start, goal, [t0, T]])
+    return np.concatenate([start, goal, [t0, T, len(wp)], wp.ravel()])
 
 
 def fly(start, goal, duration, params: QuadrotorParams = QuadrotorParams(), gains: UAVGains = UAVGains(),

@@ -1,4 +1,5 @@
-"""Smooth reference path for the UAV: a minimum-jerk transfer between two points (SPEC 7)."""
+"""Smooth reference path for the UAV (SPEC 7): a minimum-jerk transfer between two points, or onto a target
+moving through way-points."""
 
 import math
 
@@ -16,10 +17,29 @@ def min_jerk_duration(distance: float, v_max: float, a_max: float, t_min: float 
 
 
 @kernel
+def target_at(t, waypoints):
+    """Position and velocity (x, y, vx, vy) at time t of a target moving in straight lines through
+    waypoints (K, 3) = [t, x, y] (times increasing, the first 0) and resting at the last."""
+    k = waypoints.shape[0] - 1
+    if t >= waypoints[k, 0]:
+        return waypoints[k, 1], waypoints[k, 2], 0.0, 0.0
+    while k > 0 and waypoints[k - 1, 0] > t:
+        k -= 1
+    if k == 0:
+        return waypoints[0, 1], waypoints[0, 2], 0.0, 0.0
+    t0, t1 = waypoints[k - 1, 0], waypoints[k, 0]
+    vx = (waypoints[k, 1] - waypoints[k - 1, 1]) / (t1 - t0)
+    vy = (waypoints[k, 2] - waypoints[k - 1, 2]) / (t1 - t0)
+    return waypoints[k - 1, 1] + vx * (t - t0), waypoints[k - 1, 2] + vy * (t - t0), vx, vy
+
+
+@kernel
 def min_jerk(t, path, ref):
     """Reference at time t into ref (9,) = position, velocity, acceleration (3 each).
 
-    path (8,) = [x0, y0, z0, x1, y1, z1, t0, T]: from p0 at t0 to p1 at t0 + T, at rest at both ends.
+    path = [x0, y0, z0, x1, y1, z1, t0, T, K, K way-points t, x, y]: from p0 at t0 to p1 at t0 + T, at rest
+    at both ends. With way-points (K > 0) p1's x, y follow the target (target_at): the reference is
+    p0 + (p1(t) - p0) s(t), which ends on the moving target, with its velocity and acceleration.
     """
     t0 = path[6]
     T = path[7]
@@ -34,8 +54,12 @@ def min_jerk(t, path, ref):
     if t - t0 >= T or t < t0:
         ds = 0.0
         dds = 0.0
-    for k in range(3):
-        delta = path[3 + k] - path[k]
+    gx, gy, gvx, gvy = path[3], path[4], 0.0, 0.0
+    n_wp = int(path[8])
+    if n_wp > 0:
+        gx, gy, gvx, gvy = target_at(t, path[9:9 + 3 * n_wp].reshape((n_wp, 3)))
+    for k, g, gv in ((0, gx, gvx), (1, gy, gvy), (2, path[5], 0.0)):
+        delta = g - path[k]
         ref[k] = path[k] + delta * s
-        ref[3 + k] = delta * ds
-        ref[6 + k] = delta * dds
+        ref[3 + k] = delta * ds + gv * s
+        ref[6 + k] = delta * dds + 2.0 * gv * ds
