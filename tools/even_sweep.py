@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from helpers import random_scenario  # noqa: E402
-
 from airground import simulate  # noqa: E402
 from airground.metrics import summary  # noqa: E402
+from helpers import random_scenario  # noqa: E402
 
 
 def main():

@@ -9,7 +9,7 @@ from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ..metrics import angular_neighbours
+from ..metrics import angular_neighbours, target_position, tracking
 from ..mission import COORD, ORIENT, PARK, PHASE_NAMES
 from ..sim.result import SimResult
 from .style import PHASE_COLORS, REFERENCE_COLOR, UAV_COLOR, draw_target, set_square_limits, ugv_colors
@@ -37,8 +37,7 @@ def received_broadcast(result: SimResult, times) -> np.ndarray:
 
 def surround_time(result: SimResult) -> float:
     """First time (s) any UGV leaves COORD or comes within 1.5 d_targ of the target (else t_end)."""
-    target = np.asarray(result.scenario.target.position)
-    d = np.linalg.norm(result.ugv_pose[:, :, :2] - target, axis=2)
+    d = np.linalg.norm(result.ugv_pose[:, :, :2] - target_position(result, result.ugv_t)[:, None, :], axis=2)
     hit = np.any((result.ugv_phase != COORD) | (d < 1.5 * result.scenario.formation.d_targ), axis=1)
     return float(result.ugv_t[np.argmax(hit)]) if hit.any() else float(result.t_end)
 
@@ -262,7 +261,7 @@ def plot_distances(result: SimResult, axes=None) -> Figure:
     xy = result.ugv_pose[:, :, :2]
     names = sc.ugv_names
     colors = ugv_colors(result.n_ugv)
-    d = np.linalg.norm(xy - np.asarray(sc.target.position), axis=2)
+    d = np.linalg.norm(xy - target_position(result, t)[:, None, :], axis=2)
     ax = axes[0]
     for i in range(result.n_ugv):
         ax.plot(t, d[:, i], color=colors[i], lw=1.3, label=names[i])
@@ -299,9 +298,35 @@ def plot_distances(result: SimResult, axes=None) -> Figure:
     ax.set_ylabel("phase")
     ax.set_xlabel("time (s)")
     fig.legend(handles=[Patch(facecolor=c, edgecolor="0.5", label=n) for n, c in zip(PHASE_NAMES, PHASE_COLORS)],
-               loc="outside lower center", ncol=4, fontsize="small", title="phase", title_fontsize="small")
+               loc="outside lower center", ncol=5, fontsize="small", title="phase", title_fontsize="small")
     ax.set_xlim(t[0], t[-1])
     fig.suptitle(_title(result, "distances to the target and between neighbours; phases"))
+    return fig
+
+
+def plot_tracking(result: SimResult, axes=None) -> Figure:
+    """The formation's errors over time (metrics.tracking, tracking.csv): distances of the UAV and of the
+    UGVs' centroid from the target, the largest radius error, and the largest neighbour error."""
+    fig, axes = _figure_panels(axes, 2, (10, 6), nrows=2, sharex=True)
+    track = tracking(result)
+    t = track[:, 0]
+    ax = axes[0]
+    ax.plot(t, track[:, 3], color=UAV_COLOR, lw=1.3, label="UAV to target")
+    ax.plot(t, track[:, 6], color="tab:green", lw=1.3, label="UGV centroid to target")
+    ax.plot(t, track[:, 4], color="0.3", lw=1.3, label="largest |distance to target - d_targ|")
+    ax.set_ylabel("error (m)")
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.legend(loc="upper right", fontsize="small")
+    ax = axes[1]
+    ax.plot(t, track[:, 5], color="0.3", lw=1.3)
+    ax.set_ylabel("largest neighbour error (%)")
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    _mark_events(axes, milestones(result))
+    ax.set_xlim(t[0], t[-1])
+    fig.suptitle(_title(result, "tracking errors over time"))
     return fig
 
 
@@ -312,6 +337,7 @@ FIGURES = {
     "uav_attitude": plot_uav_attitude,
     "uav_position": plot_uav_position,
     "distances": plot_distances,
+    "tracking": plot_tracking,
 }
 
 

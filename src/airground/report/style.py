@@ -10,7 +10,8 @@ UAV_COLOR = "black"
 REFERENCE_COLOR = "tab:gray"  # references of the UAV controller, dashed
 TARGET_COLOR = "tab:red"
 BROADCAST_COLOR = "darkgoldenrod"
-PHASE_COLORS = ("#f0f0f0", "#bdbdbd", "#737373", "#252525")  # COORD, PARK, ORIENT, DONE: light to dark
+# COORD, PARK, ORIENT, DONE: light to dark; FAILED apart, in red.
+PHASE_COLORS = ("#f0f0f0", "#bdbdbd", "#737373", "#252525", "#d62728")
 
 
 def ugv_colors(n: int) -> list:
@@ -28,8 +29,17 @@ def circle_xy(center, radius: float, n: int = 200) -> np.ndarray:
 
 
 def draw_target(ax, scenario, label: bool = True):
-    """Draw the target and the d_targ circle on a 2D or 3D Axes (at z = 0)."""
+    """Draw the target and the d_targ circle on a 2D or 3D Axes (at z = 0); a moving target at its start, with
+    its path dotted."""
     t = scenario.target.position
+    if scenario.target.moves:
+        wp = scenario.target.path(scenario.duration)
+        wp = wp[wp[:, 0] <= scenario.duration + 1.0]
+        path_label = "target path" if label else None
+        if ax.name == "3d":
+            ax.plot(wp[:, 1], wp[:, 2], 0.0, color=TARGET_COLOR, ls=":", lw=1.2, label=path_label)
+        else:
+            ax.plot(wp[:, 1], wp[:, 2], color=TARGET_COLOR, ls=":", lw=1.2, label=path_label, zorder=1)
     c = circle_xy(t, scenario.formation.d_targ)
     circle_label = f"d_targ circle ({scenario.formation.d_targ:g} m)" if label else None
     target_label = "target T" if label else None
