@@ -55,7 +55,7 @@ def test_paper_velocity_matches_spec_equations():
         vl = rng.uniform(-3, 3, size=2)
         i = 2
         vx, vy, d_vl, spaced = paper_velocity(i, pos[i, 0], pos[i, 1], vl[0], vl[1], pos, np.ones(5, bool),
-                                              no_grid(5), True, 1.0, C)
+                                              no_grid(5), True, 1.0, 5, C)
         want = reference_eqs_1_to_3(pos[i], vl, np.delete(pos, i, axis=0), SC.formation.d_targ, SC.d_neigh,
                                     SC.formation.d_relax, SC.coordination.k_lin, SC.coordination.eps,
                                     SC.ugv.v_max)
@@ -66,11 +66,28 @@ def test_paper_velocity_matches_spec_equations():
     assert hits_relaxed > 5 and hits_saturated > 5  # both branches were exercised
 
 
+def test_paper_law_spaces_for_the_team_it_still_counts():
+    """After a failure (4 of 5 UGVs counted) the desired neighbour distance is the chord of the square,
+    unless the file sets formation.d_neigh."""
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(-6, 6, size=(5, 2))
+    valid = np.array([True, True, True, False, True])
+    others = np.delete(pos, [2, 3], axis=0)
+    args = (2, pos[2, 0], pos[2, 1], 0.5, -0.5, pos, valid, no_grid(5), True, 1.0, 4)
+    fo = SC.formation
+    chord = 2 * fo.d_targ * math.sin(math.pi / 4)
+    for c, d_neigh in ((C, chord), (pack_config(SC.replace(**{"formation.d_neigh": 2.2})), 2.2)):
+        vx, vy, *_ = paper_velocity(*args, c)
+        want = reference_eqs_1_to_3(pos[2], np.array([0.5, -0.5]), others, fo.d_targ, d_neigh, fo.d_relax,
+                                    SC.coordination.k_lin, SC.coordination.eps, SC.ugv.v_max)
+        np.testing.assert_allclose([vx, vy], want, rtol=1e-12, atol=1e-12)
+
+
 def test_eq1_pushes_outward_inside_the_circle_and_inward_outside():
     far = np.array([[50.0, 50.0], [-50.0, 50.0]])  # neighbours far away and at d_neigh from nothing
     for r, sign in ((1.0, -1), (6.0, +1)):
         vx, vy, *_ = paper_velocity(0, r, 0.0, 0.0, 0.0, np.vstack([[r, 0.0], far]), np.ones(3, bool),
-                                    no_grid(3), True, 1.0, C)
+                                    no_grid(3), True, 1.0, 3, C)
         assert np.sign(-vx) == sign  # velocity towards VL (at the origin) is negative x
 
 

@@ -43,6 +43,13 @@ def survivor_d_neigh(sc, m: int) -> float:
         math.pi / m)
 
 
+def survivors(result: SimResult) -> list[int]:
+    """Indices of the UGVs that had not failed by the end of the run."""
+    sc = result.scenario
+    failed = {sc.ugv_names.index(f.ugv) for f in sc.failures if f.at < result.t_end}
+    return [i for i in range(sc.n_ugv) if i not in failed]
+
+
 def tracking(result: SimResult) -> np.ndarray:
     """The formation's errors at every logged UGV time (T, 7), columns TRACKING_COLUMNS: the target, the
     UAV's horizontal distance to it, and over the UGVs still working: the largest |distance to target -
@@ -77,12 +84,11 @@ def summary(result: SimResult) -> dict:
     survivors, around the even polygon of the survivors."""
     sc = result.scenario
     target = target_position(result, result.t_end)
-    failed = [sc.ugv_names.index(f.ugv) for f in sc.failures if f.at < result.t_end]
-    alive = [i for i in range(sc.n_ugv) if i not in failed]
+    alive = survivors(result)
     final = result.final_poses[alive]
     names = [sc.ugv_names[i] for i in alive]
     d_targ = sc.formation.d_targ
-    d_neigh = survivor_d_neigh(sc, len(alive)) if failed else sc.d_neigh
+    d_neigh = survivor_d_neigh(sc, len(alive)) if len(alive) < sc.n_ugv else sc.d_neigh
     to_target = []
     headings = []
     for i, (x, y, psi) in enumerate(final):
@@ -121,7 +127,7 @@ def summary(result: SimResult) -> dict:
         "uav_final_error": float(np.linalg.norm(uav_final - uav_goal)),
         "uav_saturated_time": result.saturated_time,
         "diverged_vehicle": result.diverged_vehicle,
-        "failures": [{"ugv": f.ugv, "at": f.at, "failed": sc.ugv_names.index(f.ugv) in failed,
+        "failures": [{"ugv": f.ugv, "at": f.at, "failed": sc.ugv_names.index(f.ugv) not in alive,
                       "position": [float(v) for v in result.final_poses[sc.ugv_names.index(f.ugv), :2]]}
                      for f in sc.failures],
         "survivors": names,

@@ -116,7 +116,7 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx
         relax = not (late and c[RELAX_FALLBACK] > 0)
         tol_scale = 2.0 if late and c[RELAX_FALLBACK] == 0 else 1.0
         vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, rx_pos, rx_valid, rx_grid, rx_slots,
-                                                     relax, tol_scale, c)
+                                                     relax, tol_scale, rx_team, c)
         # Park when every objective of this UGV holds within tolerance (and the target it knows is at rest);
         # a parked UGV whose neighbours drift out of tolerance coordinates again (parking is not a trap for
         # the others).

@@ -4,7 +4,7 @@ import math
 
 from ..geometry import wrap
 from ..jit import kernel
-from ..sim.layout import D_NEIGH, D_RELAX, D_TARG, EPS, GAP_TOL, K_LIN, NEIGH_TOL, SPACING, V_MAX
+from ..sim.layout import D_NEIGH, D_NEIGH_SET, D_RELAX, D_TARG, EPS, GAP_TOL, K_LIN, NEIGH_TOL, SPACING, V_MAX
 from .index import nearest_two
 
 PAPER, EVEN = 0, 1  # index in sim.layout.SPACING_METHODS
@@ -20,15 +20,19 @@ def _pull(px, py, qx, qy, d, desired, k_lin):
 
 
 @kernel(inline="always")
-def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale, c):
+def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale, team, c):
     """v_coord of UGV i at (px, py) from the known virtual leader VL and the received positions of the
     others (N, 2): eq 1 (towards VL), eq 2 (two nearest neighbours, the second relaxed inside d_relax of
     the known target when relax is true), eq 3 (adaptive convex combination), saturated to v_max.
 
     Returns (vx, vy, d_i2VL, spaced): spaced is the paper's parking test on the neighbours, both nearest
-    within tol d_neigh of d_neigh (SPEC 6), with tol = tol_scale parking.neigh_tol."""
+    within tol d_neigh of d_neigh (SPEC 6), with tol = tol_scale parking.neigh_tol. When the UGV counts
+    fewer UGVs in the team than started (failures, network.links.heard) and the file does not set d_neigh,
+    d_neigh is the chord of the even polygon of those it counts."""
     d_targ = c[D_TARG]
     d_neigh = c[D_NEIGH]
+    if team < positions.shape[0] and c[D_NEIGH_SET] == 0 and team >= 2:
+        d_neigh = 2.0 * d_targ * math.sin(math.pi / team)
     k_lin = c[K_LIN]
     d_vl = math.hypot(vlx - px, vly - py)
     vvx, vvy = _pull(px, py, vlx, vly, d_vl, d_targ, k_lin)
@@ -89,11 +93,12 @@ def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
 
 
 @kernel(inline="always")
-def coordination_velocity(i, px, py, vlx, vly, positions, valid, grid, slots, relax, tol_scale, c):
+def coordination_velocity(i, px, py, vlx, vly, positions, valid, grid, slots, relax, tol_scale, team, c):
     """(v_coord x, y, d_i2VL, spaced) of UGV i by the configured spacing strategy (paper or even).
 
     grid indexes the received positions (coordination.index; it changes speed, not answers); slots are the
-    even slots of the received positions around the known target (index.build_slots)."""
+    even slots of the received positions around the known target (index.build_slots); team: how many UGVs
+    this one counts in the team (network.links.heard)."""
     if c[SPACING] == EVEN:
         return even_velocity(i, px, py, vlx, vly, slots, tol_scale, c)
-    return paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale, c)
+    return paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale, team, c)

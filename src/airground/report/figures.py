@@ -9,7 +9,7 @@ from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ..metrics import angular_neighbours, target_position, tracking
+from ..metrics import angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
 from ..mission import COORD, ORIENT, PARK, PHASE_NAMES
 from ..sim.result import SimResult
 from .style import PHASE_COLORS, REFERENCE_COLOR, UAV_COLOR, draw_target, set_square_limits, ugv_colors
@@ -50,8 +50,11 @@ def snapshot_times(result: SimResult) -> list[tuple[str, float]]:
 
 
 def neighbour_pairs(result: SimResult) -> list[tuple[int, int]]:
-    """UGV index pairs adjacent in angular order around the target in the final formation (as summary.json)."""
-    return angular_neighbours(result.final_poses, result.scenario.target.position)
+    """UGV index pairs adjacent in angular order around the target in the final formation of the survivors
+    (as summary.json)."""
+    alive = survivors(result)
+    pairs = angular_neighbours(result.final_poses[alive], target_position(result, result.t_end))
+    return [(alive[i], alive[j]) for i, j in pairs]
 
 
 def milestones(result: SimResult) -> list[tuple[str, float]]:
@@ -276,8 +279,9 @@ def plot_distances(result: SimResult, axes=None) -> Figure:
         a, = ax.plot(t, dij, color=colors[i], lw=1.6)
         b, = ax.plot(t, dij, color=colors[j], lw=1.6, ls=(0, (3, 3)))
         handles.append(((a, b), f"{names[i]}-{names[j]}"))
-    ref = ax.axhline(sc.d_neigh, color="0.2", ls="--", lw=1.0)
-    handles.append((ref, f"d_neigh = {sc.d_neigh:.3f} m"))
+    d_neigh = survivor_d_neigh(sc, len(survivors(result)))
+    ref = ax.axhline(d_neigh, color="0.2", ls="--", lw=1.0)
+    handles.append((ref, f"d_neigh = {d_neigh:.3f} m"))
     ax.legend([h for h, _ in handles], [s for _, s in handles], handler_map={tuple: HandlerTuple(ndivide=1)},
               loc="upper right", fontsize="small", ncol=2, title="final angular neighbours",
               title_fontsize="small")
