@@ -14,7 +14,10 @@ from airground.metrics import summary
 from airground.scenario import scenario_from_dict
 from airground.swarm import random_poses
 
-BASE = load_scenario("paper-3").replace(duration=3.0).to_dict()
+# paper-3 with every kind of key set: lossy links, an outage, a failure, a moving target.
+BASE = load_scenario("paper-3").replace(**{
+    "duration": 3.0, "network.loss": 0.1, "network.jitter_s": 0.05, "network.outages": [[1.0, 2.0]],
+    "failures": [{"ugv": "R2", "at": 2.0}], "target.waypoints": [[2.0, 1.0, 1.0]]}).to_dict()
 
 BAD_VALUES = [-1.0, 0.0, math.nan, math.inf, -math.inf, 1e300, "text", True, [], [1.0], {"x": 1}, 7, -7]
 
