@@ -12,10 +12,11 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from PIL import Image
 
+from ..metrics import target_position
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
 from .figures import index_at, received_broadcast
-from .style import BROADCAST_COLOR, UAV_COLOR, draw_target, set_square_limits, ugv_colors
+from .style import BROADCAST_COLOR, TARGET_COLOR, UAV_COLOR, circle_xy, draw_target, set_square_limits, ugv_colors
 
 FIGSIZE = (9.6, 8.0)  # inches; at 100 dpi 960 x 800 px, both multiples of 16 as H.264 encoders like
 TRAIL_S = 10.0  # length of the trails, s of simulated time
@@ -67,6 +68,9 @@ class _Scene:
         self.heard = ax.plot([], [], color=BROADCAST_COLOR, marker="D", mfc="none", mew=2, ms=11, ls="none",
                              zorder=5, **moving)[0]
         self.lag = ax.plot([], [], color=BROADCAST_COLOR, ls="--", lw=1.2, **moving)[0]
+        # A moving target: where it is now, with its circle (the static scene shows its start and path).
+        self.target = ax.plot([], [], color=TARGET_COLOR, marker="x", ms=9, mew=2, ls="none", **moving)[0]
+        self.circle = ax.plot([], [], color=TARGET_COLOR, ls="--", lw=1.0, **moving)[0]
         legend = [Line2D([], [], color=c, marker="o", ls="none", label=n) for n, c in zip(sc.ugv_names, colors)]
         legend += [Line2D([], [], color=UAV_COLOR, marker="X", ms=9, ls="none", label="UAV (top view)"),
                    Line2D([], [], color=UAV_COLOR, marker="o", mfc="none", ms=12, ls="none",
@@ -91,6 +95,8 @@ class _Scene:
         self.background = self.static
         self.fast = [*self.trails, self.uav_trail, self.lag, self.bodies, self.headings, *self.names, self.uav,
                      self.leader, self.heard, self.clock, self.altitude]
+        if sc.target.moves:
+            self.fast += [self.target, self.circle]
 
     @property
     def size(self) -> tuple[int, int]:
@@ -129,6 +135,11 @@ class _Scene:
             self.heard.set_data([], [])
             self.lag.set_data([], [])
             heard = "last broadcast received:\n  none yet\n\n"
+        if r.scenario.target.moves:
+            target = target_position(r, t)
+            self.target.set_data([target[0]], [target[1]])
+            circle = circle_xy(target, r.scenario.formation.d_targ)
+            self.circle.set_data(circle[:, 0], circle[:, 1])
         self.clock.set_text(f"t = {t:6.1f} s  (x{speed:.1f})")
         self.altitude.set_text(f"UAV altitude {uav[2]:5.2f} m")
         state = (heard, tuple(r.ugv_phase[k]))
