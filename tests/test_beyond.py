@@ -106,10 +106,12 @@ def test_seeded_links_repeat_bit_for_bit_and_other_seeds_differ():
 
 
 def test_bad_links_still_end_done_within_one_percent():
-    """30 % loss, 0.2 s jitter and a 5 s UAV outage (the built-in lossy-links, and a random team of 8)."""
+    """30 % loss, 0.2 s jitter and a 5 s UAV outage (the built-in lossy-links, with a 10 m range too, and a
+    random team of 8)."""
     sc = load_scenario("lossy-links")
     nw = sc.network
     assert nw.loss == 0.3 and nw.jitter_s == 0.2 and nw.outages[0][1] - nw.outages[0][0] == 5.0
+    assert nw.ugv_range == 10.0
     for s in (sc, random_scenario(8, 3).replace(**{"network.loss": 0.3, "network.jitter_s": 0.2,
                                                    "network.outages": [[5.0, 10.0]]})):
         r = simulate(s)
@@ -120,7 +122,8 @@ def test_bad_links_still_end_done_within_one_percent():
 
 def test_outage_holds_the_last_broadcast():
     sc = load_scenario("lossy-links").replace(**{"network.loss": 0.0, "network.jitter_s": 0.0,
-                                                  "network.outages": [[0.0, 4.0]], "duration": 6.0,
+                                                  "network.ugv_range": None, "network.outages": [[0.0, 4.0]],
+                                                  "duration": 6.0,
                                                   "log.ugv_rate_hz": 100.0})
     r = simulate(sc)
     moving = np.any(np.abs(r.ugv_u[:, :, 0]) > 0, axis=1)

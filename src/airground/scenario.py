@@ -280,14 +280,18 @@ class Scenario:
         return out
 
     def replace(self, **changes) -> "Scenario":
-        """A new validated scenario with dotted keys changed, e.g. replace(**{"network.uav_delay_s": 1.0})."""
+        """A new validated scenario with dotted keys changed, e.g. replace(**{"network.uav_delay_s": 1.0}); None
+        gives a key back its default."""
         d = self.to_dict()
         for dotted, value in changes.items():
             parts = dotted.split(".")
             node = d
             for p in parts[:-1]:
                 node = node.setdefault(p, {})
-            node[parts[-1]] = value
+            if value is None:
+                node.pop(parts[-1], None)
+            else:
+                node[parts[-1]] = value
         return scenario_from_dict(d, self.source)
 
 
