@@ -66,8 +66,13 @@ def in_outage(t, outages):
 def newest_broadcasts(bcast, n_sent, t, last, got, seed, outages, c):
     """For every UGV i: got[i] = the newest broadcast (index into bcast) that has reached it by time t and is
     newer than last[i], its newest so far, or -1. A broadcast reaches UGV i unless it was sent during an
-    outage or lost on the link, send time + delay + jitter after it was sent."""
+    outage or lost on the link, send time + delay + jitter after it was sent. Without loss and jitter every
+    UGV gets the same broadcasts, so the first one's answer is everybody's."""
+    same = c[LOSS] == 0.0 and c[JITTER] == 0.0
     for i in range(got.shape[0]):
+        if same and i > 0:
+            got[i] = got[0] if got[0] > last[i] else -1
+            continue
         got[i] = -1
         for b in range(n_sent - 1, int(last[i]), -1):
             ts = bcast[b, B_T]
