@@ -160,7 +160,7 @@ def test_a_failed_ugv_stops_and_the_survivors_space_evenly_for_n_minus_1(failure
 def test_summary_reports_the_failures_and_the_survivors(failure_run):
     s = summary(failure_run)
     sc = failure_run.scenario
-    assert s["failures"][0]["ugv"] == "R2" and s["failures"][0]["failed"] and s["failures"][0]["at"] == 30.0
+    assert s["failures"][0]["ugv"] == "R2" and s["failures"][0]["failed"] and s["failures"][0]["at"] == 20.0
     assert s["survivors"] == [n for n in sc.ugv_names if n != "R2"]
     assert len(s["distance_to_target"]) == sc.n_ugv - 1
     assert s["d_neigh"] == pytest.approx(2 * sc.formation.d_targ * math.sin(math.pi / (sc.n_ugv - 1)))

@@ -113,3 +113,19 @@ def test_reference_inputs_follow_the_coordination_velocity():
     u1r, u2r = reference_inputs(0.0, 0.2, 0.0, 1.0, math.pi / 3, 3.0, 0.9)
     assert u1r == pytest.approx(0.2) and u2r == pytest.approx(0.9 * math.pi / 3)  # turns left, saturated
     assert reference_inputs(0.0, 0.0, 1.0, 1.0, 1.0, 3.0, 0.9) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("offset,psi", [((0.0, 0.002), 0.0), ((-0.03, 0.01), 0.3), ((0.02, -0.04), 2.5)])
+def test_approach_law_reaches_a_nearby_point_even_sideways(offset, psi):
+    """A point 2 mm straight to the side (where eq 5 with a reference robot at rest stalls), behind, or
+    ahead: within 0.1 mm in 20 s, never driving away from it by more than it started."""
+    from airground.ugv.control import approach_law
+
+    goal = np.array(offset)
+    x, y, th = 0.0, 0.0, psi
+    start = float(np.hypot(*goal))
+    for _ in range(2000):
+        u1, u2 = approach_law(goal[0] - x, goal[1] - y, th, 1.0, 2.0, 0.2)
+        x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
+        assert np.hypot(goal[0] - x, goal[1] - y) <= start + 1e-12
+    assert np.hypot(goal[0] - x, goal[1] - y) < 1e-4

@@ -12,10 +12,11 @@ import numpy as np
 
 from .coordination.avoidance import avoid, brake
 from .coordination.index import neighbours_within
-from .coordination.velocity import coordination_velocity
+from .coordination.velocity import EVEN, coordination_velocity
 from .geometry import robot_frame_errors, sat
 from .jit import kernel
 from .sim.layout import (
+    APPROACH_RADIUS,
     D_TARG,
     FALLBACK_S,
     HEADING_TOL,
@@ -23,6 +24,7 @@ from .sim.layout import (
     K2,
     K3,
     K4,
+    K_LIN,
     K_PSI,
     MOVING,
     ON_TARGET_SPEED,
@@ -32,12 +34,13 @@ from .sim.layout import (
     RELAX_FALLBACK,
     SAFE_DISTANCE,
     SENSE_RADIUS,
+    SPACING,
     TURN_TOL,
     UGV_DT,
     V_MAX,
     W_MAX,
 )
-from .ugv.control import parking_law, reference_inputs, tracking_law
+from .ugv.control import approach_law, parking_law, reference_inputs, tracking_law
 
 COORD, PARK, ORIENT, DONE, FAILED = 0, 1, 2, 3, 4
 PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE", "FAILED")
@@ -131,7 +134,13 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx
         elif phase == PARK and not ok:
             phase = COORD
             r[XR], r[YR], r[PSIR] = px, py, psi
-        if phase == COORD:
+        if phase == COORD and c[SPACING] == EVEN and c[MOVING] == 0 and math.hypot(vx, vy) < c[K_LIN] * c[
+                APPROACH_RADIUS]:
+            # Within approach_radius of its slot (the point p + v / k_lin the law steers to): drive straight
+            # there, and keep the reference robot on the robot for when tracking resumes.
+            u1, u2 = approach_law(vx / c[K_LIN], vy / c[K_LIN], psi, c[K1], c[K2], c[TURN_TOL])
+            r[XR], r[YR], r[PSIR] = px, py, psi
+        elif phase == COORD:
             vx, vy = avoid(i, px, py, vx, vy, near, m, sensed, sensed_grid, c)
             u1r, u2r = reference_inputs(vx, vy, r[PSIR], c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])
             e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])

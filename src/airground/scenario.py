@@ -100,6 +100,8 @@ class Tracking:
     k2: float = key(2.0, "heading gain of eq 5, 1/s", gt=0)
     k_psi: float = key(3.0, "heading gain of the virtual reference robot, 1/s", gt=0)
     ref_fraction: float = key(0.9, "the reference robot uses this fraction of v_max and w_max", gt=0, le=1)
+    approach_radius: float = key(0.05, "even spacing: this close to its slot a UGV turns and drives straight to it "
+                                 "instead of tracking (eq 5 stalls sideways at low speed), m", ge=0)
 
 
 @dataclass(frozen=True)

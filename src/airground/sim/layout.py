@@ -12,8 +12,8 @@ from ..scenario import Scenario
  HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
  UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
  GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL, UGV_DELAY, LOSS, JITTER, UGV_RANGE, UGV_TIMEOUT,
- PER_LINK, MOVING, D_NEIGH_SET) = range(52)
-N_CONFIG = 52
+ PER_LINK, MOVING, D_NEIGH_SET, APPROACH_RADIUS) = range(53)
+N_CONFIG = 53
 
 AVOIDANCE_METHODS = ("none", "region", "region-nearest")
 SPACING_METHODS = ("paper", "even")
@@ -73,6 +73,7 @@ def pack_config(sc: Scenario) -> np.ndarray:
         UGV_DELAY: nw.ugv_delay_s, LOSS: nw.loss, JITTER: nw.jitter_s,
         UGV_RANGE: math.inf if nw.ugv_range is None else nw.ugv_range, UGV_TIMEOUT: nw.ugv_timeout_s,
         PER_LINK: nw.per_link, MOVING: sc.target.moves, D_NEIGH_SET: f.d_neigh is not None,
+        APPROACH_RADIUS: tr.approach_radius,
     }
     assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
     for index, v in values.items():

@@ -32,3 +32,19 @@ def tracking_law(e1, e2, e3, u1r, u2r, k1, k2):
 def parking_law(e1, e2, e3, t, k3, k4):
     """Eq 6, parking at a fixed pose: u1 = -k3 e1, u2 = -k4 e3 + e2^2 sin(t)."""
     return -k3 * e1, -k4 * e3 + e2 * e2 * math.sin(t)
+
+
+@kernel
+def approach_law(dx, dy, psi, k1, k2, turn_tol):
+    """Drive straight to a nearby point (dx, dy) away in the world frame, forwards or backwards, whichever
+    needs the smaller turn: turn in place until the point lies within turn_tol of the robot's axis, then
+    u1 = k1 (distance along the axis), still turning to keep it there. Unlike eq 5 with a reference robot
+    nearly at rest, a sideways offset does not stall it."""
+    e1 = dx * math.cos(psi) + dy * math.sin(psi)
+    e2 = -dx * math.sin(psi) + dy * math.cos(psi)
+    a = math.atan2(e2, e1)
+    if a > 0.5 * math.pi:
+        a -= math.pi
+    elif a < -0.5 * math.pi:
+        a += math.pi
+    return (k1 * e1 if abs(a) < turn_tol else 0.0), k2 * a
