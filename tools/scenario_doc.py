@@ -4,11 +4,12 @@
     python tools/scenario_doc.py --check  # exit 1 if the page is out of date
 """
 
+import inspect
 import sys
 from dataclasses import MISSING, fields
 from pathlib import Path
 
-from airground.scenario import SECTIONS
+from airground.scenario import SECTIONS, Obstacle
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
 START, END = "<!-- keys -->", "<!-- /keys -->"
@@ -39,9 +40,9 @@ def _allowed(meta) -> str:
 
 def tables() -> str:
     out = []
-    for name, cls in SECTIONS.items():
+    for name, cls in [*SECTIONS.items(), ("[obstacles]", Obstacle)]:
         out.append(f"## [{name}]\n")
-        doc = (cls.__doc__ or "").strip()
+        doc = inspect.cleandoc(cls.__doc__ or "")
         if doc and not doc.startswith(cls.__name__ + "("):
             out.append(doc + "\n")
         out.append("| key | default | allowed | meaning |\n| --- | --- | --- | --- |")

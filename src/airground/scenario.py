@@ -174,6 +174,50 @@ class Paper:
     neighbour_error_pct: tuple = key((), "their errors, %", kind="floats")
 
 
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle, one `[[obstacles]]` table each: a circle (`center`, `radius`) or a simple polygon
+    (`vertices`), convex or not. The UGVs drive around it and never closer than ugv.radius +
+    avoidance.safety_margin to its boundary. No UGV may start within ugv.radius of it, and it must keep
+    clear of the circle where the UGVs park: the annulus d_targ +- (ugv.radius + avoidance.safety_margin)
+    around the target."""
+    center: tuple | None = key(None, "circle: centre [x, y], m; a circle needs center and radius", kind="vec2")
+    radius: float | None = key(None, "circle: radius, m", gt=0)
+    vertices: tuple = key((), "polygon: corners [[x, y], ...] in order (either sense), at least 3, sides not "
+                              "crossing, m; a polygon has vertices only", kind="points")
+
+    def to_dict(self) -> dict:
+        if self.vertices:
+            return {"vertices": [list(v) for v in self.vertices]}
+        return {"center": list(self.center), "radius": self.radius}
+
+    def distance(self, points) -> np.ndarray:
+        """Signed distance (m) from points (K, 2) to the boundary: negative inside."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not self.vertices:
+            return np.hypot(*(p - np.asarray(self.center)).T) - self.radius
+        v = np.asarray(self.vertices)
+        a, b = v, np.roll(v, -1, axis=0)
+        e = b - a
+        rel = p[:, None, :] - a[None]
+        s = np.clip(np.einsum("kej,ej->ke", rel, e) / np.einsum("ej,ej->e", e, e), 0.0, 1.0)
+        d = np.hypot(*(rel - s[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
+        # Crossing number: a point is inside when a ray to +x crosses the boundary an odd number of times.
+        straddle = (a[None, :, 1] > p[:, None, 1]) != (b[None, :, 1] > p[:, None, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = a[None, :, 0] + (p[:, None, 1] - a[None, :, 1]) * e[None, :, 0] / e[None, :, 1]
+        inside = (np.sum(straddle & (p[:, None, 0] < x_cross), axis=1) % 2) == 1
+        return np.where(inside, -d, d)
+
+    def distance_range(self, point) -> tuple[float, float]:
+        """Nearest and farthest distance (m) from point (x, y) to the obstacle's area (0 when inside)."""
+        p = np.asarray(point, dtype=float)
+        near = max(float(self.distance(p)[0]), 0.0)
+        if not self.vertices:
+            return near, float(np.hypot(*(p - np.asarray(self.center)))) + self.radius
+        return near, float(np.hypot(*(np.asarray(self.vertices) - p).T).max())
+
+
 SECTIONS = {"target": Target, "formation": Formation, "coordination": Coordination, "avoidance": Avoidance,
             "ugv": UGV, "tracking": Tracking, "parking": Parking, "uav": UAV, "uav_control": UAVControl,
             "network": Network,
@@ -201,6 +245,7 @@ class Scenario:
     sim: Sim
     log: Log
     paper: Paper
+    obstacles: tuple = ()
     source: str = "<dict>"
 
     @property
@@ -231,6 +276,8 @@ class Scenario:
                 d[f.name] = [list(p) for p in v] if f.metadata["kind"] == "poses" else (
                     list(v) if isinstance(v, tuple) else v)
             out[sec] = d
+        if self.obstacles:
+            out["obstacles"] = [o.to_dict() for o in self.obstacles]
         return out
 
     def replace(self, **changes) -> "Scenario":
@@ -248,7 +295,8 @@ class Scenario:
 MAX_DURATION = 36000.0  # s: ten hours of simulated time bounds the memory a run may need
 
 TOP_LEVEL = {"name": "scenario name", "description": "free text", "seed": "random seed, integer >= 0",
-             "duration": "upper bound on simulated time, s, at most 36000"}
+             "duration": "upper bound on simulated time, s, at most 36000",
+             "obstacles": "static obstacles, one [[obstacles]] table each (see below)"}
 
 
 def _fail(source, keypath, value, allowed):
@@ -287,6 +335,10 @@ def _value(source, keypath, v, f):
         if not isinstance(v, (list, tuple)) or len(v) < 2:
             _fail(source, keypath, v, "it must be a list of at least 2 poses [x, y, psi]")
         return tuple(_vector(source, f"{keypath}[{i}]", p, 3, "x, y, psi") for i, p in enumerate(v))
+    if kind == "points":
+        if not isinstance(v, (list, tuple)) or len(v) < 3:
+            _fail(source, keypath, v, "it must be a list of at least 3 points [x, y]")
+        return tuple(_vector(source, f"{keypath}[{i}]", p, 2, "x, y") for i, p in enumerate(v))
     if kind == "floats":
         if not isinstance(v, (list, tuple)):
             _fail(source, keypath, v, "it must be a list of numbers")
@@ -350,10 +402,105 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
         if required not in d:
             raise ScenarioError(f"{source}: missing required table [{required}].")
     sections = {name_: _section(source, name_, cls, d.get(name_, {})) for name_, cls in SECTIONS.items()}
+    obstacles = _obstacles(source, d.get("obstacles", []))
     sc = Scenario(name=name, description=description, seed=seed, duration=duration, source=source,
-                  **sections)
+                  obstacles=obstacles, **sections)
     _check_consistency(sc)
     return sc
+
+
+def _crosses(p1, p2, p3, p4) -> bool:
+    """Whether the closed segments p1-p2 and p3-p4 have a point in common."""
+    def orient(a, b, c):
+        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        return (v > 0) - (v < 0)
+
+    def on(a, b, c):  # c, collinear with a-b, lies on the segment
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
+    o1, o2, o3, o4 = orient(p1, p2, p3), orient(p1, p2, p4), orient(p3, p4, p1), orient(p3, p4, p2)
+    if o1 != o2 and o3 != o4 and 0 not in (o1, o2, o3, o4):
+        return True
+    return ((o1 == 0 and on(p1, p2, p3)) or (o2 == 0 and on(p1, p2, p4)) or (o3 == 0 and on(p3, p4, p1))
+            or (o4 == 0 and on(p3, p4, p2)))
+
+
+def _check_polygon(source, keypath, v):
+    n = len(v)
+    sides = [(v[k], v[(k + 1) % n]) for k in range(n)]
+    for k, (a, b) in enumerate(sides):
+        if a == b:
+            _fail(source, keypath, [list(p) for p in v], f"corners {k} and {(k + 1) % n} are the same point")
+    area = 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in sides)
+    if abs(area) < 1e-9:
+        _fail(source, keypath, [list(p) for p in v], "the polygon must enclose an area")
+    for k in range(n):
+        for j in range(k + 1, n):
+            if j == k + 1 or (k == 0 and j == n - 1):
+                # Neighbouring sides share a corner; they may not fold back over each other.
+                a, b = sides[k] if j == k + 1 else sides[j]
+                c = sides[j][1] if j == k + 1 else sides[k][1]
+                cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+                dot = (b[0] - a[0]) * (c[0] - b[0]) + (b[1] - a[1]) * (c[1] - b[1])
+                if cross == 0 and dot < 0:
+                    _fail(source, keypath, [list(p) for p in v], f"sides {k} and {j} fold back over each other; "
+                          "the polygon must be simple")
+            elif _crosses(*sides[k], *sides[j]):
+                _fail(source, keypath, [list(p) for p in v], f"sides {k} and {j} cross; the polygon must be simple")
+
+
+def _obstacles(source, raw) -> tuple:
+    what = "center and radius (a circle) or vertices (a polygon)"
+    if not isinstance(raw, (list, tuple)):
+        _fail(source, "obstacles", raw, f"it must be a list of [[obstacles]] tables, each with {what}")
+    out = []
+    for k, entry in enumerate(raw):
+        name = f"obstacles[{k}]"
+        if not isinstance(entry, dict):
+            _fail(source, name, entry, f"it must be a table with {what}")
+        o = _section(source, name, Obstacle, entry)
+        circle = o.center is not None or o.radius is not None
+        if circle and o.vertices:
+            _fail(source, name, entry, f"an obstacle has {what}, not both")
+        if circle and (o.center is None or o.radius is None):
+            raise ScenarioError(f"{source}: missing key {name}.{'radius' if o.radius is None else 'center'}; a "
+                                "circle needs both center and radius.")
+        if not circle and not o.vertices:
+            _fail(source, name, entry, f"it must have {what}")
+        if o.vertices:
+            _check_polygon(source, f"{name}.vertices", o.vertices)
+        out.append(o)
+    return tuple(out)
+
+
+def _obstacle_value(o: Obstacle):
+    return list(o.center) if o.center is not None else [list(p) for p in o.vertices]
+
+
+def _check_obstacles(sc: Scenario):
+    src = sc.source
+    r, margin = sc.ugv.radius, sc.avoidance.safety_margin
+    step = sc.ugv.v_max * sc.sim.ugv_dt
+    if sc.obstacles and margin <= step:
+        _fail(src, "avoidance.safety_margin", margin, "with obstacles it must exceed one step of travel, "
+              f"ugv.v_max sim.ugv_dt = {step:g} m, so that the brake stops a UGV before it touches one")
+    poses = np.array(sc.ugv.poses)[:, :2]
+    band = r + margin
+    d_targ = sc.formation.d_targ
+    for k, o in enumerate(sc.obstacles):
+        name = f"obstacles[{k}]"
+        d = o.distance(poses)
+        i = int(np.argmin(d))
+        if d[i] < r:
+            where = f"inside {name}" if d[i] < 0 else f"{d[i]:.3g} m from the boundary of {name}"
+            _fail(src, f"ugv.poses[{i}]", list(sc.ugv.poses[i]), f"UGV {i + 1} starts {where}; it must start at "
+                  f"least ugv.radius = {r:g} m outside every obstacle")
+        near, far = o.distance_range(sc.target.position)
+        if near < d_targ + band and far > d_targ - band:
+            which = "center" if o.center is not None else "vertices"
+            _fail(src, f"{name}.{which}", _obstacle_value(o), "the obstacle overlaps the formation circle, the annulus "
+                  f"d_targ +- (ugv.radius + avoidance.safety_margin) = {d_targ:g} +- {band:g} m around the "
+                  "target where the UGVs park; move it or shrink it")
 
 
 def _check_consistency(sc: Scenario):
@@ -378,6 +525,7 @@ def _check_consistency(sc: Scenario):
         _fail(src, "formation.d_targ", sc.formation.d_targ,
               f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "
               f"body radii ({2 * sc.ugv.radius:g} m)")
+    _check_obstacles(sc)
 
 
 def builtin_names() -> list[str]:

@@ -69,3 +69,20 @@ def pack_config(sc: Scenario) -> np.ndarray:
     for index, v in values.items():
         c[index] = v
     return c
+
+
+def pack_obstacles(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scenario's obstacles for the kernels (coordination.obstacles): circles (C, 3) [x, y, radius],
+    the edges (E, 4) [x1, y1, x2, y2] of every polygon one after the other, counter-clockwise (the outside
+    on the right of each edge), and polygons (P, 2) [first, stop) rows of edges."""
+    circles = [(*o.center, o.radius) for o in sc.obstacles if o.radius is not None]
+    edges, polygons = [], []
+    for o in sc.obstacles:
+        if o.vertices:
+            v = o.vertices
+            if sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(v, v[1:] + v[:1])) < 0:
+                v = v[::-1]
+            polygons.append((len(edges), len(edges) + len(v)))
+            edges += [(*v[k], *v[(k + 1) % len(v)]) for k in range(len(v))]
+    return (np.array(circles, dtype=np.float64).reshape(-1, 3), np.array(edges, dtype=np.float64).reshape(-1, 4),
+            np.array(polygons, dtype=np.int64).reshape(-1, 2))
