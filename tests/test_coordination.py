@@ -21,6 +21,7 @@ from airground.coordination.index import (
     no_grid,
     sort_rows,
 )
+from airground.coordination.obstacles import no_obstacles
 from airground.coordination.velocity import even_velocity, paper_velocity
 from airground.sim.layout import SENSE_RADIUS, pack_config
 
@@ -119,10 +120,13 @@ def test_angular_gaps():
 
 
 def _avoid(sensed, vx, vy, c=C, gathered=True):
-    """avoid() for robot 0 at the origin, from the gathered neighbours or by queries."""
+    """avoid() for robot 0 at the origin, heading +x, from the gathered neighbours or by queries; every
+    robot at rest, no obstacles."""
+    sensed = np.hstack([sensed, np.zeros((len(sensed), 2))])
     near = np.empty((8, 4))
     m, _ = neighbours_within(0, 0.0, 0.0, c[SENSE_RADIUS], sensed, no_grid(len(sensed)), near)
-    return avoid(0, 0.0, 0.0, vx, vy, near, m if gathered else -1, sensed, no_grid(len(sensed)), c)
+    return avoid(0, 0.0, 0.0, 0.0, vx, vy, near, m if gathered else -1, sensed, no_grid(len(sensed)),
+                 no_obstacles(), c)
 
 
 @pytest.mark.parametrize("gathered", [True, False])

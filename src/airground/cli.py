@@ -48,6 +48,8 @@ def format_table(s: dict, paper) -> str:
     lines.append(f"heading error max {s['max_heading_error_deg']:.2f} deg, min separation "
                  f"{s['min_separation']:.3f} m, collisions {s['collisions']}, UAV final error "
                  f"{s['uav_final_error'] * 100:.2f} cm")
+    if s["min_obstacle_clearance"] is not None:
+        lines.append(f"min clearance to obstacles {s['min_obstacle_clearance']:.3f} m")
     return "\n".join(lines)
 
 

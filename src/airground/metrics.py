@@ -63,6 +63,7 @@ def summary(result: SimResult) -> dict:
         "mean_neighbour_error_pct": float(np.mean([r["error_pct"] for r in neighbours])),
         "max_heading_error_deg": max(r["value"] for r in headings),
         "min_separation": result.min_separation,
+        "min_obstacle_clearance": result.min_obstacle_clearance,
         "collisions": result.collisions,
         "uav_final_error": float(np.linalg.norm(uav_final - result.uav_goal)),
         "uav_saturated_time": result.saturated_time,

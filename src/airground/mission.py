@@ -10,8 +10,9 @@ import math
 
 import numpy as np
 
-from .coordination.avoidance import avoid, brake
+from .coordination.avoidance import avoid, brake, obstacle_standoff
 from .coordination.index import neighbours_within
+from .coordination.obstacles import n_obstacles, obstacle_brake
 from .coordination.velocity import coordination_velocity
 from .geometry import robot_frame_errors, sat
 from .jit import kernel
@@ -74,14 +75,16 @@ def count_parked(rx_phase, rx_valid):
 
 
 @kernel
-def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, sensed, sensed_grid, near, c):
+def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, sensed, sensed_grid, near, obstacles,
+           c):
     """One control step of UGV i: phase transition and commands, written into its row a[i].
 
     t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_phase (N,), rx_valid (N,): the last
     messages it received from the others, with their neighbour indexes rx_grid, rx_angular and parked
-    count rx_parked (count_parked); sensed (N, 2): positions it senses now (collision sensing) and their
-    grid; near (K, 4): scratch for the neighbours it senses. The indexes (coordination.index) only make
-    the queries fast; the answers are a full scan's.
+    count rx_parked (count_parked); sensed (N, 4): positions and velocities [x, y, vx, vy] it senses now
+    (collision sensing; its own row too) and their grid; near (K, 4): scratch for the neighbours it
+    senses; obstacles: the static obstacles (coordination.obstacles). The indexes (coordination.index)
+    only make the queries fast; the answers are a full scan's.
     """
     r = a[i]
     px, py, psi = r[X], r[Y], r[PSI]
@@ -89,6 +92,8 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
     r[NEAREST] = nearest
     u1 = 0.0
     u2 = 0.0
+    vx = 0.0
+    vy = 0.0
     u1r = 0.0
     u2r = 0.0
     phase = int(r[PHASE])
@@ -110,7 +115,7 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
             phase = COORD
             r[XR], r[YR], r[PSIR] = px, py, psi
         if phase == COORD:
-            vx, vy = avoid(i, px, py, vx, vy, near, m, sensed, sensed_grid, c)
+            vx, vy = avoid(i, px, py, psi, vx, vy, near, m, sensed, sensed_grid, obstacles, c)
             u1r, u2r = reference_inputs(vx, vy, r[PSIR], c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])
             e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c[K1], c[K2])
@@ -141,7 +146,18 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_angular, rx_parked, 
     if phase != COORD:
         r[XR], r[YR], r[PSIR] = px, py, psi
     r[PHASE] = phase
-    r[U1] = brake(i, px, py, psi, sat(u1, c[V_MAX]), c[UGV_DT], near, m, sensed, sensed_grid, c[SAFE_DISTANCE])
+    u1 = brake(i, px, py, psi, sat(u1, c[V_MAX]), c[UGV_DT], near, m, sensed, sensed_grid, c[SAFE_DISTANCE])
+    r[U1] = u1
     r[U2] = sat(u2, c[W_MAX])
+    if n_obstacles(obstacles) > 0:
+        r[U1] = obstacle_brake(px, py, psi, u1, r[U2], c[UGV_DT], obstacles, obstacle_standoff(c))
+        if phase == COORD and u1 != 0.0 and r[U1] == 0.0:
+            # Held in front of an obstacle: turn in place towards the avoidance velocity, the reference
+            # robot with it, so that tracking resumes from the robot's pose (a reference driving on would
+            # pull the robot on against the obstacle).
+            r[XR], r[YR], r[PSIR] = px, py, psi
+            u2r = reference_inputs(vx, vy, psi, c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])[1]
+            u1r = 0.0
+            r[U2] = u2r
     r[U1R] = u1r
     r[U2R] = u2r

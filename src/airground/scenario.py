@@ -59,13 +59,18 @@ class Coordination:
 @dataclass(frozen=True)
 class Avoidance:
     method: str = key("region-nearest", "collision avoidance strategy: the paper's region turning -90 degrees "
-                      "(SPEC 4), the same region taking the smallest free turn, or none",
-                      choices=("region", "region-nearest", "none"))
+                      "(SPEC 4), the same region taking the smallest free turn, none, reciprocal velocity "
+                      "obstacles (ORCA) or control barrier functions (docs/avoidance.md)",
+                      choices=("region", "region-nearest", "none", "orca", "cbf"))
     base_radius: float = key(0.6, "collision prediction region radius at rest, m", ge=0)
-    speed_gain: float = key(1.0, "growth of the region radius with speed, s", ge=0)
+    speed_gain: float = key(1.0, "growth of the region radius with speed, s; also how far ahead a UGV looks for "
+                            "obstacles: it turns along one it would reach within this time", ge=0)
     half_angle_deg: float = key(45.0, "half-angle of the sector, degrees", gt=0, le=180)
     max_turns: int = key(3, "region: rotations of -90 degrees tried before stopping", ge=0, le=3)
-    safety_margin: float = key(0.1, "a UGV never drives closer than 2 radius + this to another, m", ge=0)
+    safety_margin: float = key(0.1, "a UGV never drives closer than 2 radius + this to another, nor closer "
+                               "than radius + this to an obstacle, m", ge=0)
+    time_horizon_s: float = key(2.0, "orca: time horizon tau of the velocity obstacles, s", gt=0)
+    cbf_gamma: float = key(1.0, "cbf: decay rate gamma of the barriers, dh/dt >= -gamma h, 1/s", gt=0)
 
 
 @dataclass(frozen=True)

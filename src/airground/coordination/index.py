@@ -406,6 +406,38 @@ def neighbours_within(i, px, py, radius, pos, grid, out):
 
 
 @kernel
+def nearest_within(i, px, py, radius, pos, grid, out):
+    """Fill out (K, 4) with [dx, dy, distance, index] of the K nearest other robots closer than radius to
+    (px, py), nearest first (ties: lower index). Returns how many (at most K)."""
+    keys, order, meta, table = grid
+    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, radius, meta)
+    cap = out.shape[0]
+    m = 0
+    for ix in range(lo_x, hi_x + 1):
+        for iy in range(lo_y, hi_y + 1):
+            lo, hi = _members(table, ix, iy, meta, pos.shape[0])
+            for k in range(lo, hi):
+                j = order[k]
+                if j == i:
+                    continue
+                dx = pos[j, 0] - px
+                dy = pos[j, 1] - py
+                d = math.hypot(dx, dy)
+                if d >= radius or (m == cap and not _better(d, j, out[cap - 1, 2], out[cap - 1, 3])):
+                    continue
+                p = min(m, cap - 1)
+                while p > 0 and _better(d, j, out[p - 1, 2], out[p - 1, 3]):
+                    out[p, :] = out[p - 1, :]
+                    p -= 1
+                out[p, 0] = dx
+                out[p, 1] = dy
+                out[p, 2] = d
+                out[p, 3] = j
+                m = min(m + 1, cap)
+    return m
+
+
+@kernel
 def closest_pair(pos, h, grid):
     """Smallest distance between two rows of pos (N, 2): each row's nearest neighbour, found through a
     grid of cell size h built here (h = 0: a scan of every pair)."""

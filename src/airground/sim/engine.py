@@ -9,6 +9,7 @@ import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
 from ..coordination.index import build_angles, build_grid, closest_pair, closest_pair_below, empty_grid
+from ..coordination.obstacles import clearance, n_obstacles
 from ..coordination.velocity import EVEN, PAPER
 from ..jit import kernel
 from ..mission import (
@@ -58,13 +59,15 @@ from .layout import (
     UGV_DELAY_STEPS,
     UGV_DT,
     pack_config,
+    pack_obstacles,
 )
 from .result import SimResult, Status
 
 # Slots of the engine's scalar state.
 (S_K, S_NEXT_BCAST, S_N_BCAST, S_RX_NEXT, S_ON_TARGET, S_MIN_SEP, S_COLLISIONS, S_SAT_STEPS, S_STATUS,
  S_T_END, S_T_FORMATION, S_N_UGV_LOG, S_N_UAV_LOG, S_BAD, S_T_ON_TARGET) = range(15)
-N_STATE = 15
+S_MIN_CLEARANCE = 15
+N_STATE = 16
 # Plain integers for the compiled loop (it cannot compare an IntEnum with a float).
 RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
@@ -124,6 +127,31 @@ def _separation(a, grid, c, st):
 
 
 @kernel
+def _sense(a, sensed):
+    """What the UGVs sense of each other this step, taken before any decides: positions and the velocities
+    of the commands last applied, [x, y, u1 cos psi, u1 sin psi] (N, 4)."""
+    for i in range(a.shape[0]):
+        sensed[i, 0] = a[i, X]
+        sensed[i, 1] = a[i, Y]
+        sensed[i, 2] = a[i, U1] * math.cos(a[i, PSI])
+        sensed[i, 3] = a[i, U1] * math.sin(a[i, PSI])
+
+
+@kernel
+def obstacle_clearance(a, obstacles, c, st):
+    """Track the smallest clearance of a UGV to an obstacle (centre distance to the boundary minus its radius,
+    m); True if a UGV touches one (a collision)."""
+    if n_obstacles(obstacles) == 0:
+        return False
+    best = math.inf
+    for i in range(a.shape[0]):
+        best = min(best, clearance(a[i, X], a[i, Y], obstacles) - c[RADIUS])
+    if best < st[S_MIN_CLEARANCE]:
+        st[S_MIN_CLEARANCE] = best
+    return best < 0.0
+
+
+@kernel
 def _grid_of_positions(a, c, grid):
     keys, order, meta, table = grid
     if c[GRID_H] > 0.0:
@@ -131,11 +159,12 @@ def _grid_of_positions(a, c, grid):
 
 
 @kernel(parallel=True)
-def decide_all(t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near, c):
+def decide_all(t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near, obstacles, c):
     """Every UGV decides (mission.decide), in parallel: each reads what it received and senses, and writes
     only its own row, so the order does not matter and the result is the same on any number of threads."""
     for i in prange(a.shape[0]):
-        decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near[get_thread_id()], c)
+        decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, rang, parked, sensed, sgrid, near[get_thread_id()],
+               obstacles, c)
 
 
 @kernel
@@ -153,11 +182,12 @@ def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c):
 
 @kernel
 def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
-              ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near):
+              ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near, obstacles):
     """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place.
 
     w (4,), ref (9,), att (3,) hold what the UAV applied over its last step (kept across calls); near
-    (threads, K, 4) is scratch for the neighbours each thread's UGV senses."""
+    (threads, K, 4) is scratch for the neighbours each thread's UGV senses; obstacles: the static
+    obstacles (sim.layout.pack_obstacles)."""
     n = a.shape[0]
     dt = c[UGV_DT]
     uav_dt = c[UAV_DT]
@@ -165,6 +195,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
     delay_steps = int(c[UGV_DELAY_STEPS])
     n_max = int(round(c[DURATION] / dt))
     rx_valid = np.zeros(n, dtype=np.bool_)
+    sensed = np.empty((n, 4))
     x_before = np.zeros(12)
     h = c[GRID_H]
     cap = 1
@@ -196,7 +227,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         slot = received_slot(k, delay_steps, hist.shape[0])
         rx_valid[:] = slot >= 0
         s = max(slot, 0)
-        sensed = a[:, X:Y + 1]
+        _sense(a, sensed)
         rx_pos = hist[s]
         # Indexes of the received positions for the spacing law in use: nearest neighbours for the
         # paper's, bearings around the (shared) known target for even spacing.
@@ -206,10 +237,12 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
             build_angles(a[0, VLX], a[0, VLY], rx_pos, rx_valid, rang[0], rang[1], rang[2])
         parked = count_parked(hist_phase[s], rx_valid)
         if c[PARALLEL] > 0:
-            decide_all(t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near, c)
+            decide_all(t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near, obstacles,
+                       c)
         else:
             for i in range(n):
-                decide(i, t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near[0], c)
+                decide(i, t, a, rx_pos, hist_phase[s], rx_valid, rgrid, rang, parked, sensed, sgrid, near[0],
+                       obstacles, c)
         if _separation(a, sgrid, c, st):
             st[S_COLLISIONS] += 1
             st[S_STATUS] = COLLISION
@@ -257,6 +290,9 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, hist, hist_phase, bcast,
         if bad != -2:
             st[S_STATUS] = DIVERGED
             st[S_BAD] = bad
+        elif obstacle_clearance(a, obstacles, c, st):
+            st[S_COLLISIONS] += 1
+            st[S_STATUS] = COLLISION
         elif all_done:
             st[S_STATUS] = DONE_
             st[S_T_FORMATION] = t - dt
@@ -295,6 +331,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     """
     seed = scenario.seed if seed is None else int(seed)
     c = pack_config(scenario)
+    obstacles = pack_obstacles(scenario)
     n = scenario.n_ugv
     a = new_agents(scenario.ugv.poses)
     qp = quadrotor_params(scenario.uav.params)
@@ -338,10 +375,13 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     near = np.empty((get_num_threads(), 64, 4))
     grid = empty_grid(n)
     st[S_MIN_SEP] = closest_pair(a[:, X:Y + 1], c[GRID_H], grid)
+    st[S_MIN_CLEARANCE] = math.inf
+    obstacle_clearance(a, obstacles, c, st)
     with _sigint_as_flag() as interrupted:
         while st[S_STATUS] == RUNNING:
             run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, hist,
-                      hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near)
+                      hist_phase, bcast, ugv_log, ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near,
+                      obstacles)
             keep_chunk()
             if interrupted() and st[S_STATUS] == RUNNING:
                 st[S_STATUS] = INTERRUPTED
@@ -364,4 +404,5 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
         saturated_time=float(st[S_SAT_STEPS]) * scenario.sim.uav_dt,
         diverged_vehicle=None if st[S_BAD] == -2 else ("UAV" if st[S_BAD] == -1 else f"R{int(st[S_BAD]) + 1}"),
         uav_goal=goal,
+        min_obstacle_clearance=float(st[S_MIN_CLEARANCE]) if scenario.obstacles else None,
     )

@@ -12,9 +12,10 @@ from ..scenario import Scenario
  HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
  UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
  GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL) = range(44)
-N_CONFIG = 44
+AV_TIME_HORIZON, AV_GAMMA = range(44, 46)
+N_CONFIG = 46
 
-AVOIDANCE_METHODS = ("none", "region", "region-nearest")
+AVOIDANCE_METHODS = ("none", "region", "region-nearest", "orca", "cbf")
 SPACING_METHODS = ("paper", "even")
 
 
@@ -64,6 +65,7 @@ def pack_config(sc: Scenario) -> np.ndarray:
         RELAX_FALLBACK: pk.fallback == "restore-second-neighbour",
         GRID_H: sense_radius(sc) if uses_grid(sc) else 0.0, SENSE_RADIUS: sense_radius(sc),
         PARALLEL: sm.parallel == "on" or (sm.parallel == "auto" and sc.n_ugv >= PARALLEL_FROM),
+        AV_TIME_HORIZON: av.time_horizon_s, AV_GAMMA: av.cbf_gamma,
     }
     assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
     for index, v in values.items():

@@ -30,7 +30,9 @@ class SimResult:
     UGV logs: ugv_t (T,), ugv_pose (T, N, 3) [x, y, psi], ugv_u (T, N, 2) [u1, u2] applied from that
     time on, ugv_phase (T, N) phase codes. UAV logs: uav_t (M,), uav_x (M, 12), uav_w (M, 4) rotor speeds
     applied from that time on, uav_ref (M, 6) [x_ref, y_ref, z_ref, phi_ref, theta_ref, psi_ref].
-    broadcasts (B, 5): [send time, arrival time, VL x, VL y, park flag].
+    broadcasts (B, 5): [send time, arrival time, VL x, VL y, park flag]. min_obstacle_clearance: the
+    smallest distance of a UGV's centre to an obstacle's boundary less its radius over every step, m
+    (None without obstacles).
     """
 
     scenario: Scenario
@@ -53,6 +55,7 @@ class SimResult:
     saturated_time: float
     diverged_vehicle: str | None
     uav_goal: np.ndarray
+    min_obstacle_clearance: float | None = None
 
     @property
     def n_ugv(self) -> int:
