@@ -15,7 +15,15 @@ from PIL import Image
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
 from .figures import index_at, received_broadcast
-from .style import BROADCAST_COLOR, UAV_COLOR, draw_target, set_square_limits, ugv_colors
+from .style import (
+    BROADCAST_COLOR,
+    UAV_COLOR,
+    draw_obstacles,
+    draw_target,
+    obstacle_points,
+    set_square_limits,
+    ugv_colors,
+)
 
 FIGSIZE = (9.6, 8.0)  # inches; at 100 dpi 960 x 800 px, both multiples of 16 as H.264 encoders like
 TRAIL_S = 10.0  # length of the trails, s of simulated time
@@ -43,7 +51,8 @@ class _Scene:
         ax = self.fig.add_axes((0.07, 0.07, 0.62, 0.86))
         self.ax = ax
         draw_target(ax, sc)
-        pts = np.vstack([result.ugv_pose[:, :, :2].reshape(-1, 2), result.uav_x[:, :2]])
+        draw_obstacles(ax, sc)
+        pts = np.vstack([result.ugv_pose[:, :, :2].reshape(-1, 2), result.uav_x[:, :2], obstacle_points(sc)])
         half = set_square_limits(ax, pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0)
         ax.set_xlabel("X (m)")
         ax.set_ylabel("Y (m)")

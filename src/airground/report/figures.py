@@ -12,7 +12,16 @@ from matplotlib.patches import Patch
 from ..metrics import angular_neighbours
 from ..mission import COORD, ORIENT, PARK, PHASE_NAMES
 from ..sim.result import SimResult
-from .style import PHASE_COLORS, REFERENCE_COLOR, UAV_COLOR, draw_target, set_square_limits, ugv_colors
+from .style import (
+    PHASE_COLORS,
+    REFERENCE_COLOR,
+    UAV_COLOR,
+    draw_obstacles,
+    draw_target,
+    obstacle_points,
+    set_square_limits,
+    ugv_colors,
+)
 
 DPI = 110
 
@@ -116,6 +125,7 @@ def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
     ax.scatter(*x[0, :3], color=UAV_COLOR, marker="o", facecolor="white", s=30)
     ax.scatter(*x[-1, :3], color=UAV_COLOR, marker="s", s=30)
     draw_target(ax, result.scenario)
+    draw_obstacles(ax, result.scenario)
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_zlabel("Z (m)")
@@ -133,6 +143,7 @@ def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
     fig, ax = _figure_axes(ax, (8.5, 7.5))
     pose = result.ugv_pose
     draw_target(ax, result.scenario)
+    draw_obstacles(ax, result.scenario)
     x = result.uav_x
     ax.plot(x[:, 0], x[:, 1], color=UAV_COLOR, lw=1.8, label="UAV (its projection is the virtual leader)")
     ax.plot(x[0, 0], x[0, 1], color=UAV_COLOR, marker="o", mfc="white", ls="none")
@@ -157,6 +168,7 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     pose = result.ugv_pose
     colors = ugv_colors(result.n_ugv)
     draw_target(ax, result.scenario)
+    draw_obstacles(ax, result.scenario, label=False)
     for i, (name, c) in enumerate(zip(result.scenario.ugv_names, colors)):
         ax.plot(pose[:k + 1, i, 0], pose[:k + 1, i, 1], color=c, lw=1.0, alpha=0.45)
         ax.plot(pose[k, i, 0], pose[k, i, 1], color=c, marker="o", ms=7, ls="none", label=name)
@@ -165,7 +177,7 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     ax.plot(uav[:, 0], uav[:, 1], color=UAV_COLOR, lw=0.8, alpha=0.45)
     ax.plot(uav[-1, 0], uav[-1, 1], color=UAV_COLOR, marker="X", ms=9, ls="none", label="UAV")
     # Zoom: the first panel shows the whole run, the others the robots now, the circle and the UAV.
-    pts = [pose[:, :, :2].reshape(-1, 2), result.uav_x[:, :2]] if full_extent else [
+    pts = [pose[:, :, :2].reshape(-1, 2), result.uav_x[:, :2], obstacle_points(result.scenario)] if full_extent else [
         pose[k, :, :2], uav[-1:], np.asarray(result.scenario.target.position)[None]]
     pts = np.vstack(pts)
     r = result.scenario.formation.d_targ

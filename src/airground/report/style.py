@@ -10,6 +10,7 @@ UAV_COLOR = "black"
 REFERENCE_COLOR = "tab:gray"  # references of the UAV controller, dashed
 TARGET_COLOR = "tab:red"
 BROADCAST_COLOR = "darkgoldenrod"
+OBSTACLE_COLOR = "0.55"
 PHASE_COLORS = ("#f0f0f0", "#bdbdbd", "#737373", "#252525")  # COORD, PARK, ORIENT, DONE: light to dark
 
 
@@ -40,6 +41,31 @@ def draw_target(ax, scenario, label: bool = True):
         ax.plot(c[:, 0], c[:, 1], color=TARGET_COLOR, ls="--", lw=1.0, label=circle_label, zorder=1)
         ax.plot([t[0]], [t[1]], color=TARGET_COLOR, marker="x", ms=9, mew=2, ls="none", label=target_label,
                 zorder=1)
+
+
+def obstacle_outline(obstacle) -> np.ndarray:
+    """Points (K, 2) of an obstacle's boundary (scenario.Obstacle), closed."""
+    if obstacle.vertices:
+        v = np.asarray(obstacle.vertices)
+        return np.vstack([v, v[:1]])
+    return circle_xy(obstacle.center, obstacle.radius)
+
+
+def draw_obstacles(ax, scenario, label: bool = True):
+    """Draw the scenario's obstacles on a 2D Axes (filled) or a 3D one (outlines at z = 0)."""
+    for k, o in enumerate(scenario.obstacles):
+        xy = obstacle_outline(o)
+        name = "obstacles" if label and k == 0 else None
+        if ax.name == "3d":
+            ax.plot(xy[:, 0], xy[:, 1], 0.0, color=OBSTACLE_COLOR, lw=1.5, label=name)
+        else:
+            ax.fill(xy[:, 0], xy[:, 1], facecolor=OBSTACLE_COLOR, edgecolor="0.3", alpha=0.6, lw=1.0, label=name,
+                    zorder=1)
+
+
+def obstacle_points(scenario) -> np.ndarray:
+    """Boundary points (K, 2) of every obstacle (for axis limits); (0, 2) without obstacles."""
+    return np.vstack([np.zeros((0, 2))] + [obstacle_outline(o) for o in scenario.obstacles])
 
 
 def set_square_limits(ax, lo, hi) -> float:
