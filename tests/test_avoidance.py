@@ -15,6 +15,7 @@ from matplotlib.path import Path as PolygonPath
 from scipy.spatial import cKDTree
 
 from airground import Status, load_scenario, simulate
+from airground.check import check_run
 from airground.coordination.avoidance import avoid, barrier_rows, barrier_velocity, orca_line
 from airground.coordination.index import neighbours_within, no_grid
 from airground.coordination.obstacles import (
@@ -311,6 +312,8 @@ def test_builtin_obstacle_scenario_ends_in_formation_and_saves_its_clearance(tmp
     out = save_result(r, tmp_path / "run")
     assert summary(load_result(out)) == s
     assert load_result(out).scenario.obstacles == sc.obstacles
+    rule = {x.name: x for x in check_run(out).rules}["obstacles"]
+    assert rule.passed and f"{s['min_obstacle_clearance']:.3f} m" in rule.detail
     # The trajectory plot and the animation draw every obstacle.
     from airground.report.animation import _Scene
     from airground.report.figures import plot_trajectories_xy

@@ -1,5 +1,5 @@
 """Safety check of a saved run, like the Robotarium's before an experiment may run on real robots:
-actuator limits, collisions, near misses, rotor saturation, an optional arena boundary."""
+actuator limits, collisions, near misses, obstacle clearance, rotor saturation, an optional arena boundary."""
 
 from dataclasses import dataclass, field
 
@@ -71,6 +71,13 @@ def check_run(run_dir, near_miss: float | None = None, max_saturation_s: float =
     rep.rules.append(Rule("near misses", not near,
                           f"{len(near)} samples below {threshold:g} m"
                           + (": " + ", ".join(f"{names[i]}-{names[j]}" for i, j in pairs[:10]) if near else "")))
+
+    if sc.obstacles:
+        xy = r.ugv_pose[:, :, :2].reshape(-1, 2)
+        logged = min(float(o.distance(xy).min()) for o in sc.obstacles) - sc.ugv.radius
+        clearance = min(logged, r.min_obstacle_clearance if r.min_obstacle_clearance is not None else logged)
+        rep.rules.append(Rule("obstacles", clearance > 0.0, f"closest approach {clearance:.3f} m to an obstacle "
+                              f"(beyond the body radius; {len(sc.obstacles)} obstacles)"))
 
     w = r.uav_w
     w_max = 400.0
