@@ -28,15 +28,22 @@ def no_obstacles():
 
 
 @kernel
-def nearest_on_segment(px, py, x1, y1, x2, y2):
-    """Point (x, y) of the segment from (x1, y1) to (x2, y2) nearest to (px, py)."""
+def segment_param(px, py, x1, y1, x2, y2):
+    """Where on the segment from (x1, y1) to (x2, y2) the point nearest to (px, py) lies: 0 at its first
+    end, 1 at its second."""
     ex = x2 - x1
     ey = y2 - y1
     length_sq = ex * ex + ey * ey
-    s = 0.0
-    if length_sq > 0.0:
-        s = min(max(((px - x1) * ex + (py - y1) * ey) / length_sq, 0.0), 1.0)
-    return x1 + s * ex, y1 + s * ey
+    if length_sq == 0.0:
+        return 0.0
+    return min(max(((px - x1) * ex + (py - y1) * ey) / length_sq, 0.0), 1.0)
+
+
+@kernel
+def nearest_on_segment(px, py, x1, y1, x2, y2):
+    """Point (x, y) of the segment from (x1, y1) to (x2, y2) nearest to (px, py)."""
+    s = segment_param(px, py, x1, y1, x2, y2)
+    return x1 + s * (x2 - x1), y1 + s * (y2 - y1)
 
 
 @kernel
@@ -95,14 +102,7 @@ def obstacle_nearest(k, px, py, obstacles):
 
 @kernel
 def _side_param(px, py, edges, e):
-    """Where on side e the point nearest to (px, py) lies: 0 at its first corner, 1 at its second."""
-    x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
-    ex = x2 - x1
-    ey = y2 - y1
-    length_sq = ex * ex + ey * ey
-    if length_sq == 0.0:
-        return 0.0
-    return min(max(((px - x1) * ex + (py - y1) * ey) / length_sq, 0.0), 1.0)
+    return segment_param(px, py, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3])
 
 
 @kernel
