@@ -9,6 +9,7 @@ import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
 from ..coordination.index import build_grid, build_slots, closest_pair, closest_pair_below, empty_grid
+from ..coordination.obstacles import clearance, n_obstacles
 from ..coordination.velocity import EVEN, PAPER
 from ..jit import kernel
 from ..metrics import tracking
@@ -78,6 +79,7 @@ from .layout import (
     UGV_DELAY_STEPS,
     UGV_DT,
     pack_config,
+    pack_obstacles,
     ring_steps,
 )
 from .result import SimResult, Status
@@ -85,7 +87,8 @@ from .result import SimResult, Status
 # Slots of the engine's scalar state.
 (S_K, S_NEXT_BCAST, S_N_BCAST, S_RX_NEXT, S_ON_TARGET, S_MIN_SEP, S_COLLISIONS, S_SAT_STEPS, S_STATUS,
  S_T_END, S_T_FORMATION, S_N_UGV_LOG, S_N_UAV_LOG, S_BAD, S_T_ON_TARGET) = range(15)
-N_STATE = 15
+S_MIN_CLEARANCE = 15
+N_STATE = 16
 # Plain integers for the compiled loop (it cannot compare an IntEnum with a float).
 RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
@@ -181,6 +184,31 @@ def _separation(a, grid, c, st):
 
 
 @kernel
+def _sense(a, sensed):
+    """What the UGVs sense of each other this step, taken before any decides: positions and the velocities
+    of the commands last applied, [x, y, u1 cos psi, u1 sin psi] (N, 4)."""
+    for i in range(a.shape[0]):
+        sensed[i, 0] = a[i, X]
+        sensed[i, 1] = a[i, Y]
+        sensed[i, 2] = a[i, U1] * math.cos(a[i, PSI])
+        sensed[i, 3] = a[i, U1] * math.sin(a[i, PSI])
+
+
+@kernel
+def obstacle_clearance(a, obstacles, c, st):
+    """Track the smallest clearance of a UGV to an obstacle (centre distance to the boundary minus its radius,
+    m); True if a UGV touches one (a collision)."""
+    if n_obstacles(obstacles) == 0:
+        return False
+    best = math.inf
+    for i in range(a.shape[0]):
+        best = min(best, clearance(a[i, X], a[i, Y], obstacles) - c[RADIUS])
+    if best < st[S_MIN_CLEARANCE]:
+        st[S_MIN_CLEARANCE] = best
+    return best < 0.0
+
+
+@kernel
 def _grid_of_positions(a, c, grid):
     keys, order, meta, table = grid
     if c[GRID_H] > 0.0:
@@ -188,14 +216,15 @@ def _grid_of_positions(a, c, grid):
 
 
 @kernel(parallel=True)
-def decide_all(t, a, talking, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid, near, c):
+def decide_all(t, a, talking, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid, near, obstacles,
+               c):
     """Every working UGV decides (mission.decide) from the same received messages, in parallel: each reads
     what it received and senses, and writes only its own row, so the order does not matter and the result is
     the same on any number of threads."""
     for i in prange(a.shape[0]):
         if talking[i]:
             decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid,
-                   near[get_thread_id()], c)
+                   near[get_thread_id()], obstacles, c)
 
 
 @kernel
@@ -213,12 +242,12 @@ def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c):
 
 @kernel
 def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase, uav_log, ugv_every, uav_every,
-              w, ref, att, near):
+              w, ref, att, near, obstacles):
     """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place.
 
     net: the network's state (_network_state); w (4,), ref (9,), att (3,) hold what the UAV applied over
     its last step (kept across calls); near (threads, K, 4) is scratch for the neighbours each thread's UGV
-    senses."""
+    senses; obstacles: the static obstacles (sim.layout.pack_obstacles)."""
     (hist, hist_phase, hist_t, bcast, bc_last, got, inbox_pos, inbox_phase, inbox_t, inbox_step, fail_t,
      outages, seed) = net
     n = a.shape[0]
@@ -233,6 +262,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
     rx_valid = np.zeros(n, dtype=np.bool_)
     talking = np.ones(n, dtype=np.bool_)
     not_heard = np.full(n, -1.0)
+    sensed = np.empty((n, 4))
     x_before = np.zeros(12)
     cap = 1
     while cap < 2 * n:
@@ -250,7 +280,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
         _receive_broadcasts(st, t, a, bcast, bc_last, got, talking, seed, outages, c)
         # UGV messages: publish this step's; deliver what has arrived.
         publish(hist, hist_phase, hist_t, k, t, a[:, X:Y + 1], a[:, PHASE], talking)
-        sensed = a[:, X:Y + 1]
+        _sense(a, sensed)
         if per_link:
             deliver(k, hist, hist_phase, hist_t, inbox_pos, inbox_phase, inbox_t, inbox_step, seed, c)
             for i in range(n):
@@ -258,7 +288,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
                     team = _index_inbox(i, t, a, inbox_pos[i], inbox_t[i], rx_valid, rgrid, slots, c)
                     parked = count_parked(inbox_phase[i], rx_valid)
                     decide(i, t, a, inbox_pos[i], inbox_phase[i], rx_valid, rgrid, slots, parked, team, sensed,
-                           sgrid, near[0], c)
+                           sgrid, near[0], obstacles, c)
         else:
             # Every UGV received the same messages, sent delay_steps ago: one shared inbox.
             slot = received_slot(k, delay_steps, hist.shape[0])
@@ -271,12 +301,12 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
             parked = count_parked(hist_phase[s], rx_valid)
             if c[PARALLEL] > 0:
                 decide_all(t, a, talking, hist[s], hist_phase[s], rx_valid, rgrid, slots, parked, team, sensed,
-                           sgrid, near, c)
+                           sgrid, near, obstacles, c)
             else:
                 for i in range(n):
                     if talking[i]:
                         decide(i, t, a, hist[s], hist_phase[s], rx_valid, rgrid, slots, parked, team, sensed,
-                               sgrid, near[0], c)
+                               sgrid, near[0], obstacles, c)
         # A failed UGV stands where it is.
         all_done = True
         for i in range(n):
@@ -330,6 +360,9 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
         if bad != -2:
             st[S_STATUS] = DIVERGED
             st[S_BAD] = bad
+        elif obstacle_clearance(a, obstacles, c, st):
+            st[S_COLLISIONS] += 1
+            st[S_STATUS] = COLLISION
         elif all_done:
             st[S_STATUS] = DONE_
             st[S_T_FORMATION] = t - dt
@@ -385,6 +418,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     """
     seed = scenario.seed if seed is None else int(seed)
     c = pack_config(scenario)
+    obstacles = pack_obstacles(scenario)
     n = scenario.n_ugv
     a = new_agents(scenario.ugv.poses)
     qp = quadrotor_params(scenario.uav.params)
@@ -427,10 +461,12 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     near = np.empty((get_num_threads(), 64, 4))
     grid = empty_grid(n)
     st[S_MIN_SEP] = closest_pair(a[:, X:Y + 1], c[GRID_H], grid)
+    st[S_MIN_CLEARANCE] = math.inf
+    obstacle_clearance(a, obstacles, c, st)
     with _sigint_as_flag() as interrupted:
         while st[S_STATUS] == RUNNING:
             run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, net, ugv_log,
-                      ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near)
+                      ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near, obstacles)
             keep_chunk()
             if interrupted() and st[S_STATUS] == RUNNING:
                 st[S_STATUS] = INTERRUPTED
@@ -453,6 +489,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
         saturated_time=float(st[S_SAT_STEPS]) * scenario.sim.uav_dt,
         diverged_vehicle=None if st[S_BAD] == -2 else ("UAV" if st[S_BAD] == -1 else f"R{int(st[S_BAD]) + 1}"),
         uav_goal=goal,
+        min_obstacle_clearance=float(st[S_MIN_CLEARANCE]) if scenario.obstacles else None,
     )
     if scenario.target.velocity is not None and result.status == Status.TIMEOUT:
         _judge_escort(result)

@@ -12,10 +12,10 @@ from ..scenario import Scenario
  HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
  UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
  GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL, UGV_DELAY, LOSS, JITTER, UGV_RANGE, UGV_TIMEOUT,
- PER_LINK, MOVING, D_NEIGH_SET, APPROACH_RADIUS) = range(53)
-N_CONFIG = 53
+ PER_LINK, MOVING, D_NEIGH_SET, APPROACH_RADIUS, AV_TIME_HORIZON, AV_GAMMA) = range(55)
+N_CONFIG = 55
 
-AVOIDANCE_METHODS = ("none", "region", "region-nearest")
+AVOIDANCE_METHODS = ("none", "region", "region-nearest", "orca", "cbf")
 SPACING_METHODS = ("paper", "even")
 
 
@@ -73,9 +73,26 @@ def pack_config(sc: Scenario) -> np.ndarray:
         UGV_DELAY: nw.ugv_delay_s, LOSS: nw.loss, JITTER: nw.jitter_s,
         UGV_RANGE: math.inf if nw.ugv_range is None else nw.ugv_range, UGV_TIMEOUT: nw.ugv_timeout_s,
         PER_LINK: nw.per_link, MOVING: sc.target.moves, D_NEIGH_SET: f.d_neigh is not None,
-        APPROACH_RADIUS: tr.approach_radius,
+        APPROACH_RADIUS: tr.approach_radius, AV_TIME_HORIZON: av.time_horizon_s, AV_GAMMA: av.cbf_gamma,
     }
     assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
     for index, v in values.items():
         c[index] = v
     return c
+
+
+def pack_obstacles(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scenario's obstacles for the kernels (coordination.obstacles): circles (C, 3) [x, y, radius],
+    the edges (E, 4) [x1, y1, x2, y2] of every polygon one after the other, counter-clockwise (the outside
+    on the right of each edge), and polygons (P, 2) [first, stop) rows of edges."""
+    circles = [(*o.center, o.radius) for o in sc.obstacles if o.radius is not None]
+    edges, polygons = [], []
+    for o in sc.obstacles:
+        if o.vertices:
+            v = o.vertices
+            if sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(v, v[1:] + v[:1])) < 0:
+                v = v[::-1]
+            polygons.append((len(edges), len(edges) + len(v)))
+            edges += [(*v[k], *v[(k + 1) % len(v)]) for k in range(len(v))]
+    return (np.array(circles, dtype=np.float64).reshape(-1, 3), np.array(edges, dtype=np.float64).reshape(-1, 4),
+            np.array(polygons, dtype=np.int64).reshape(-1, 2))
