@@ -19,25 +19,12 @@ from airground.metrics import summary
 from airground.scenario import scenario_from_dict
 from airground.swarm import random_poses, swarm_scenario
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from helpers import random_scenario as random_team  # noqa: E402  (the random teams of the tests)
+
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "avoidance.md"
 START, END = "<!-- comparison -->", "<!-- /comparison -->"
 METHODS = ("region", "region-nearest", "orca", "cbf")
-
-
-def random_team(n: int, seed: int):
-    """n UGVs at random poses in a 24 x 20 m region around a random target (as tests/helpers.py)."""
-    rng = np.random.default_rng(seed)
-    target = rng.uniform(-20, 20, size=2)
-    radius = float(rng.uniform(0.1, 0.3))
-    d_targ = float(max(rng.uniform(1.5, 4.0), 1.3 * (2 * radius + 0.5) / (2 * math.sin(math.pi / n))))
-    poses = random_poses(rng, n, target - [12, 10], target + [12, 10], 1.0, keep_out=(target, d_targ + 1.0))
-    return scenario_from_dict({
-        "name": f"random-{n}-{seed}", "seed": seed, "ugv": {"poses": poses.tolist(), "radius": radius},
-        "target": {"position": [float(v) for v in target]},
-        "formation": {"d_targ": d_targ, "d_relax": d_targ + 1.0},
-        "uav": {"position": [float(target[0] + rng.uniform(-15, 15)), float(target[1] + rng.uniform(-15, 15)),
-                             float(rng.uniform(1.0, 6.0))], "altitude": float(rng.uniform(2.0, 8.0))},
-    }, f"random team n={n} seed={seed}")
 
 
 def cluster(n: int, seed: int):
