@@ -51,7 +51,7 @@ UGV_PHASES = _object("airground.UgvPhases", {
     "timestamp": TIME,
     "phases": {"type": "array", "items": _object(None, {"ugv": {"type": "string"}, "phase": {
         "type": "string", "enum": list(PHASE_NAMES)}, "code": {"type": "integer"}})}},
-    description="Mission phase of every UGV: COORD, PARK, ORIENT, DONE (codes 0-3)")
+    description="Mission phase of every UGV: COORD, PARK, ORIENT, DONE, FAILED (codes 0-4)")
 
 
 def _ns(t: float) -> int:

@@ -1,6 +1,7 @@
 """Rerun recording (.rrd) of a run, on the `sim_time` timeline (s); written to a file only: no viewer, no network.
 
-Entities: world/target, world/circle, world/ugv/<name>/path, world/uav/path, world/uav/reference_path (static);
+Entities: world/target (its start), world/target/path (a moving target's), world/circle, world/obstacles,
+world/ugv/<name>/path, world/uav/path, world/uav/reference_path (static);
 world/ugv/<name> (point), world/ugv/<name>/heading (arrow), world/uav, world/virtual_leader,
 world/received_broadcast (the virtual leader the UGVs hold, from its arrival); time series plots/... of the
 distances to the target, the final angular neighbours' distances, phases and the UAV; state/ugv/<name>/pose
@@ -12,11 +13,21 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import to_rgb
 
+from ..metrics import target_position
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
 from .common import require
 from .figures import neighbour_pairs
-from .style import BROADCAST_COLOR, REFERENCE_COLOR, TARGET_COLOR, UAV_COLOR, circle_xy, ugv_colors
+from .style import (
+    BROADCAST_COLOR,
+    OBSTACLE_COLOR,
+    REFERENCE_COLOR,
+    TARGET_COLOR,
+    UAV_COLOR,
+    circle_xy,
+    obstacle_outline,
+    ugv_colors,
+)
 
 TIMELINE = "sim_time"
 
@@ -55,6 +66,12 @@ def write_rerun(result: SimResult, path) -> Path:
     rec.log("world/circle", rr.LineStrips3D([_z0(circle_xy(target, sc.formation.d_targ))],
                                             colors=[_rgb(TARGET_COLOR)], radii=0.02,
                                             labels=[f"d_targ = {sc.formation.d_targ:g} m"]), static=True)
+    if sc.target.moves:
+        rec.log("world/target/path", rr.LineStrips3D([_z0(target_position(result, result.ugv_t))],
+                                                     colors=[_rgb(TARGET_COLOR)], radii=0.01), static=True)
+    if sc.obstacles:
+        rec.log("world/obstacles", rr.LineStrips3D([_z0(obstacle_outline(o)) for o in sc.obstacles],
+                                                   colors=[_rgb(OBSTACLE_COLOR)], radii=0.03), static=True)
     x = result.uav_x
     rec.log("world/uav/path", rr.LineStrips3D([x[:, :3]], colors=[_rgb(UAV_COLOR)], radii=0.02), static=True)
     rec.log("world/uav/reference_path", rr.LineStrips3D([result.uav_ref[:, :3]], colors=[_rgb(REFERENCE_COLOR)],
@@ -63,7 +80,7 @@ def write_rerun(result: SimResult, path) -> Path:
     # UGVs: position, heading, path; pose and phase as exact scalars.
     t = result.ugv_t
     pose = result.ugv_pose
-    target_d = np.linalg.norm(pose[:, :, :2] - target, axis=2)
+    target_d = np.linalg.norm(pose[:, :, :2] - target_position(result, t)[:, None, :], axis=2)
     time = [rr.TimeColumn(TIMELINE, duration=t)]
     for i, (name, c) in enumerate(zip(names, colors)):
         entity = f"world/ugv/{name}"
