@@ -251,3 +251,16 @@ def test_bad_engine_options_are_one_sentence(tmp_path):
         run_sweep(path, out_dir=tmp_path / "out", workers=0)
     with pytest.raises(SweepError, match="applies to local processes only"):
         run_sweep(path, out_dir=tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_a_moving_target_gives_its_tracking_errors_as_columns():
+    from airground.metrics import summary
+    from airground.sim.engine import simulate
+    from airground.sweep import Task
+
+    sc = load_scenario("escort").replace(duration=60.0)
+    row = run_one(Task({}, 0, sc, "k"))
+    want = summary(simulate(sc))["tracking"]
+    assert row["tracking_final_max_radius_error"] == want["final"]["max_radius_error"]
+    assert row["tracking_max_centroid_error"] == want["max_in_formation"]["centroid_error"]
+    assert "tracking" not in row and row["status"] == "done"

@@ -234,7 +234,11 @@ def run_one(task: Task) -> dict:
     try:
         s = summary(simulate(task.scenario, seed=task.seed))
         metrics = {k: _plain(v) for k, v in s.items()
-                   if k not in ("scenario", "seed") and not isinstance(v, (list, dict, tuple))}
+                   if k not in ("scenario", "seed", "tracking") and not isinstance(v, (list, dict, tuple))}
+        # A moving target's tracking errors, one column each: tracking_final_<error>, tracking_max_<error>.
+        for part, values in (s["tracking"] or {}).items():
+            prefix = "tracking_final_" if part == "final" else "tracking_max_"
+            metrics.update({prefix + k: _plain(v) for k, v in values.items()})
         message = ""
     except Exception as e:  # noqa: BLE001 - any failure of a run is data, not a crash of the sweep
         metrics = {"status": "error"}
