@@ -374,9 +374,8 @@ def test_safety_margin_must_exceed_a_step_with_obstacles(tmp_path):
     with pytest.raises(ScenarioError, match="avoidance.safety_margin = 0.005 .* one step of travel"):
         scenario_from_dict(d, "x.toml")
     path = tmp_path / "bad.toml"
-    d["obstacles"] = [{"center": [5.0, 5.0], "radius": 0.0}]
     path.write_text(tomli_w.dumps(d))
     p = subprocess.run([sys.executable, "-m", "airground.cli", "run", str(path), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr
-    assert p.stderr.strip().count("\n") == 0 and "obstacles[0].radius" in p.stderr
+    assert p.stderr.strip().count("\n") == 0 and "avoidance.safety_margin" in p.stderr

@@ -15,7 +15,7 @@ from airground.metrics import TRACKING_COLUMNS, summary, tracking
 from airground.mission import FAILED
 from airground.network.links import deliver, publish
 from airground.scenario import ScenarioError, scenario_from_dict
-from airground.sim.layout import JITTER, LOSS, N_CONFIG, UGV_DELAY, UGV_DT, UGV_RANGE
+from airground.sim.layout import JITTER, LOSS, N_CONFIG, UGV_DELAY, UGV_DELAY_STEPS, UGV_DT, UGV_RANGE, delay_steps
 from airground.uav.path import target_at
 from helpers import random_scenario
 
@@ -60,14 +60,15 @@ def _deliver_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, seed
     receiver's newest message from each sender was sent at, after every step (steps, n, n)."""
     c = np.zeros(N_CONFIG)
     c[UGV_DT], c[UGV_DELAY], c[LOSS], c[JITTER], c[UGV_RANGE] = 0.01, delay, loss, jitter, reach
+    c[UGV_DELAY_STEPS] = delay_steps(delay, 0.01)
     n_slots = int(math.ceil((delay + jitter) / 0.01 - 1e-9)) + 1
-    hist, hist_phase, hist_t = np.zeros((n_slots, n, 2)), np.zeros((n_slots, n)), np.full((n_slots, n), -1.0)
-    inbox = (np.zeros((n, n, 2)), np.zeros((n, n)), np.full((n, n), -1.0), np.full((n, n), -1, dtype=np.int64))
+    hist, hist_status, hist_t = np.zeros((n_slots, n, 2)), np.zeros((n_slots, n, 2)), np.full((n_slots, n), -1.0)
+    inbox = (np.zeros((n, n, 2)), np.zeros((n, n, 2)), np.full((n, n), -1.0), np.full((n, n), -1, dtype=np.int64))
     pos = np.column_stack([np.arange(n) * 10.0, np.zeros(n)])
     out = np.empty((steps, n, n), dtype=np.int64)
     for k in range(steps):
-        publish(hist, hist_phase, hist_t, k, k * 0.01, pos, np.zeros(n), np.ones(n, dtype=np.bool_))
-        deliver(k, hist, hist_phase, hist_t, *inbox, seed, c)
+        publish(hist, hist_status, hist_t, k, k * 0.01, pos, np.zeros(n), np.full(n, n), np.ones(n, dtype=np.bool_))
+        deliver(k, hist, hist_status, hist_t, *inbox, seed, c)
         out[k] = inbox[3]
     return out
 
@@ -131,6 +132,21 @@ def test_outage_holds_the_last_broadcast():
     assert r.ugv_t[np.argmax(moving)] == pytest.approx(4.5)
 
 
+def test_during_an_outage_the_ugvs_carry_the_last_broadcast_on():
+    """An escort with a 10 s outage once in formation: nothing gets through (the run differs from the one
+    without), yet the UGVs keep the formation on the moving target by carrying the last virtual leader on
+    with its velocity."""
+    sc = load_scenario("escort").replace(duration=70.0)
+    cut = simulate(sc.replace(**{"network.outages": [[45.0, 55.0]]}))
+    clear = simulate(sc)
+    gap = (clear.ugv_t >= 45.0) & (clear.ugv_t <= 56.0)
+    assert not np.array_equal(cut.ugv_pose[gap], clear.ugv_pose[gap])
+    track = tracking(cut)
+    during = track[(track[:, 0] >= 45.0) & (track[:, 0] <= 56.0)]
+    assert during[:, 6].max() < 0.05 and during[:, 4].max() < sc.parking.radius_tol
+    assert cut.status.label == "done"
+
+
 def test_a_range_limited_team_still_ends_done():
     r = simulate(load_scenario("paper-5").replace(**{"formation.spacing": "even", "network.ugv_range": 12.0,
                                                      "avoidance.method": "region-nearest"}))
@@ -157,6 +173,32 @@ def test_a_failed_ugv_stops_and_the_survivors_space_evenly_for_n_minus_1(failure
     assert _final_formation(r)[0] > 10
 
 
+@pytest.mark.parametrize("at,lossy", [(33.0, False), (35.0, False), (35.0, True)])
+def test_a_failure_after_parking_or_orient_still_respaces(at, lossy):
+    """R2 fails once the team has parked or begun ORIENT: its last message still says PARK, but with the
+    old team count, so nobody counts it parked with the new team; those in ORIENT or DONE go back and space
+    for n - 1."""
+    changes = {"failures": [{"ugv": "R2", "at": at}]}
+    if lossy:
+        changes.update({"network.loss": 0.3, "network.jitter_s": 0.2})
+    r = simulate(load_scenario("failure").replace(**changes))
+    i = r.scenario.ugv_names.index("R2")
+    k = np.searchsorted(r.ugv_t, at)
+    assert np.any(r.ugv_phase[k - 1] >= 1)  # some UGV had parked before the failure
+    alive = [j for j in range(r.scenario.n_ugv) if j != i]
+    assert r.status.label == "done" and _final_formation(r, alive)[0] <= 0.1
+
+
+def test_a_ugv_that_comes_within_range_late_joins_the_formation():
+    """R5 starts 35 m out, beyond a 12 m range: the others space for four, then R5 is heard again and
+    everybody spaces for five."""
+    poses = [[-10.0, -8.0, 0.0], [0.0, -8.0, 1.5708], [10.0, -8.0, 1.5708], [10.0, 8.0, 3.1416], [-45.0, 8.0, 0.0]]
+    sc = load_scenario("paper-5").replace(**{"formation.spacing": "even", "avoidance.method": "region-nearest",
+                                             "network.ugv_range": 12.0, "ugv.poses": poses, "duration": 400.0})
+    r = simulate(sc)
+    assert r.status.label == "done" and _final_formation(r)[0] <= 0.1
+
+
 def test_summary_reports_the_failures_and_the_survivors(failure_run):
     s = summary(failure_run)
     sc = failure_run.scenario
@@ -181,11 +223,21 @@ def test_escort_moves_the_formation_with_the_target():
     track = tracking(r)
     assert r.status.label == "done" and r.t_end == pytest.approx(sc.duration) and r.collisions == 0
     held = track[track[:, 0] >= r.t_formation]
-    assert held[:, 4].max() < sc.parking.radius_tol and held[:, 5].max() < 100 * sc.parking.neigh_tol
     assert held[:, 6].max() < 0.05 and held[:, 3].max() < 0.05  # centroid and UAV on the moving target
+    # Independently of tracking(): the final formation around where the target is at the end.
+    neighbour, radius, _ = _final_formation(r)
+    assert neighbour < 0.1 and radius < 1e-3
     # The formation travelled with the target.
     centroid = r.final_poses[:, :2].mean(axis=0)
     assert np.hypot(*(centroid - np.array(sc.target.position))) > 0.8 * math.hypot(*sc.target.velocity) * sc.duration
+
+
+def test_a_slow_escort_never_parks():
+    """A target slower than uav.on_target_speed still moves: the UGVs never park on it (the UAV's reference
+    velocity is not zero) and keep the formation around it."""
+    r = simulate(load_scenario("escort").replace(**{"target.velocity": [0.03, 0.0], "duration": 90.0}))
+    assert r.status.label == "done" and not np.any((r.ugv_phase >= 1) & (r.ugv_phase <= 3))
+    assert _final_formation(r)[0] < 0.1
 
 
 def test_moving_target_formation_follows_and_faces_it_once_it_stops(tmp_path):
@@ -216,12 +268,26 @@ def test_moving_target_formation_follows_and_faces_it_once_it_stops(tmp_path):
      ["failures", "survive"]),
     ({"failures": [{"ugv": "R1"}]}, ["failures[0].at", "missing"]),
     ({"failures": [{"ugv": "R1", "at": 1.0, "why": "x"}]}, ["failures[0].why"]),
+    ({"sim.ugv_dt": 0.05, "sim.uav_dt": 0.005, "log.uav_rate_hz": 20.0, "network.ugv_delay_s": 0.11,
+      "network.ugv_timeout_s": 0.14},
+     ["network.ugv_timeout_s", "rounded up", "0.15"]),
+    ({"tracking.approach_radius": 3.0}, ["tracking.approach_radius", "v_max / coordination.k_lin"]),
+    ({"seed": 2**63}, ["seed", "2^63 - 1"]),
+    ({"target.waypoints": [[10.0, 5.0, 5.0]], "obstacles": [{"center": [5.0, 7.0], "radius": 0.5}]},
+     ["obstacles[0].center", "last way-point"]),
 ])
 def test_bad_fault_keys_are_one_sentence(change, words):
     with pytest.raises(ScenarioError) as e:
         load_scenario("paper-3").replace(**change)
     msg = str(e.value)
     assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_a_seed_beyond_64_bits_is_one_sentence_from_the_cli(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--seed", str(2**63),
+                        "--out", str(tmp_path / "o"), "--no-figures"], capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr and "--seed" in p.stderr
+    assert p.stderr.strip().count("\n") == 0
 
 
 def test_fault_keys_round_trip():

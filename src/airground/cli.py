@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import ScenarioError, load_scenario
+from .scenario import MAX_SEED, ScenarioError, load_scenario
 
 EXIT_BAD_INPUT = 2
 
@@ -60,8 +60,8 @@ def _cmd_run(args) -> int:
     from .sim.io import ResultsExistError, save_result
 
     sc = load_scenario(args.scenario)
-    if args.seed is not None and args.seed < 0:
-        raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer >= 0.")
+    if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
+        raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
     out = Path(args.out) if args.out else Path("results") / sc.name
     if (out / "summary.json").exists() and not args.force:
         raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "

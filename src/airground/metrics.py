@@ -88,7 +88,7 @@ def summary(result: SimResult) -> dict:
     final = result.final_poses[alive]
     names = [sc.ugv_names[i] for i in alive]
     d_targ = sc.formation.d_targ
-    d_neigh = survivor_d_neigh(sc, len(alive)) if len(alive) < sc.n_ugv else sc.d_neigh
+    d_neigh = survivor_d_neigh(sc, len(alive))
     to_target = []
     headings = []
     for i, (x, y, psi) in enumerate(final):
@@ -102,7 +102,6 @@ def summary(result: SimResult) -> dict:
         neighbours.append({"pair": [names[i], names[j]], "desired": d_neigh, "actual": d,
                            "error_pct": error_pct(d, d_neigh)})
     uav_final = result.uav_x[-1, :3]
-    uav_goal = np.array([target[0], target[1], result.uav_goal[2]])
     track = tracking(result) if sc.target.moves else None
     return {
         "scenario": sc.name,
@@ -125,7 +124,7 @@ def summary(result: SimResult) -> dict:
         "min_separation": result.min_separation,
         "min_obstacle_clearance": result.min_obstacle_clearance,
         "collisions": result.collisions,
-        "uav_final_error": float(np.linalg.norm(uav_final - uav_goal)),
+        "uav_final_error": float(np.linalg.norm(uav_final - result.uav_goal)),
         "uav_saturated_time": result.saturated_time,
         "diverged_vehicle": result.diverged_vehicle,
         "failures": [{"ugv": f.ugv, "at": f.at, "failed": sc.ugv_names.index(f.ugv) not in alive,

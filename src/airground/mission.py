@@ -16,6 +16,7 @@ from .coordination.obstacles import n_obstacles, obstacle_brake
 from .coordination.velocity import EVEN, coordination_velocity
 from .geometry import robot_frame_errors, sat
 from .jit import kernel
+from .network.links import M_PHASE, M_TEAM
 from .sim.layout import (
     APPROACH_RADIUS,
     D_TARG,
@@ -28,7 +29,6 @@ from .sim.layout import (
     K_LIN,
     K_PSI,
     MOVING,
-    ON_TARGET_SPEED,
     RADIUS_DONE_TOL,
     RADIUS_TOL,
     REF_FRACTION,
@@ -49,11 +49,11 @@ PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE", "FAILED")
 # Columns of one UGV's memory: pose, reference robot pose, parking goal, phase, the virtual leader it
 # knows (and whether it has heard one), the latched park flag and when it first heard it, the commands
 # it applies (u1, u2) and those of its reference robot (u1r, u2r), the distance to the nearest robot it
-# senses (inf when none is within its sensing radius), and the UAV's ground velocity and send time of the
-# broadcast it knows the virtual leader from.
+# senses (inf when none is within its sensing radius), the UAV's reference velocity and the send time of
+# the broadcast it knows the virtual leader from, and how many UGVs it counted in the team last step.
 (X, Y, PSI, XR, YR, PSIR, XG, YG, PSIG, PHASE, VLX, VLY, HAS_VL, FLAG, FLAG_T,
- U1, U2, U1R, U2R, NEAREST, VLVX, VLVY, VL_T) = range(23)
-N_COLUMNS = 23
+ U1, U2, U1R, U2R, NEAREST, VLVX, VLVY, VL_T, TEAM) = range(24)
+N_COLUMNS = 24
 
 
 def new_agents(poses) -> np.ndarray:
@@ -73,36 +73,43 @@ def new_agents(poses) -> np.ndarray:
 @kernel
 def known_target(r, t, c):
     """Where UGV r (its row) places the target at time t: the virtual leader it last received, carried on
-    with the UAV's ground velocity since it was sent when the target moves (target.velocity or way-points;
-    a fixed target is the paper's, the broadcast position as it is)."""
+    with the UAV's reference velocity since it was sent when the target moves (target.velocity or
+    way-points; a fixed target is the paper's, the broadcast position as it is)."""
     if c[MOVING] > 0:
         return r[VLX] + r[VLVX] * (t - r[VL_T]), r[VLY] + r[VLVY] * (t - r[VL_T])
     return r[VLX], r[VLY]
 
 
 @kernel
-def count_parked(rx_phase, rx_valid):
-    """How many received messages say PARK or later (the team's parked count as this inbox sees it)."""
+def parked_in_team(status, team):
+    """Whether a received message (network.links M_PHASE, M_TEAM) says PARK or later with this team count: a
+    UGV that counts another team is still to notice a change (or this one is), and is not parked with it."""
+    return status[M_PHASE] >= PARK and status[M_TEAM] == team
+
+
+@kernel
+def count_parked(rx_status, rx_valid, team):
+    """How many valid received messages say PARK or later with the receiver's team count (parked_in_team)."""
     n = 0
-    for j in range(rx_phase.shape[0]):
-        if rx_valid[j] and rx_phase[j] >= PARK:
+    for j in range(rx_status.shape[0]):
+        if rx_valid[j] and parked_in_team(rx_status[j], team):
             n += 1
     return n
 
 
 @kernel
-def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx_team, sensed, sensed_grid, near,
+def decide(i, t, a, rx_pos, rx_status, rx_valid, rx_grid, rx_slots, rx_parked, rx_team, sensed, sensed_grid, near,
            obstacles, c):
     """One control step of UGV i: phase transition and commands, written into its row a[i].
 
-    t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_phase (N,), rx_valid (N,): the newest
-    messages it received from each UGV (itself too), valid for those heard within the timeout, with the
-    neighbour grid rx_grid and the even slots rx_slots (coordination.index; built around known_target) of
-    those positions, how many of them say PARK or later (rx_parked, count_parked) and how many UGVs it
-    still counts in the team (rx_team, network.links.heard); sensed (N, 4): positions and velocities
-    [x, y, vx, vy] it senses now (collision sensing; its own row too) and their grid; near (K, 4): scratch
-    for the neighbours it senses; obstacles: the static obstacles (coordination.obstacles). The grids only
-    make the queries fast; the answers are a full scan's.
+    t: time, s; a: agent rows (N, N_COLUMNS); rx_pos (N, 2), rx_status (N, 2) = [phase, team count],
+    rx_valid (N,): the newest messages it received from each UGV (itself too), valid for those heard within
+    the timeout, with the neighbour grid rx_grid and the even slots rx_slots (coordination.index; built
+    around known_target) of those positions, how many of them are parked with its team (rx_parked,
+    count_parked with rx_team) and how many UGVs it counts in the team (rx_team, network.links.heard);
+    sensed (N, 4): positions and velocities [x, y, vx, vy] it senses now (collision sensing; its own row
+    too) and their grid; near (K, 4): scratch for the neighbours it senses; obstacles: the static obstacles
+    (coordination.obstacles). The grids only make the queries fast; the answers are a full scan's.
     """
     r = a[i]
     px, py, psi = r[X], r[Y], r[PSI]
@@ -116,6 +123,11 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx
     u1r = 0.0
     u2r = 0.0
     phase = int(r[PHASE])
+    if phase >= ORIENT and rx_team != r[TEAM]:
+        # The team it counts changed (a UGV fell silent, or one came within range): space again.
+        phase = COORD
+        r[XR], r[YR], r[PSIR] = px, py, psi
+    r[TEAM] = rx_team
     if phase <= PARK and r[HAS_VL] > 0:
         # Fallback (our design) fallback_s after the park flag: double the tolerances, or give the
         # second neighbour back its effect near the target so that no gap is left that nobody closes.
@@ -124,12 +136,13 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx
         tol_scale = 2.0 if late and c[RELAX_FALLBACK] == 0 else 1.0
         vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, rx_pos, rx_valid, rx_grid, rx_slots,
                                                      relax, tol_scale, rx_team, c)
-        # Park when every objective of this UGV holds within tolerance (and the target it knows is at rest);
+        # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
+        # reference velocity is zero);
         # a parked UGV whose neighbours drift out of tolerance coordinates again (parking is not a trap for
         # the others).
         ok = r[FLAG] > 0 and abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL] and spaced
         if c[MOVING] > 0:
-            ok = ok and math.hypot(r[VLVX], r[VLVY]) < c[ON_TARGET_SPEED]
+            ok = ok and r[VLVX] == 0.0 and r[VLVY] == 0.0
             vx += r[VLVX]  # keep up with the target
             vy += r[VLVY]
         if phase == COORD and ok:
@@ -149,7 +162,7 @@ def decide(i, t, a, rx_pos, rx_phase, rx_valid, rx_grid, rx_slots, rx_parked, rx
             u1r, u2r = reference_inputs(vx, vy, r[PSIR], c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])
             e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c[K1], c[K2])
-    others_parked = rx_parked - (1 if rx_valid[i] and rx_phase[i] >= PARK else 0)
+    others_parked = rx_parked - (1 if rx_valid[i] and parked_in_team(rx_status[i], rx_team) else 0)
     if phase == PARK and others_parked >= rx_team - 1:
         phase = ORIENT
     if phase == PARK:

@@ -349,9 +349,16 @@ class Scenario:
         return scenario_from_dict(d, self.source)
 
 
-MAX_DURATION = 36000.0  # s: ten hours of simulated time bounds the memory a run may need
+def delay_steps(delay_s: float, dt: float) -> int:
+    """Control steps between sending and delivery: the first step at or after send time + delay."""
+    return int(math.ceil(delay_s / dt - 1e-9))
 
-TOP_LEVEL = {"name": "scenario name", "description": "free text", "seed": "random seed, integer >= 0",
+
+MAX_DURATION = 36000.0  # s: ten hours of simulated time bounds the memory a run may need
+MAX_SEED = 2**63 - 1  # seeds feed the link draws as 64-bit integers
+
+TOP_LEVEL = {"name": "scenario name", "description": "free text",
+             "seed": "random seed, integer from 0 to 2^63 - 1",
              "duration": "upper bound on simulated time, s, at most 36000",
              "obstacles": "static obstacles, one [[obstacles]] table each (see below)"}
 
@@ -470,6 +477,8 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
                                 f"{', '.join(list(TOP_LEVEL) + list(SECTIONS) + list(LISTS))}.")
     name, description = name_and_description(d, source, default_name)
     seed = _number(source, "seed", d.get("seed", 0), {"ge": 0}, integer=True)
+    if seed > MAX_SEED:
+        _fail(source, "seed", seed, "it must be an integer from 0 to 2^63 - 1")
     duration = _number(source, "duration", d.get("duration", 300.0), {"gt": 0, "le": MAX_DURATION})
     for required in ("target", "ugv", "uav"):
         if required not in d:
@@ -573,12 +582,15 @@ def _check_obstacles(sc: Scenario):
             where = f"inside {name}" if d[i] < 0 else f"{d[i]:.3g} m from the boundary of {name}"
             _fail(src, f"ugv.poses[{i}]", list(sc.ugv.poses[i]), f"UGV {i + 1} starts {where}; it must start at "
                   f"least ugv.radius = {r:g} m outside every obstacle")
-        near, far = o.distance_range(sc.target.position)
-        if near < d_targ + band and far > d_targ - band:
-            which = "center" if o.center is not None else "vertices"
-            _fail(src, f"{name}.{which}", _obstacle_value(o), "the obstacle overlaps the formation circle, the annulus "
-                  f"d_targ +- (ugv.radius + avoidance.safety_margin) = {d_targ:g} +- {band:g} m around the "
-                  "target where the UGVs park; move it or shrink it")
+        # Where the UGVs park: around the target, and around the last way-point of a moving one.
+        for where, centre in [("target", sc.target.position)] + (
+                [("target's last way-point", sc.target.waypoints[-1][1:])] if sc.target.waypoints else []):
+            near, far = o.distance_range(centre)
+            if near < d_targ + band and far > d_targ - band:
+                which = "center" if o.center is not None else "vertices"
+                _fail(src, f"{name}.{which}", _obstacle_value(o), "the obstacle overlaps the formation circle, the "
+                      f"annulus d_targ +- (ugv.radius + avoidance.safety_margin) = {d_targ:g} +- {band:g} m around "
+                      f"the {where} where the UGVs park; move it or shrink it")
 
 
 def _check_consistency(sc: Scenario):
@@ -603,10 +615,14 @@ def _check_consistency(sc: Scenario):
         _fail(src, "target.waypoints", [list(w) for w in sc.target.waypoints],
               "set either target.velocity or target.waypoints, not both")
     nw = sc.network
-    if nw.ugv_timeout_s <= nw.ugv_delay_s + nw.jitter_s:
+    longest = delay_steps(nw.ugv_delay_s + nw.jitter_s, sc.sim.ugv_dt) * sc.sim.ugv_dt
+    if nw.ugv_timeout_s <= longest:
         _fail(src, "network.ugv_timeout_s", nw.ugv_timeout_s,
-              f"it must exceed network.ugv_delay_s + network.jitter_s = {nw.ugv_delay_s + nw.jitter_s:g} s, or "
-              "every UGV would count the others as gone")
+              f"it must exceed the longest delivery, network.ugv_delay_s + network.jitter_s rounded up to control "
+              f"steps = {longest:g} s, or every UGV would count the others as gone")
+    if sc.tracking.approach_radius * sc.coordination.k_lin >= sc.ugv.v_max:
+        _fail(src, "tracking.approach_radius", sc.tracking.approach_radius,
+              f"it must be below ugv.v_max / coordination.k_lin = {sc.ugv.v_max / sc.coordination.k_lin:g} m")
     if nw.per_link and sc.n_ugv > MAX_PER_LINK:
         _fail(src, "network.loss" if nw.loss else ("network.jitter_s" if nw.jitter_s else "network.ugv_range"),
               nw.loss or nw.jitter_s or nw.ugv_range,

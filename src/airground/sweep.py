@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import Scenario, ScenarioError, load_scenario, name_and_description, read_toml
+from .scenario import MAX_SEED, Scenario, ScenarioError, load_scenario, name_and_description, read_toml
 from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
@@ -123,11 +123,11 @@ def _is_int(v) -> bool:
 
 
 def _seeds(source, v) -> tuple:
-    if _is_int(v) and v >= 1:
+    if _is_int(v) and 1 <= v <= MAX_SEED:
         return tuple(range(v))
-    if (isinstance(v, list) and v and all(_is_int(s) and s >= 0 for s in v) and len(set(v)) == len(v)):
+    if (isinstance(v, list) and v and all(_is_int(s) and 0 <= s <= MAX_SEED for s in v) and len(set(v)) == len(v)):
         return tuple(v)
-    _fail(source, "seeds", v, "it must be a count >= 1 or a non-empty list of distinct integers >= 0")
+    _fail(source, "seeds", v, "it must be a count >= 1 or a non-empty list of distinct integers from 0 to 2^63 - 1")
 
 
 def _base(source, v, folder) -> Scenario:

@@ -310,6 +310,7 @@ def build_slots(cx, cy, pos, valid, slots):
     meta[4] = 1.0
 
 
+@kernel
 def empty_slots(n):
     """Storage for the slots of n robots (build_slots)."""
     return np.full(n, -1, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(n), np.zeros(5)

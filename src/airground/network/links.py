@@ -13,11 +13,13 @@ import math
 import numpy as np
 
 from ..jit import kernel
-from ..sim.layout import JITTER, LOSS, UAV_DELAY, UGV_DELAY, UGV_DT, UGV_RANGE, UGV_TIMEOUT
+from ..sim.layout import JITTER, LOSS, UAV_DELAY, UGV_DELAY, UGV_DELAY_STEPS, UGV_DT, UGV_RANGE, UGV_TIMEOUT
 
-# Columns of the UAV broadcast log: send time, virtual leader x, y, park flag, UAV ground velocity x, y.
+# Columns of the UAV broadcast log: send time, virtual leader x, y, park flag, UAV reference velocity x, y.
 B_T, B_X, B_Y, B_FLAG, B_VX, B_VY = range(6)
 N_BCAST_COLUMNS = 6
+# What a UGV message says besides the position: the sender's phase and how many UGVs it counts in the team.
+M_PHASE, M_TEAM = range(2)
 UAV_SENDER = -1  # sender number of the UAV in the draws (UGVs are 0..N-1)
 _LOSS_DRAW, _DELAY_DRAW = 1, 2
 
@@ -84,9 +86,10 @@ def newest_broadcasts(bcast, n_sent, t, last, got, seed, outages, c):
 
 
 @kernel
-def publish(hist, hist_phase, hist_t, k, t, positions, phases, talking):
-    """Store the messages the UGVs send at control step k, time t (position, phase, send time) in the ring
-    of sent messages. A UGV that has stopped talking sends nothing: its entry keeps its last message."""
+def publish(hist, hist_status, hist_t, k, t, positions, phases, teams, talking):
+    """Store the messages the UGVs send at control step k, time t (position, [phase, team count], send time)
+    in the ring of sent messages. A UGV that has stopped talking sends nothing: its entry keeps its last
+    message."""
     n_slots = hist.shape[0]
     slot = k % n_slots
     prev = (k - 1) % n_slots
@@ -94,13 +97,14 @@ def publish(hist, hist_phase, hist_t, k, t, positions, phases, talking):
         if talking[j]:
             hist[slot, j, 0] = positions[j, 0]
             hist[slot, j, 1] = positions[j, 1]
-            hist_phase[slot, j] = phases[j]
+            hist_status[slot, j, M_PHASE] = phases[j]
+            hist_status[slot, j, M_TEAM] = teams[j]
             hist_t[slot, j] = t
         elif k == 0:
             hist_t[slot, j] = -1.0
         else:
             hist[slot, j] = hist[prev, j]
-            hist_phase[slot, j] = hist_phase[prev, j]
+            hist_status[slot, j] = hist_status[prev, j]
             hist_t[slot, j] = hist_t[prev, j]
 
 
@@ -114,7 +118,7 @@ def received_slot(k, delay_steps, n_slots):
 
 
 @kernel
-def deliver(k, hist, hist_phase, hist_t, inbox_pos, inbox_phase, inbox_t, inbox_step, seed, c):
+def deliver(k, hist, hist_status, hist_t, inbox_pos, inbox_status, inbox_t, inbox_step, seed, c):
     """Per-link delivery at control step k: each receiver's inbox (N, N, ...) takes, from each sender, the
     newest message that has arrived (sent at most ring length - 1 steps before) and is newer than the one it
     holds. A receiver always hears itself, without loss or jitter."""
@@ -124,7 +128,7 @@ def deliver(k, hist, hist_phase, hist_t, inbox_pos, inbox_phase, inbox_t, inbox_
     base = c[UGV_DELAY]
     jitter = c[JITTER]
     reach = c[UGV_RANGE]
-    newest_sent = k - int(math.ceil(base / dt - 1e-9))
+    newest_sent = k - int(c[UGV_DELAY_STEPS])
     for i in range(n):
         for j in range(n):
             self_link = i == j
@@ -141,7 +145,7 @@ def deliver(k, hist, hist_phase, hist_t, inbox_pos, inbox_phase, inbox_t, inbox_
                         continue
                 inbox_pos[i, j, 0] = hist[slot, j, 0]
                 inbox_pos[i, j, 1] = hist[slot, j, 1]
-                inbox_phase[i, j] = hist_phase[slot, j]
+                inbox_status[i, j] = hist_status[slot, j]
                 inbox_t[i, j] = hist_t[slot, j]
                 inbox_step[i, j] = s
                 break

@@ -8,7 +8,7 @@ import signal
 import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
-from ..coordination.index import build_grid, build_slots, closest_pair, closest_pair_below, empty_grid
+from ..coordination.index import build_grid, build_slots, closest_pair, closest_pair_below, empty_grid, empty_slots
 from ..coordination.obstacles import clearance, n_obstacles
 from ..coordination.velocity import EVEN, PAPER
 from ..jit import kernel
@@ -23,6 +23,7 @@ from ..mission import (
     PHASE,
     PSI,
     PSIR,
+    TEAM,
     U1,
     U1R,
     U2,
@@ -78,6 +79,7 @@ from .layout import (
     UAV_PERIOD,
     UGV_DELAY_STEPS,
     UGV_DT,
+    UGV_TIMEOUT,
     pack_config,
     pack_obstacles,
     ring_steps,
@@ -122,16 +124,17 @@ def _log_uav(st, t, x, w, ref, att, uav_log):
 
 
 @kernel
-def _maybe_broadcast(st, tu, uav, bcast, c):
-    """The UAV broadcasts its ground projection, ground velocity and park flag when its period comes round."""
+def _maybe_broadcast(st, tu, uav, ref, bcast, c):
+    """The UAV broadcasts its ground projection, its reference velocity (ref, the target's once it tracks
+    it; zero at rest) and the park flag when its period comes round."""
     if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
         row = int(st[S_N_BCAST])
         bcast[row, B_T] = tu
         bcast[row, B_X] = uav[0]
         bcast[row, B_Y] = uav[1]
         bcast[row, B_FLAG] = st[S_ON_TARGET]
-        bcast[row, B_VX] = uav[6]
-        bcast[row, B_VY] = uav[7]
+        bcast[row, B_VX] = ref[3]
+        bcast[row, B_VY] = ref[4]
         st[S_N_BCAST] = row + 1
         st[S_NEXT_BCAST] += 1
 
@@ -216,14 +219,14 @@ def _grid_of_positions(a, c, grid):
 
 
 @kernel(parallel=True)
-def decide_all(t, a, talking, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid, near, obstacles,
-               c):
+def decide_all(t, a, talking, rx_pos, rx_status, rx_valid, rgrid, slots, parked, team, sensed, sgrid, near,
+               obstacles, c):
     """Every working UGV decides (mission.decide) from the same received messages, in parallel: each reads
     what it received and senses, and writes only its own row, so the order does not matter and the result is
     the same on any number of threads."""
     for i in prange(a.shape[0]):
         if talking[i]:
-            decide(i, t, a, rx_pos, rx_phase, rx_valid, rgrid, slots, parked, team, sensed, sgrid,
+            decide(i, t, a, rx_pos, rx_status, rx_valid, rgrid, slots, parked, team, sensed, sgrid,
                    near[get_thread_id()], obstacles, c)
 
 
@@ -248,7 +251,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
     net: the network's state (_network_state); w (4,), ref (9,), att (3,) hold what the UAV applied over
     its last step (kept across calls); near (threads, K, 4) is scratch for the neighbours each thread's UGV
     senses; obstacles: the static obstacles (sim.layout.pack_obstacles)."""
-    (hist, hist_phase, hist_t, bcast, bc_last, got, inbox_pos, inbox_phase, inbox_t, inbox_step, fail_t,
+    (hist, hist_status, hist_t, bcast, bc_last, got, inbox_pos, inbox_status, inbox_t, inbox_step, fail_t,
      outages, seed) = net
     n = a.shape[0]
     dt = c[UGV_DT]
@@ -257,6 +260,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
     delay_steps = int(c[UGV_DELAY_STEPS])
     n_max = int(round(c[DURATION] / dt))
     per_link = c[PER_LINK] > 0
+    ring_dt = hist.shape[0] * dt  # the longest a message takes, and one step
     n_wp = int(path[8])
     target_path = path[9:9 + 3 * n_wp].reshape((n_wp, 3))
     rx_valid = np.zeros(n, dtype=np.bool_)
@@ -269,25 +273,25 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
         cap *= 2
     sgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
     rgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
-    slots = (np.full(n, -1, dtype=np.int64), np.arange(n), np.zeros(n), np.zeros(5))
+    slots = empty_slots(n)
     _grid_of_positions(a, c, sgrid)
     k = int(st[S_K])
     while k < k_end and st[S_STATUS] == RUNNING:
         t = k * dt
         for i in range(n):
             talking[i] = t < fail_t[i]
-        _maybe_broadcast(st, t, uav, bcast, c)
+        _maybe_broadcast(st, t, uav, ref, bcast, c)
         _receive_broadcasts(st, t, a, bcast, bc_last, got, talking, seed, outages, c)
         # UGV messages: publish this step's; deliver what has arrived.
-        publish(hist, hist_phase, hist_t, k, t, a[:, X:Y + 1], a[:, PHASE], talking)
+        publish(hist, hist_status, hist_t, k, t, a[:, X:Y + 1], a[:, PHASE], a[:, TEAM], talking)
         _sense(a, sensed)
         if per_link:
-            deliver(k, hist, hist_phase, hist_t, inbox_pos, inbox_phase, inbox_t, inbox_step, seed, c)
+            deliver(k, hist, hist_status, hist_t, inbox_pos, inbox_status, inbox_t, inbox_step, seed, c)
             for i in range(n):
                 if talking[i]:
                     team = _index_inbox(i, t, a, inbox_pos[i], inbox_t[i], rx_valid, rgrid, slots, c)
-                    parked = count_parked(inbox_phase[i], rx_valid)
-                    decide(i, t, a, inbox_pos[i], inbox_phase[i], rx_valid, rgrid, slots, parked, team, sensed,
+                    parked = count_parked(inbox_status[i], rx_valid, team)
+                    decide(i, t, a, inbox_pos[i], inbox_status[i], rx_valid, rgrid, slots, parked, team, sensed,
                            sgrid, near[0], obstacles, c)
         else:
             # Every UGV received the same messages, sent delay_steps ago: one shared inbox.
@@ -298,22 +302,25 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
             while first < n - 1 and not talking[first]:
                 first += 1
             team = _index_inbox(first, t, a, hist[s], rx_sent, rx_valid, rgrid, slots, c)
-            parked = count_parked(hist_phase[s], rx_valid)
+            parked = count_parked(hist_status[s], rx_valid, team)
             if c[PARALLEL] > 0:
-                decide_all(t, a, talking, hist[s], hist_phase[s], rx_valid, rgrid, slots, parked, team, sensed,
+                decide_all(t, a, talking, hist[s], hist_status[s], rx_valid, rgrid, slots, parked, team, sensed,
                            sgrid, near, obstacles, c)
             else:
                 for i in range(n):
                     if talking[i]:
-                        decide(i, t, a, hist[s], hist_phase[s], rx_valid, rgrid, slots, parked, team, sensed,
+                        decide(i, t, a, hist[s], hist_status[s], rx_valid, rgrid, slots, parked, team, sensed,
                                sgrid, near[0], obstacles, c)
-        # A failed UGV stands where it is.
+        # A failed UGV stands where it is. The mission is done when every working UGV is, and the others
+        # have had the time to notice every failure (its last message delivered, then the timeout).
         all_done = True
         for i in range(n):
             if not talking[i]:
                 a[i, PHASE] = FAILED
                 for col in (U1, U2, U1R, U2R):
                     a[i, col] = 0.0
+                if t < fail_t[i] + c[UGV_TIMEOUT] + ring_dt:
+                    all_done = False
             elif a[i, PHASE] != DONE:
                 all_done = False
         if _separation(a, sgrid, c, st):
@@ -326,7 +333,7 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
         for sub in range(n_sub):
             tu = (k * n_sub + sub) * uav_dt
             if sub > 0:
-                _maybe_broadcast(st, tu, uav, bcast, c)
+                _maybe_broadcast(st, tu, uav, ref, bcast, c)
             x_before[:] = uav
             st[S_SAT_STEPS] += uav_step(tu, uav, integ, path, uav_dt, p, kg, ref, w, att) > 0
             if sub == 0 and k % uav_every == 0:
@@ -373,9 +380,9 @@ def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase,
 
 
 def _network_state(scenario: Scenario, c: np.ndarray, seed: int) -> tuple:
-    """Arrays of the simulated network: the ring of sent UGV messages (positions, phases, send times), the
-    UAV broadcast log and what each UGV last received of it, per-link inboxes (one per receiver, only when
-    the links differ), failure times, UAV link outages and the seed of the link draws."""
+    """Arrays of the simulated network: the ring of sent UGV messages (positions, [phase, team count], send
+    times), the UAV broadcast log and what each UGV last received of it, per-link inboxes (one per receiver,
+    only when the links differ), failure times, UAV link outages and the seed of the link draws."""
     n = scenario.n_ugv
     ring = ring_steps(scenario)
     m = n if c[PER_LINK] > 0 else 1
@@ -384,9 +391,10 @@ def _network_state(scenario: Scenario, c: np.ndarray, seed: int) -> tuple:
         fail_t[scenario.ugv_names.index(f.ugv)] = f.at
     outages = np.array(scenario.network.outages, dtype=np.float64).reshape(-1, 2)
     n_bcast = int(math.ceil(scenario.duration * scenario.network.uav_rate_hz)) + 2
-    return (np.zeros((ring, n, 2)), np.zeros((ring, n)), np.full((ring, n), -1.0), np.zeros((n_bcast, N_BCAST_COLUMNS)),
-            np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64), np.zeros((m, m, 2)), np.zeros((m, m)),
-            np.full((m, m), -1.0), np.full((m, m), -1, dtype=np.int64), fail_t, outages, np.int64(seed))
+    return (np.zeros((ring, n, 2)), np.zeros((ring, n, 2)), np.full((ring, n), -1.0),
+            np.zeros((n_bcast, N_BCAST_COLUMNS)), np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64),
+            np.zeros((m, m, 2)), np.zeros((m, m, 2)), np.full((m, m), -1.0), np.full((m, m), -1, dtype=np.int64),
+            fail_t, outages, np.int64(seed))
 
 
 @contextlib.contextmanager

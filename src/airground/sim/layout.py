@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from ..scenario import Scenario
+from ..scenario import Scenario, delay_steps  # noqa: F401  (delay_steps: the kernels' step rounding)
 
 (D_TARG, D_NEIGH, D_RELAX, K_LIN, EPS, AV_METHOD, AV_BASE, AV_GAIN, AV_HALF_ANGLE, AV_TURNS, V_MAX,
  W_MAX, RADIUS, K1, K2, K_PSI, REF_FRACTION, K3, K4, RADIUS_TOL, NEIGH_TOL, FALLBACK_S, TURN_TOL,
@@ -17,11 +17,6 @@ N_CONFIG = 55
 
 AVOIDANCE_METHODS = ("none", "region", "region-nearest", "orca", "cbf")
 SPACING_METHODS = ("paper", "even")
-
-
-def delay_steps(delay_s: float, dt: float) -> int:
-    """Control steps between sending and delivery: the first step at or after send time + delay."""
-    return int(math.ceil(delay_s / dt - 1e-9))
 
 
 def sense_radius(sc: Scenario) -> float:

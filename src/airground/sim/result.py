@@ -54,7 +54,7 @@ class SimResult:
     collisions: int
     saturated_time: float
     diverged_vehicle: str | None
-    uav_goal: np.ndarray
+    uav_goal: np.ndarray  # (3,): the point at flight altitude above where the target is at t_end
     min_obstacle_clearance: float | None = None
 
     @property
