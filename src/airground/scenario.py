@@ -239,6 +239,12 @@ class Obstacle:
             return {"vertices": [list(v) for v in self.vertices]}
         return {"center": list(self.center), "radius": self.radius}
 
+    @property
+    def signed_area(self) -> float:
+        """A polygon's area, m^2: positive when its vertices run counter-clockwise."""
+        v = self.vertices
+        return 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(v, v[1:] + v[:1]))
+
     def distance(self, points) -> np.ndarray:
         """Signed distance (m) from points (K, 2) to the boundary: negative inside."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -512,14 +518,14 @@ def _crosses(p1, p2, p3, p4) -> bool:
             or (o4 == 0 and on(p3, p4, p2)))
 
 
-def _check_polygon(source, keypath, v):
+def _check_polygon(source, keypath, o: "Obstacle"):
+    v = o.vertices
     n = len(v)
     sides = [(v[k], v[(k + 1) % n]) for k in range(n)]
     for k, (a, b) in enumerate(sides):
         if a == b:
             _fail(source, keypath, [list(p) for p in v], f"corners {k} and {(k + 1) % n} are the same point")
-    area = 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in sides)
-    if abs(area) < 1e-9:
+    if abs(o.signed_area) < 1e-9:
         _fail(source, keypath, [list(p) for p in v], "the polygon must enclose an area")
     for k in range(n):
         for j in range(k + 1, n):
@@ -555,7 +561,7 @@ def _obstacles(source, raw) -> tuple:
         if not circle and not o.vertices:
             _fail(source, name, entry, f"it must have {what}")
         if o.vertices:
-            _check_polygon(source, f"{name}.vertices", o.vertices)
+            _check_polygon(source, f"{name}.vertices", o)
         out.append(o)
     return tuple(out)
 

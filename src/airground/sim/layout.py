@@ -85,7 +85,7 @@ def pack_obstacles(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for o in sc.obstacles:
         if o.vertices:
             v = o.vertices
-            if sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(v, v[1:] + v[:1])) < 0:
+            if o.signed_area < 0:
                 v = v[::-1]
             polygons.append((len(edges), len(edges) + len(v)))
             edges += [(*v[k], *v[(k + 1) % len(v)]) for k in range(len(v))]
