@@ -259,6 +259,19 @@ def test_rrd_holds_every_robot_the_run_times_and_final_poses(run, tmp_path):
         np.testing.assert_allclose(position, [*r.final_poses[i, :2], 0.0], rtol=0, atol=1e-6)
 
 
+def test_rrd_draws_the_obstacles_and_a_moving_targets_path(tmp_path):
+    chunk_mod = pytest.importorskip("rerun.chunk")
+    from airground import load_scenario, simulate
+
+    sc = load_scenario("obstacles").replace(**{"duration": 1.0, "target.waypoints": [[5.0, 0.5, 0.5]]})
+    path = write_rerun(simulate(sc), tmp_path / "obstacles.rrd")
+    chunks = chunk_mod.RrdReader(path).stream().to_chunks()
+    strips = [c.to_record_batch().column("LineStrips3D:strips")[0].as_py() for c in chunks
+              if c.entity_path == "/world/obstacles"]
+    assert len(strips) == 1 and len(strips[0]) == len(sc.obstacles)
+    assert "/world/target/path" in {c.entity_path for c in chunks}
+
+
 @pytest.mark.parametrize("writer, module", [(write_mcap, "mcap.writer"), (write_rerun, "rerun")])
 def test_log_writers_name_the_extra_when_it_is_missing(run, tmp_path, monkeypatch, writer, module):
     monkeypatch.setitem(__import__("sys").modules, module, None)
