@@ -31,8 +31,11 @@ def angular_neighbours(positions, target) -> list[tuple[int, int]]:
 
 def target_position(result: SimResult, t) -> np.ndarray:
     """Where the target is at times t (..., 2), m."""
-    wp = result.scenario.target.path(result.scenario.duration)
+    sc = result.scenario
     t = np.asarray(t, dtype=np.float64)
+    if not sc.target.moves:
+        return np.broadcast_to(np.array(sc.target.position, dtype=np.float64), t.shape + (2,)).copy()
+    wp = sc.target.path(sc.duration)
     return np.array([target_at(float(v), wp)[:2] for v in t.ravel()]).reshape(t.shape + (2,))
 
 
@@ -63,18 +66,20 @@ def tracking(result: SimResult) -> np.ndarray:
     rel = pos - target[:, None, :]
     radius_err = np.where(working, np.abs(np.hypot(rel[..., 0], rel[..., 1]) - sc.formation.d_targ), 0.0)
     bearing = np.where(working, np.arctan2(rel[..., 1], rel[..., 0]), np.inf)
+    # Working UGVs in angular order at each time (the failed ones last), and each one's successor around
+    # the circle: m gaps between m >= 3 UGVs, one between two.
     order = np.argsort(bearing, axis=1, kind="stable")
     m = working.sum(axis=1)
     ordered = np.take_along_axis(pos, order[..., None], axis=1)
-    neighbour = np.zeros(len(t))
-    centroid = np.zeros(len(t))
-    for k in range(len(t)):
-        q = ordered[k, :m[k]]
-        centroid[k] = float(np.hypot(*(q.mean(axis=0) - target[k])))
-        if m[k] >= 2:
-            gaps = np.hypot(*(np.roll(q, -1, axis=0) - q).T)[: (1 if m[k] == 2 else m[k])]
-            d_neigh = survivor_d_neigh(sc, int(m[k]))
-            neighbour[k] = 100.0 * np.abs(gaps - d_neigh).max() / d_neigh
+    place = np.arange(pos.shape[1])[None, :]
+    successor = np.where(place < m[:, None] - 1, place + 1, 0)
+    gaps = np.linalg.norm(np.take_along_axis(ordered, successor[..., None], axis=1) - ordered, axis=2)
+    counted = (place < m[:, None]) & ((m[:, None] > 2) | (place == 0)) & (m[:, None] >= 2)
+    d_neigh = np.array([survivor_d_neigh(sc, int(v)) if v >= 2 else math.nan for v in range(pos.shape[1] + 1)])[m]
+    neighbour = np.where(counted, 100.0 * np.abs(gaps - d_neigh[:, None]) / d_neigh[:, None], 0.0).max(axis=1)
+    inside = place < m[:, None]
+    centre = np.where(inside[..., None], ordered, 0.0).sum(axis=1) / np.maximum(m, 1)[:, None]
+    centroid = np.hypot(*(centre - target).T)
     return np.column_stack([t, target, np.hypot(*(uav_xy - target).T), radius_err.max(axis=1), neighbour,
                             centroid])
 
