@@ -137,9 +137,8 @@ def decide(i, t, a, rx_pos, rx_status, rx_valid, rx_grid, rx_slots, rx_parked, r
         vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, rx_pos, rx_valid, rx_grid, rx_slots,
                                                      relax, tol_scale, rx_team, c)
         # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
-        # reference velocity is zero);
-        # a parked UGV whose neighbours drift out of tolerance coordinates again (parking is not a trap for
-        # the others).
+        # reference velocity is zero); a parked UGV whose neighbours drift out of tolerance coordinates again
+        # (parking is not a trap for the others).
         ok = r[FLAG] > 0 and abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL] and spaced
         if c[MOVING] > 0:
             ok = ok and r[VLVX] == 0.0 and r[VLVY] == 0.0
