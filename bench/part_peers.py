@@ -19,7 +19,7 @@ import peer_robotarium
 from common import median, missing, time_steps, version
 from part_scaling import airground_swarm
 
-from airground.sim.layout import PARALLEL_FROM
+from airground.sim.build import PARALLEL_FROM
 
 MIN_SECONDS = 1.5
 AIRGROUND_COMPUTES = ("full mission law per UGV (desired velocity eqs 1-3 with spacing, collision avoidance, "

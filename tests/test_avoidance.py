@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 from airground import Status, load_scenario, simulate
 from airground.check import check_run
 from airground.coordination.avoidance import avoid, barrier_rows, barrier_velocity, orca_line
-from airground.coordination.index import neighbours_within, no_grid
+from airground.coordination.index import gather, no_grid
 from airground.coordination.obstacles import (
     max_pieces,
     near_pieces,
@@ -28,8 +28,8 @@ from airground.coordination.obstacles import (
 )
 from airground.metrics import summary
 from airground.scenario import ScenarioError, scenario_from_dict
+from airground.sim.build import pack_obstacles, ugv_params
 from airground.sim.io import load_result, save_result
-from airground.sim.layout import AV_GAMMA, AV_TIME_HORIZON, SAFE_DISTANCE, SENSE_RADIUS, UGV_DT, V_MAX, pack_config
 from airground.ugv.kinematics import unicycle_step
 
 BASE = load_scenario("paper-3")
@@ -53,8 +53,6 @@ def distance_to_boundary(points, obstacle: dict) -> np.ndarray:
 
 def packed(obstacles):
     """The kernels' obstacle tuple for a list of obstacles as in a scenario file."""
-    from airground.sim.layout import pack_obstacles
-
     return pack_obstacles(BASE.replace(obstacles=obstacles, **{"ugv.poses": [[-30.0, 0.0, 0.0], [-30.0, 5.0, 0.0]]}))
 
 
@@ -64,9 +62,9 @@ def test_orca_half_planes_and_velocity_are_rvo2s():
     """For the same neighbours (positions, velocities), combined radius, time horizon and step, our ORCA
     lines and chosen velocity equal RVO2's (pyrvo, single precision), in feasible cases (2-D linear
     program) and in crowded ones where the half-planes have no common point (3-D linear program)."""
-    c = pack_config(BASE.replace(**{"avoidance.method": "orca", "avoidance.time_horizon_s": 1.5}))
-    tau, dt, v_max, reach = c[AV_TIME_HORIZON], c[UGV_DT], c[V_MAX], c[SENSE_RADIUS]
-    combined = c[SAFE_DISTANCE] + v_max * dt
+    c = ugv_params(BASE.replace(**{"avoidance.method": "orca", "avoidance.time_horizon_s": 1.5}))
+    tau, dt, v_max, reach = c["time_horizon"], c["dt"], c["v_max"], c["sense_radius"]
+    combined = c["safe_distance"] + v_max * dt
     rng = np.random.default_rng(5)
     worst_line = worst_v = 0.0
     relaxed = 0
@@ -94,9 +92,9 @@ def test_orca_half_planes_and_velocity_are_rvo2s():
             ours = orca_line(*sensed[j, :2], *(sensed[0, 2:] - sensed[j, 2:]), *sensed[0, 2:], combined, 1 / tau,
                              1 / dt)
             worst_line = max(worst_line, np.abs(np.subtract(ours, theirs[-1])).max())
-        near = np.empty((64, 4))
-        m, _ = neighbours_within(0, 0.0, 0.0, reach, sensed, no_grid(n), near)
-        v = avoid(0, 0.0, 0.0, 0.0, *pref, near, m, sensed, no_grid(n), no_obstacles(), c)
+        near = np.empty((64, 6))
+        m, _ = gather(0, 0.0, 0.0, reach, sensed, no_grid(n), near)
+        v = avoid(0.0, 0.0, 0.0, *sensed[0, 2:], *pref, near, m, no_obstacles(), c)
         v_rvo = sim.get_agent_velocity(0).to_tuple()
         worst_v = max(worst_v, math.hypot(v[0] - v_rvo[0], v[1] - v_rvo[1]))
         # A velocity on the forbidden side of one of the lines: the 3-D program chose it.
@@ -144,17 +142,17 @@ def test_barrier_qp_is_the_convex_solvers_optimum():
 def test_barrier_split_adds_up_to_the_pair_condition():
     """Each robot of a pair takes half: its constraint bound plus the other's is exactly the pair's barrier
     condition 2 (p_i - p_j) . (v_i - v_j) >= -gamma h, whatever velocities they sense."""
-    c = pack_config(BASE.replace(**{"avoidance.method": "cbf", "avoidance.cbf_gamma": 1.7}))
-    gamma, guard = c[AV_GAMMA], 0.55
+    c = ugv_params(BASE.replace(**{"avoidance.method": "cbf", "avoidance.cbf_gamma": 1.7}))
+    gamma, guard = c["cbf_gamma"], 0.55
     rng = np.random.default_rng(11)
     for _ in range(50):
         sensed = np.column_stack([rng.uniform(-1, 1, (2, 2)), rng.uniform(-1, 1, (2, 2))])
         rows = []
         for i in (0, 1):
-            near = np.empty((4, 4))
-            m, _ = neighbours_within(i, *sensed[i, :2], 5.0, sensed, no_grid(2), near)
+            near = np.empty((4, 6))
+            m, _ = gather(i, *sensed[i, :2], 5.0, sensed, no_grid(2), near)
             lines = np.empty((1, 4))
-            assert barrier_rows(i, near, m, sensed, np.empty((0, 3)), 0, guard, 0.3, gamma, lines) == 1
+            assert barrier_rows(*sensed[i, 2:], near, m, np.empty((0, 3)), 0, guard, 0.3, gamma, lines) == 1
             nx, ny = -lines[0, 3], lines[0, 2]
             rows.append((np.array([nx, ny]), lines[0, 1] * lines[0, 2] - lines[0, 0] * lines[0, 3]))
         (n0, b0), (n1, b1) = rows

@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 
 from airground import load_scenario, simulate
+from airground.brain.records import FAILED, new_record
 from airground.metrics import TRACKING_COLUMNS, summary, tracking
-from airground.mission import FAILED
-from airground.network.links import deliver, publish
-from airground.scenario import ScenarioError, scenario_from_dict
-from airground.sim.layout import JITTER, LOSS, N_CONFIG, UGV_DELAY, UGV_DELAY_STEPS, UGV_DT, UGV_RANGE, delay_steps
+from airground.network.links import LINK_PARAMS, deliver, new_inboxes, new_ring, publish
+from airground.scenario import ScenarioError, delay_steps, scenario_from_dict
 from airground.uav.path import target_at
 from helpers import random_scenario
 
@@ -58,18 +57,16 @@ def test_even_spacing_reaches_formation_no_later_than_the_papers_law(name, paper
 def _deliver_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, seed=0):
     """Drive links.deliver for steps, UGVs 10 m apart in a row sending every step; return the step each
     receiver's newest message from each sender was sent at, after every step (steps, n, n)."""
-    c = np.zeros(N_CONFIG)
-    c[UGV_DT], c[UGV_DELAY], c[LOSS], c[JITTER], c[UGV_RANGE] = 0.01, delay, loss, jitter, reach
-    c[UGV_DELAY_STEPS] = delay_steps(delay, 0.01)
+    c = new_record(LINK_PARAMS, dt=0.01, ugv_delay=delay, loss=loss, jitter=jitter, ugv_range=reach,
+                   ugv_delay_steps=delay_steps(delay, 0.01))
     n_slots = int(math.ceil((delay + jitter) / 0.01 - 1e-9)) + 1
-    hist, hist_status, hist_t = np.zeros((n_slots, n, 2)), np.zeros((n_slots, n, 2)), np.full((n_slots, n), -1.0)
-    inbox = (np.zeros((n, n, 2)), np.zeros((n, n, 2)), np.full((n, n), -1.0), np.full((n, n), -1, dtype=np.int64))
-    pos = np.column_stack([np.arange(n) * 10.0, np.zeros(n)])
+    ring, inboxes = new_ring(n_slots, n), new_inboxes(n)
     out = np.empty((steps, n, n), dtype=np.int64)
     for k in range(steps):
-        publish(hist, hist_status, hist_t, k, k * 0.01, pos, np.zeros(n), np.full(n, n), np.ones(n, dtype=np.bool_))
-        deliver(k, hist, hist_status, hist_t, *inbox, seed, c)
-        out[k] = inbox[3]
+        for j in range(n):
+            publish(ring, k, k * 0.01, j, j * 10.0, 0.0, 0, n)
+        deliver(k, ring, inboxes, seed, c)
+        out[k] = inboxes.step
     return out
 
 

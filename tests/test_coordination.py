@@ -1,4 +1,4 @@
-"""Coordination laws against independent copies of SPEC 3 and 4."""
+"""Coordination laws against independent copies of eqs 1-3 and the collision region."""
 
 import math
 
@@ -8,28 +8,26 @@ import pytest
 from airground import load_scenario
 from airground.coordination.avoidance import avoid, brake
 from airground.coordination.index import (
-    any_closer_after,
     build_grid,
     build_slots,
     closest_pair,
     empty_grid,
     empty_slots,
-    nearest_in_sector,
+    gather,
     nearest_two,
-    neighbours_within,
     no_grid,
     sort_rows,
 )
 from airground.coordination.obstacles import no_obstacles
 from airground.coordination.velocity import even_velocity, paper_velocity
-from airground.sim.layout import SENSE_RADIUS, pack_config
+from airground.sim.build import ugv_params
 
 SC = load_scenario("paper-5")
-C = pack_config(SC)
+C = ugv_params(SC)
 
 
 def reference_eqs_1_to_3(p, vl, others, d_targ, d_neigh, d_relax, k_lin, eps, v_max):
-    """SPEC 3 written out directly with numpy."""
+    """Eqs 1-3 with the adaptive coefficients written out directly with numpy."""
     p = np.asarray(p)
     vl = np.asarray(vl)
     d_vl = np.linalg.norm(vl - p)
@@ -77,7 +75,7 @@ def test_paper_law_spaces_for_the_team_it_still_counts():
     args = (2, pos[2, 0], pos[2, 1], 0.5, -0.5, pos, valid, no_grid(5), True, 1.0, 4)
     fo = SC.formation
     chord = 2 * fo.d_targ * math.sin(math.pi / 4)
-    for c, d_neigh in ((C, chord), (pack_config(SC.replace(**{"formation.d_neigh": 2.2})), 2.2)):
+    for c, d_neigh in ((C, chord), (ugv_params(SC.replace(**{"formation.d_neigh": 2.2})), 2.2)):
         vx, vy, *_ = paper_velocity(*args, c)
         want = reference_eqs_1_to_3(pos[2], np.array([0.5, -0.5]), others, fo.d_targ, d_neigh, fo.d_relax,
                                     SC.coordination.k_lin, SC.coordination.eps, SC.ugv.v_max)
@@ -119,7 +117,7 @@ def _slots(pos, centre=(0.0, 0.0), valid=None):
 @pytest.mark.parametrize("n", [3, 5, 12, 50])
 def test_even_law_rests_only_on_the_even_polygon(n):
     sc = SC.replace(**{"ugv.poses": [[10.0 * k, 20.0, 0.0] for k in range(n)], "formation.d_targ": 0.2 * n})
-    c = pack_config(sc)
+    c = ugv_params(sc)
     d_targ = sc.formation.d_targ
     pos = _circle(n, d_targ, offsets=0.3)  # any rotation of the even polygon
     for i in range(n):
@@ -175,13 +173,13 @@ def test_slots_sit_where_the_robots_are_on_average():
 
 
 def _avoid(sensed, vx, vy, c=C, gathered=True):
-    """avoid() for robot 0 at the origin, heading +x, from the gathered neighbours or by queries; every
-    robot at rest, no obstacles."""
+    """avoid() for robot 0 at the origin, heading +x, from the neighbours it senses, gathered by a scan or
+    through a grid; every robot at rest, no obstacles."""
     sensed = np.hstack([sensed, np.zeros((len(sensed), 2))])
-    near = np.empty((8, 4))
-    m, _ = neighbours_within(0, 0.0, 0.0, c[SENSE_RADIUS], sensed, no_grid(len(sensed)), near)
-    return avoid(0, 0.0, 0.0, 0.0, vx, vy, near, m if gathered else -1, sensed, no_grid(len(sensed)),
-                 no_obstacles(), c)
+    near = np.empty((8, 6))
+    grid = _grid(sensed, np.ones(len(sensed), bool), 0.7) if gathered else no_grid(len(sensed))
+    m, _ = gather(0, 0.0, 0.0, c["sense_radius"], sensed, grid, near)
+    return avoid(0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, near, m, no_obstacles(), c)
 
 
 @pytest.mark.parametrize("gathered", [True, False])
@@ -204,7 +202,7 @@ def test_region_avoidance_rotates_clockwise_then_stops(gathered):
 
 @pytest.mark.parametrize("gathered", [True, False])
 def test_region_nearest_takes_the_smallest_turn_away_from_the_blocker(gathered):
-    c = pack_config(SC.replace(**{"avoidance.method": "region-nearest"}))
+    c = ugv_params(SC.replace(**{"avoidance.method": "region-nearest"}))
     sensed = np.array([[0.0, 0.0], [1.0, -0.2]])  # ahead, a little to the right
     vx, vy = _avoid(sensed, 0.5, 0.0, c, gathered)
     assert (vx, vy) == pytest.approx((0.5 * math.cos(math.pi / 4), 0.5 * math.sin(math.pi / 4)))  # 45 deg left
@@ -214,13 +212,13 @@ def test_brake_stops_only_motion_into_the_safety_distance():
     sensed = np.array([[0.0, 0.0], [0.505, 0.0]])
     d_safe = 0.5
     g = no_grid(2)
-    near = np.empty((4, 4))
-    m, nearest = neighbours_within(0, 0.0, 0.0, 1.6, sensed, g, near)
+    near = np.empty((4, 6))
+    m, nearest = gather(0, 0.0, 0.0, 1.6, sensed, g, near)
     assert (m, nearest) == (1, pytest.approx(0.505))
-    for k in (m, -1):  # from the gathered neighbours, and by a query
-        assert brake(0, 0.0, 0.0, 0.0, 1.0, 0.01, near, k, sensed, g, d_safe) == 0.0  # towards it
-        assert brake(0, 0.0, 0.0, 0.0, -1.0, 0.01, near, k, sensed, g, d_safe) == -1.0  # away from it
-        assert brake(0, 0.0, 0.0, math.pi / 2, 1.0, 0.01, near, k, sensed, g, d_safe) == 1.0  # sideways
+    assert brake(0.0, 0.0, 0.0, 1.0, 0.01, near, m, d_safe) == 0.0  # towards it
+    assert brake(0.0, 0.0, 0.0, -1.0, 0.01, near, m, d_safe) == -1.0  # away from it
+    assert brake(0.0, 0.0, math.pi / 2, 1.0, 0.01, near, m, d_safe) == 1.0  # sideways
+    assert gather(0, 0.0, 0.0, 1.6, np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3]]), no_grid(3), near[:1])[0] == 2
 
 
 def _grid(pos, valid, h):
@@ -250,14 +248,14 @@ def test_grid_queries_give_the_same_answers_as_a_full_scan(layout):
         for i in rng.choice(n, 60, replace=False):
             q = pos[i] + rng.normal(0, 0.3, 2)  # the querying robot has moved since it sent its position
             assert nearest_two(i, q[0], q[1], pos, valid, grid) == nearest_two(i, q[0], q[1], pos, valid, scan)
-            v = rng.normal(0, 1, 2)
-            for radius in (0.4, 1.6):
-                everyone = _grid(pos, np.ones(n, bool), h)
-                assert (nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, 0.5, pos, everyone)
-                        == nearest_in_sector(i, q[0], q[1], v[0], v[1], radius, 0.8, 0.5, pos, no_grid(n)))
-            step = q + 0.05 * v
-            assert (any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, _grid(pos, np.ones(n, bool), h))
-                    == any_closer_after(i, q[0], q[1], step[0], step[1], 0.5, pos, no_grid(n)))
+            everyone = _grid(pos, np.ones(n, bool), h)
+            for radius in (0.4, 1.6, 9.0):
+                found = []
+                for g in (everyone, no_grid(n)):
+                    near = np.empty((n, 6))
+                    m, nearest = gather(i, q[0], q[1], radius, pos, g, near)
+                    found.append((m, nearest, sorted(map(tuple, near[:m]))))
+                assert found[0] == found[1]
 
 
 @pytest.mark.parametrize("start", ["sorted", "near", "shuffled"])

@@ -12,21 +12,16 @@ import pytest
 import tomli_w
 
 from airground import Status, load_scenario, simulate
-from airground.mission import PSI
 from airground.sim import engine
 from airground.sim.io import load_result, save_result
 
 
 def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch, tmp_path):
-    real = engine.new_agents
-
-    def poisoned(poses):
-        a = real(poses)
-        a[1, PSI] = np.nan
-        return a
-
-    monkeypatch.setattr(engine, "new_agents", poisoned)
-    r = simulate(load_scenario("paper-3"))
+    state = engine.init(load_scenario("paper-3"))
+    state.world.pose[1, 2] = np.nan
+    while engine.step(state, 100) == Status.RUNNING:
+        pass
+    r = engine.result(state)
     assert r.status == Status.DIVERGED and r.diverged_vehicle == "R2"
     assert r.t_end == pytest.approx(0.01)
     out = save_result(r, tmp_path / "run")

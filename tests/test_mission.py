@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from airground import Status, load_scenario, simulate
+from airground.brain.records import DONE, ORIENT, PARK
 from airground.metrics import angular_neighbours, summary
-from airground.mission import DONE, ORIENT, PARK
 from airground.sim.io import UAV_COLUMNS, UGV_COLUMNS, load_result, save_result
 from helpers import random_scenario
 

@@ -1,19 +1,20 @@
-"""The simulated network (SPEC 2): rates, delays, sample and hold, the latched park flag."""
+"""The simulated network (docs/design.md, "Communication"): rates, delays, sample and hold, the latched park flag."""
 
 import numpy as np
 import pytest
 
 from airground import load_scenario, simulate
-from airground.mission import PARK
-from airground.network.links import link_delay, newest_broadcasts, received_slot
-from airground.sim.layout import JITTER, LOSS, N_CONFIG, UAV_DELAY, delay_steps
+from airground.brain.records import BROADCAST, PARK, new_record
+from airground.network.links import LINK_PARAMS, link_delay, newest_broadcasts, received_slot
+from airground.scenario import delay_steps
 
 
 def _newest(bcast, t, delay, last=-1, n=1, loss=0.0, jitter=0.0, outages=np.zeros((0, 2)), seed=0):
-    c = np.zeros(N_CONFIG)
-    c[UAV_DELAY], c[LOSS], c[JITTER] = delay, loss, jitter
+    c = new_record(LINK_PARAMS, uav_delay=delay, loss=loss, jitter=jitter)
     got = np.zeros(n, dtype=np.int64)
-    newest_broadcasts(np.asarray(bcast, float), len(bcast), t, np.full(n, last), got, seed, outages, c)
+    log = np.zeros(len(bcast), BROADCAST)
+    log["t"] = [b[0] for b in bcast]
+    newest_broadcasts(log, len(bcast), t, np.full(n, last), got, seed, outages, c)
     return got
 
 

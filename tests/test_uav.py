@@ -1,4 +1,4 @@
-"""The quadrotor: eqs 7-9 against their math, RK4 against solve_ivp, and the closed loop (SPEC 7)."""
+"""The quadrotor: eqs 7-9 against their math, RK4 against solve_ivp, and the closed loop."""
 
 import math
 
@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from airground.brain.records import UAV_MEMORY
+from airground.brain.uav import uav_control
 from airground.uav import (
     QuadrotorParams,
     UAVGains,
@@ -16,9 +18,8 @@ from airground.uav import (
     rotor_speeds,
     tilt,
 )
-from airground.uav.control import N_INTEGRATORS
 from airground.uav.dynamics import rk4_step
-from airground.uav.flight import uav_step
+from airground.uav.params import uav_record
 
 P = QuadrotorParams()
 
@@ -109,7 +110,7 @@ MANOEUVRE = np.array([[0, 0.4, 0, -0.4], [0, -0.4, 0, 0.4], [-0.4, 0, 0.4, 0], [
 
 def test_rk4_at_1ms_agrees_with_solve_ivp():
     dt = 1e-3
-    p = P.as_array()
+    p = uav_record(P)
     x = np.zeros(12)
     x[2] = 3.0
     ref = x.copy()
@@ -151,12 +152,14 @@ def attitude_settling_time(params=P, step=math.radians(10.0), band=0.02, dt=1e-3
     x = np.zeros(12)
     x[2] = 3.0
     x[3] = x[4] = step
-    path = np.array([0, 0, 3.0, 0, 0, 3.0, 0.0, 1.0])
-    integ = np.zeros(N_INTEGRATORS)
-    ref, w, att = np.empty(9), np.empty(4), np.empty(3)
+    path = np.array([0, 0, 3.0, 0, 0, 3.0, 0.0, 1.0, 0])  # hold (0, 0, 3), no target way-points
+    mem = np.zeros(1, UAV_MEMORY)[0]
+    p = uav_record(params, g, dt=dt)
     last_out = 0.0
     for i in range(3000):
-        uav_step(i * dt, x, integ, path, dt, params.as_array(), g.as_array(), ref, w, att)
+        uav_control(i * dt, mem, x, path, p)
+        rk4_step(x, mem["w"], dt, p)
+        att = mem["att"]
         if max(abs(x[3] - att[0]), abs(x[4] - att[1])) > band * step:
             last_out = (i + 1) * dt
     return last_out

@@ -1,4 +1,4 @@
-"""UGV laws against their math: eq 4 integration, eq 5 Lyapunov decrease, eq 6 parking (SPEC 5)."""
+"""UGV laws against their math: eq 4 integration, eq 5 Lyapunov decrease, eq 6 parking."""
 
 import math
 

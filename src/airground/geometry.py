@@ -39,9 +39,17 @@ def rotate(vx, vy, angle):
 
 @kernel
 def robot_frame_errors(x, y, psi, xr, yr, psir):
-    """Pose errors in the robot frame (SPEC 5, eq 5): e1 longitudinal, e2 lateral, e3 heading."""
+    """Pose errors in the robot frame (eq 5; docs/design.md, "Tracking and parking"): e1 longitudinal, e2
+    lateral, e3 heading."""
     dx = x - xr
     dy = y - yr
     c = math.cos(psi)
     s = math.sin(psi)
     return c * dx + s * dy, -s * dx + c * dy, wrap(psi - psir)
+
+
+@kernel
+def chord(d_targ, n):
+    """Side of the even n-gon inscribed in the circle of radius d_targ: the desired neighbour distance
+    2 d_targ sin(pi / n) (docs/design.md, eq 2)."""
+    return 2.0 * d_targ * math.sin(math.pi / n)

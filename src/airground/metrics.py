@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 
-from .geometry import wrap
-from .mission import FAILED
+from .brain.records import FAILED
+from .geometry import chord, wrap
 from .sim.result import SimResult
 from .uav.path import target_at
 
@@ -42,8 +42,7 @@ def target_position(result: SimResult, t) -> np.ndarray:
 def survivor_d_neigh(sc, m: int) -> float:
     """Desired neighbour distance among m surviving UGVs: the chord of an even m-gon, unless the file sets
     formation.d_neigh."""
-    return sc.formation.d_neigh if sc.formation.d_neigh is not None else 2 * sc.formation.d_targ * math.sin(
-        math.pi / m)
+    return sc.formation.d_neigh if sc.formation.d_neigh is not None else chord(sc.formation.d_targ, m)
 
 
 def survivors(result: SimResult) -> list[int]:

@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .uav.control import UAVGains
+from .geometry import chord
+from .strategies import AVOIDANCE, FALLBACK, SPACING
+from .uav.params import UAVGains
 
 BUILTIN_PACKAGE = "airground.scenarios"
 
@@ -64,8 +66,7 @@ class Formation:
     d_relax: float = key(3.0, "inside this distance to the target the second neighbour is ignored (eq 2), m",
                          gt=0)
     d_neigh: float | None = key(None, "desired neighbour distance, m; default 2 d_targ sin(pi/n)", gt=0)
-    spacing: str = key("even", "spacing law: the paper's eqs 1-3, or exact even spacing on the circle",
-                       choices=("paper", "even"))
+    spacing: str = key("even", "spacing law: " + SPACING.doc(), choices=SPACING.names)
 
 
 @dataclass(frozen=True)
@@ -76,10 +77,8 @@ class Coordination:
 
 @dataclass(frozen=True)
 class Avoidance:
-    method: str = key("region-nearest", "collision avoidance strategy: the paper's region turning -90 degrees "
-                      "(SPEC 4), the same region taking the smallest free turn, none, reciprocal velocity "
-                      "obstacles (ORCA) or control barrier functions (docs/avoidance.md)",
-                      choices=("region", "region-nearest", "none", "orca", "cbf"))
+    method: str = key("region-nearest", "collision avoidance strategy (docs/avoidance.md): " + AVOIDANCE.doc(),
+                      choices=AVOIDANCE.names)
     base_radius: float = key(0.6, "collision prediction region radius at rest, m", ge=0)
     speed_gain: float = key(1.0, "growth of the region radius with speed, s; also how far ahead a UGV looks for "
                             "obstacles: it turns along one it would reach within this time", ge=0)
@@ -119,9 +118,7 @@ class Parking:
     gap_tol: float = key(0.0003, "even spacing: PARK when closer to its slot on the circle than this fraction "
                                  "of the arc between two slots", gt=0)
     fallback_s: float = key(30.0, "the fallback starts if not parked this long after the park flag, s", gt=0)
-    fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6) "
-                        "or restore the second neighbour near the target",
-                        choices=("double-tolerances", "restore-second-neighbour"))
+    fallback: str = key("double-tolerances", "what the fallback does: " + FALLBACK.doc(), choices=FALLBACK.names)
     turn_tol: float = key(0.2, "in ORIENT, turn in place while |e3| exceeds this, rad", gt=0)
     heading_tol: float = key(0.008, "DONE when |e3| is below this, rad", gt=0)
     radius_done_tol: float = key(0.001, "and |distance to target - d_targ| below this, m", gt=0)
@@ -143,7 +140,7 @@ _G = UAVGains()
 
 @dataclass(frozen=True)
 class UAVControl:
-    """Gains of the cascaded controller (SPEC 7); defaults are airground.uav.UAVGains'."""
+    """Gains of the cascaded controller (docs/design.md, "Quadrotor"); defaults are airground.uav.UAVGains'."""
     kp_xy: float = key(_G.kp_xy, "x, y position P gain (eq 11), 1/s^2", ge=0)
     ki_xy: float = key(_G.ki_xy, "x, y position I gain, 1/s^3", ge=0)
     kd_xy: float = key(_G.kd_xy, "x, y position D gain, 1/s", ge=0)
@@ -246,22 +243,12 @@ class Obstacle:
         return 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(v, v[1:] + v[:1]))
 
     def distance(self, points) -> np.ndarray:
-        """Signed distance (m) from points (K, 2) to the boundary: negative inside."""
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
-        if not self.vertices:
-            return np.hypot(*(p - np.asarray(self.center)).T) - self.radius
-        v = np.asarray(self.vertices)
-        a, b = v, np.roll(v, -1, axis=0)
-        e = b - a
-        rel = p[:, None, :] - a[None]
-        s = np.clip(np.einsum("kej,ej->ke", rel, e) / np.einsum("ej,ej->e", e, e), 0.0, 1.0)
-        d = np.hypot(*(rel - s[..., None] * e[None]).transpose(2, 0, 1)).min(axis=1)
-        # Crossing number: a point is inside when a ray to +x crosses the boundary an odd number of times.
-        straddle = (a[None, :, 1] > p[:, None, 1]) != (b[None, :, 1] > p[:, None, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_cross = a[None, :, 0] + (p[:, None, 1] - a[None, :, 1]) * e[None, :, 0] / e[None, :, 1]
-        inside = (np.sum(straddle & (p[:, None, 0] < x_cross), axis=1) % 2) == 1
-        return np.where(inside, -d, d)
+        """Signed distance (m) from points (K, 2) to the boundary: negative inside (the kernels' own,
+        coordination.obstacles.clearance)."""
+        from .coordination.obstacles import clearances, pack
+
+        p = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+        return clearances(p, pack([self]), np.empty(len(p)))
 
     def distance_range(self, point) -> tuple[float, float]:
         """Nearest and farthest distance (m) from point (x, y) to the obstacle's area (0 when inside)."""
@@ -314,7 +301,7 @@ class Scenario:
         """Desired neighbour distance: the chord of an even n-gon unless the file sets it."""
         if self.formation.d_neigh is not None:
             return self.formation.d_neigh
-        return 2.0 * self.formation.d_targ * math.sin(math.pi / self.n_ugv)
+        return chord(self.formation.d_targ, self.n_ugv)
 
     @property
     def ugv_names(self) -> list[str]:

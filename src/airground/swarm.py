@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 
+from .geometry import chord
 from .scenario import Scenario, scenario_from_dict
 
 
@@ -37,7 +38,7 @@ def swarm_scenario(n: int, seed: int = 0, d_neigh: float = 1.5, band: tuple[floa
     if n < 2:
         raise ValueError(f"a swarm needs at least 2 UGVs, got {n}")
     rng = np.random.default_rng(seed)
-    d_targ = d_neigh / (2.0 * math.sin(math.pi / n))
+    d_targ = d_neigh / chord(1.0, n)
     bearing = 2 * np.pi * (np.arange(n) + rng.uniform(-0.3, 0.3, n)) / n
     radius = d_targ + rng.uniform(*band, n)
     poses = np.column_stack([radius * np.cos(bearing), radius * np.sin(bearing), rng.uniform(-np.pi, np.pi, n)])

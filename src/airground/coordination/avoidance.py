@@ -1,5 +1,5 @@
-"""Collision prediction and avoidance strategies (SPEC 4; docs/avoidance.md). They act on what a UGV senses
-locally: the positions and velocities of the robots around it, and the static obstacles."""
+"""Collision prediction and avoidance strategies (docs/design.md, "Collision avoidance"; docs/avoidance.md). They
+act on what a UGV senses locally: the positions and velocities of the robots around it, and the static obstacles."""
 
 import math
 
@@ -7,38 +7,25 @@ import numpy as np
 
 from ..geometry import rotate
 from ..jit import kernel
-from ..sim.layout import (
-    AV_BASE,
-    AV_GAIN,
-    AV_GAMMA,
-    AV_HALF_ANGLE,
-    AV_METHOD,
-    AV_TIME_HORIZON,
-    AV_TURNS,
-    RADIUS,
-    SAFE_DISTANCE,
-    SENSE_RADIUS,
-    UGV_DT,
-    V_MAX,
-)
+from ..strategies import CBF, NONE, ORCA, REGION, REGION_NEAREST
 from .halfplanes import halfplane_row, linear_program2, linear_program3
-from .index import any_closer_after, in_region, nearest_in_sector, nearest_within
+from .index import in_region
 from .obstacles import approaches, max_pieces, near_pieces, steer_around
 
-NONE, REGION, REGION_NEAREST, ORCA, CBF = 0, 1, 2, 3, 4  # index in sim.layout.AVOIDANCE_METHODS
+VELOCITY_NEIGHBOURS = 64  # ORCA and the barrier functions constrain the velocity for this many nearest
 
 
 @kernel
 def obstacle_standoff(c):
     """How close (m) a UGV's centre may come to an obstacle's boundary: its radius plus the safety margin
     (the margin of the safety distance 2 radius + margin between two UGVs)."""
-    return c[SAFE_DISTANCE] - c[RADIUS]
+    return c.safe_distance - c.radius
 
 
 @kernel(inline="always")
 def _nearest_in_sector(vx, vy, radius, half_angle, guard, near, m):
-    """Index (into near) of the nearest of the m gathered robots in the collision prediction region along
-    (vx, vy) (index.nearest_in_sector), or -1."""
+    """Index (into near) of the nearest of the m sensed robots in the collision prediction region along
+    (vx, vy) (index.in_region), or -1."""
     speed = math.hypot(vx, vy)
     cos_half = math.cos(half_angle)
     best = -1
@@ -51,28 +38,16 @@ def _nearest_in_sector(vx, vy, radius, half_angle, guard, near, m):
 
 
 @kernel(inline="always")
-def _blocked(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m):
-    """Index of the nearest robot in the prediction region along (vx, vy), or -1: from the gathered
-    neighbours, or by a grid query when there were too many to gather."""
-    if m >= 0:
-        k = _nearest_in_sector(vx, vy, radius, half, guard, near, m)
-        return -1 if k < 0 else int(near[k, 3])
-    return nearest_in_sector(i, px, py, vx, vy, radius, half, guard, sensed, grid)
-
-
-@kernel(inline="always")
-def _blocker(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m, pieces, p, horizon, standoff):
+def _blocker(vx, vy, radius, half, guard, near, m, pieces, p, horizon, standoff):
     """Offset (dx, dy) to the nearest thing in the prediction region along (vx, vy), or (nan, nan) when it
     is free: a sensed robot, or a piece of obstacle boundary (obstacles.near_pieces) it approaches
     (obstacles.approaches)."""
     bx = math.nan
     by = math.nan
     best = math.inf
-    j = _blocked(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m)
-    if j >= 0:
-        bx = sensed[j, 0] - px
-        by = sensed[j, 1] - py
-        best = math.hypot(bx, by)
+    k = _nearest_in_sector(vx, vy, radius, half, guard, near, m)
+    if k >= 0:
+        bx, by, best = near[k, 0], near[k, 1], near[k, 2]
     for k in range(p):
         d = pieces[k, 2]
         if d < best and approaches(pieces, k, vx, vy, horizon, standoff):
@@ -81,22 +56,21 @@ def _blocker(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m, piec
 
 
 @kernel(inline="always")
-def _region(i, px, py, vx, vy, radius, near, m, sensed, grid, pieces, p, c):
-    """The region strategies: "region" (SPEC 4) and "region-nearest" (see avoid)."""
-    half = c[AV_HALF_ANGLE]
+def _region(vx, vy, radius, near, m, pieces, p, c):
+    """The region strategies: "region" (the paper's) and "region-nearest" (see avoid)."""
+    half = c.half_angle
     # Inside the safety distance the brake stops any approach, so the region holds those robots too: the
     # velocity it lets through is one the robot can drive.
-    guard = c[SAFE_DISTANCE] + c[V_MAX] * c[UGV_DT]
-    horizon = c[AV_GAIN]
+    guard = c.safe_distance + c.v_max * c.dt
+    horizon = c.region_gain
     standoff = obstacle_standoff(c)
-    bx, by = _blocker(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m, pieces, p, horizon, standoff)
+    bx, by = _blocker(vx, vy, radius, half, guard, near, m, pieces, p, horizon, standoff)
     if math.isnan(bx):
         return vx, vy
-    if c[AV_METHOD] == REGION:
-        for _ in range(int(c[AV_TURNS])):
+    if c.avoidance == REGION:
+        for _ in range(c.max_turns):
             vx, vy = rotate(vx, vy, -0.5 * math.pi)
-            if math.isnan(_blocker(i, px, py, vx, vy, radius, half, guard, sensed, grid, near, m, pieces, p,
-                                   horizon, standoff)[0]):
+            if math.isnan(_blocker(vx, vy, radius, half, guard, near, m, pieces, p, horizon, standoff)[0]):
                 return vx, vy
         return 0.0, 0.0
     # Turn away from the blocker first: left if it lies to the right of v.
@@ -106,8 +80,7 @@ def _region(i, px, py, vx, vy, radius, near, m, sensed, grid, pieces, p, c):
             if turn == 4 and sign != side:
                 continue
             wx, wy = rotate(vx, vy, sign * turn * 0.25 * math.pi)
-            if math.isnan(_blocker(i, px, py, wx, wy, radius, half, guard, sensed, grid, near, m, pieces, p,
-                                   horizon, standoff)[0]):
+            if math.isnan(_blocker(wx, wy, radius, half, guard, near, m, pieces, p, horizon, standoff)[0]):
                 return wx, wy
     return 0.0, 0.0
 
@@ -125,13 +98,11 @@ def _sort_by_distance(near, m):
 
 
 @kernel
-def _gather(i, px, py, near, m, sensed, grid, c):
-    """How many neighbours near holds, nearest first: the gathered ones, or the K nearest when there were
-    more than K (index.neighbours_within)."""
-    if m < 0:
-        return nearest_within(i, px, py, c[SENSE_RADIUS], sensed, grid, near)
+def _nearest_first(near, m):
+    """Sort the m sensed neighbours nearest first and return how many ORCA and the barriers take: the
+    VELOCITY_NEIGHBOURS nearest."""
     _sort_by_distance(near, m)
-    return m
+    return min(m, VELOCITY_NEIGHBOURS)
 
 
 @kernel
@@ -181,36 +152,35 @@ def orca_line(rpx, rpy, rvx, rvy, ovx, ovy, combined, inv_tau, inv_dt):
 
 
 @kernel
-def _orca(i, vx, vy, near, m, sensed, pieces, p, c):
+def _orca(ovx, ovy, vx, vy, near, m, pieces, p, c):
     """ORCA velocity of UGV i (see avoid)."""
-    tau = c[AV_TIME_HORIZON]
-    step = c[V_MAX] * c[UGV_DT]
-    guard = c[SAFE_DISTANCE] + step
+    tau = c.time_horizon
+    step = c.v_max * c.dt
+    guard = c.safe_distance + step
     standoff = obstacle_standoff(c) + step
-    ovx, ovy = sensed[i, 2], sensed[i, 3]
     lines = np.empty((p + m, 4))
     for k in range(p):
         # Static: do not reach the inflated boundary within tau (never approach it when already there).
         halfplane_row(lines, k, pieces[k, 0], pieces[k, 1], -max(pieces[k, 2] - standoff, 0.0) / tau)
     n = p
     for k in range(m):
-        j = int(near[k, 3])
         lines[n, 0], lines[n, 1], lines[n, 2], lines[n, 3] = orca_line(
-            near[k, 0], near[k, 1], ovx - sensed[j, 2], ovy - sensed[j, 3], ovx, ovy, guard, 1.0 / tau,
-            1.0 / c[UGV_DT])
+            near[k, 0], near[k, 1], ovx - near[k, 4], ovy - near[k, 5], ovx, ovy, guard, 1.0 / tau,
+            1.0 / c.dt)
         n += 1
-    fail, rx, ry = linear_program2(lines, n, c[V_MAX], vx, vy, False)
+    fail, rx, ry = linear_program2(lines, n, c.v_max, vx, vy, False)
     if fail < n:
-        rx, ry = linear_program3(lines, n, p, fail, c[V_MAX], rx, ry, np.empty((n, 4)))
+        rx, ry = linear_program3(lines, n, p, fail, c.v_max, rx, ry, np.empty((n, 4)))
     return rx, ry
 
 
 @kernel
-def barrier_rows(i, near, m, sensed, pieces, p, guard, standoff, gamma, lines):
-    """The barrier constraints of UGV i as half-planes n . v >= b in lines; returns how many.
+def barrier_rows(ovx, ovy, near, m, pieces, p, guard, standoff, gamma, lines):
+    """The barrier constraints of a UGV with sensed velocity (ovx, ovy) as half-planes n . v >= b in lines;
+    returns how many.
 
     Neighbour j (near[:m]): h = |p_i - p_j|^2 - guard^2, dh/dt = 2 (p_i - p_j) . (v_i - v_j) >= -gamma h,
-    split reciprocally around the pair's mean sensed velocity c = (v_i + v_j) / 2 (sensed (N, 4)):
+    split reciprocally around the pair's mean sensed velocity c = (v_i + v_j) / 2 (v_j: near[:, 4:6]):
     2 (p_i - p_j) . (v_i - c) >= -gamma h / 2. Both robots sense the same c, so their two constraints add
     up to the pair's. Obstacle piece (pieces[:p], static nearest point q): h = |p - q|^2 - standoff^2,
     2 (p - q) . v >= -gamma h."""
@@ -219,14 +189,13 @@ def barrier_rows(i, near, m, sensed, pieces, p, guard, standoff, gamma, lines):
         halfplane_row(lines, k, pieces[k, 0], pieces[k, 1], -gamma * (d * d - standoff * standoff) / (2.0 * d))
     n = p
     for k in range(m):
-        j = int(near[k, 3])
         d = near[k, 2]
         if d < 1e-12:
             continue
         nx = -near[k, 0] / d
         ny = -near[k, 1] / d
-        cx = 0.5 * (sensed[i, 2] + sensed[j, 2])
-        cy = 0.5 * (sensed[i, 3] + sensed[j, 3])
+        cx = 0.5 * (ovx + near[k, 4])
+        cy = 0.5 * (ovy + near[k, 5])
         halfplane_row(lines, n, nx, ny, nx * cx + ny * cy - gamma * (d * d - guard * guard) / (4.0 * d))
         n += 1
     return n
@@ -249,23 +218,24 @@ def barrier_velocity(lines, n, v_max, vx, vy):
 
 
 @kernel
-def _cbf(i, vx, vy, near, m, sensed, pieces, p, c):
+def _cbf(ovx, ovy, vx, vy, near, m, pieces, p, c):
     """Control barrier function velocity of UGV i (see avoid)."""
-    step = c[V_MAX] * c[UGV_DT]
+    step = c.v_max * c.dt
     lines = np.empty((p + m, 4))
-    n = barrier_rows(i, near, m, sensed, pieces, p, c[SAFE_DISTANCE] + step, obstacle_standoff(c) + step,
-                     c[AV_GAMMA], lines)
-    return barrier_velocity(lines, n, c[V_MAX], vx, vy)
+    n = barrier_rows(ovx, ovy, near, m, pieces, p, c.safe_distance + step, obstacle_standoff(c) + step,
+                     c.cbf_gamma, lines)
+    return barrier_velocity(lines, n, c.v_max, vx, vy)
 
 
 @kernel
-def avoid(i, px, py, psi, vx, vy, near, m, sensed, grid, obstacles, c):
-    """Collision-free velocity for UGV i at (px, py), heading psi, from its desired velocity (vx, vy).
+def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, obstacles, c):
+    """Collision-free velocity for a UGV at (px, py), heading psi, sensed velocity (ovx, ovy), from its
+    desired velocity (vx, vy).
 
     Every strategy but "none" first turns v along the boundary of an obstacle it would reach within
     speed_gain seconds (obstacles.steer_around), then, with the collision prediction region of radius
     base + gain |v|:
-    "region" (SPEC 4): while the region holds another UGV or v approaches an obstacle, rotate v by -90 degrees (the
+    "region" (the paper's): while the region holds another UGV or v approaches an obstacle, rotate v by -90 degrees (the
     same sense for every robot), at most max_turns times; still blocked -> stop.
     "region-nearest": try turns of 45, 90, 135 and 180 degrees, at each size first away from the nearest
     thing in the region, and take the first free one; the smallest turn that clears the region, so a robot
@@ -276,52 +246,49 @@ def avoid(i, px, py, psi, vx, vy, near, m, sensed, grid, obstacles, c):
     "cbf": control barrier functions: the velocity closest to v with dh/dt >= -gamma h for every sensed
     neighbour (split reciprocally) and obstacle (barrier_rows), |v| <= v_max, an exact 2-variable QP.
 
-    near (K, 4), m: the sensed neighbours within the sensing radius (index.neighbours_within), or m = -1
-    when there were more than K, and then sensed (N, 4) [x, y, vx, vy] and its grid are queried instead
-    (ORCA and CBF take the K nearest). obstacles: (circles, edges, polygons) (coordination.obstacles), seen
-    as their pieces within the sensing radius.
+    near (K, 6), m: every other UGV within the sensing radius, rows [dx, dy, distance, index, vx, vy]
+    (index.gather; ORCA and CBF take the VELOCITY_NEIGHBOURS nearest). obstacles: (circles, edges,
+    polygons) (coordination.obstacles), seen as their pieces within the sensing radius.
     """
-    method = c[AV_METHOD]
+    method = c.avoidance
     if method == NONE:
         return vx, vy
     speed = math.hypot(vx, vy)
     if speed < 1e-9:
         return 0.0, 0.0
-    radius = c[AV_BASE] + c[AV_GAIN] * speed
+    radius = c.region_base + c.region_gain * speed
     if max_pieces(obstacles) == 0 and (method == REGION or method == REGION_NEAREST):
-        return _region(i, px, py, vx, vy, radius, near, m, sensed, grid, near, 0, c)  # the hot path of swarms
-    return _steered(i, px, py, psi, vx, vy, radius, near, m, sensed, grid, obstacles, c)
+        return _region(vx, vy, radius, near, m, near, 0, c)  # the hot path of swarms
+    return _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, obstacles, c)
 
 
 @kernel
-def _steered(i, px, py, psi, vx, vy, radius, near, m, sensed, grid, obstacles, c):
+def _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, obstacles, c):
     """avoid() past its shortcuts: the obstacle pieces within sensing, the steering around them, then the
     strategy."""
-    method = c[AV_METHOD]
+    method = c.avoidance
     standoff = obstacle_standoff(c)
     pieces = np.empty((max_pieces(obstacles), 3))
-    p = near_pieces(px, py, standoff + c[SENSE_RADIUS], obstacles, pieces)
+    p = near_pieces(px, py, standoff + c.sense_radius, obstacles, pieces)
     # The way it is going: its sensed velocity, or its heading when it stands (turning in place).
-    mx, my = sensed[i, 2], sensed[i, 3]
+    mx, my = ovx, ovy
     if mx == 0.0 and my == 0.0:
         mx, my = math.cos(psi), math.sin(psi)
-    vx, vy = steer_around(vx, vy, mx, my, c[AV_GAIN], standoff, pieces, p)
+    vx, vy = steer_around(vx, vy, mx, my, c.region_gain, standoff, pieces, p)
     if method == ORCA:
-        return _orca(i, vx, vy, near, _gather(i, px, py, near, m, sensed, grid, c), sensed, pieces, p, c)
+        return _orca(ovx, ovy, vx, vy, near, _nearest_first(near, m), pieces, p, c)
     if method == CBF:
-        return _cbf(i, vx, vy, near, _gather(i, px, py, near, m, sensed, grid, c), sensed, pieces, p, c)
-    return _region(i, px, py, vx, vy, radius, near, m, sensed, grid, pieces, p, c)
+        return _cbf(ovx, ovy, vx, vy, near, _nearest_first(near, m), pieces, p, c)
+    return _region(vx, vy, radius, near, m, pieces, p, c)
 
 
 @kernel
-def brake(i, px, py, psi, u1, dt, near, m, sensed, grid, d_safe):
-    """Safety layer under every strategy: u1 = 0 if driving on for one step would bring UGV i closer than
-    d_safe to another sensed UGV. Turning in place never moves the centre, so it is always allowed.
-    near, m: as for avoid."""
+def brake(px, py, psi, u1, dt, near, m, d_safe):
+    """Safety layer under every strategy: u1 = 0 if driving on for one step would bring the UGV closer than
+    d_safe to another sensed UGV, and closer to it than it is. Turning in place never moves the centre, so
+    it is always allowed. near, m: as for avoid."""
     nx = px + u1 * dt * math.cos(psi)
     ny = py + u1 * dt * math.sin(psi)
-    if m < 0:
-        return 0.0 if any_closer_after(i, px, py, nx, ny, d_safe, sensed, grid) else u1
     for k in range(m):
         qx = px + near[k, 0]
         qy = py + near[k, 1]

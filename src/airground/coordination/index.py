@@ -213,57 +213,13 @@ def _members(table, ix, iy, meta, n):
 
 
 @kernel
-def nearest_in_sector(i, px, py, vx, vy, radius, half_angle, guard, pos, grid):
-    """Index of the nearest other robot in the collision prediction region of SPEC 4 seen from (px, py)
-    along (vx, vy), or -1. The region is the sector of that radius and half_angle, and the half of the
-    disc of radius guard that (vx, vy) approaches (where the safety brake would stop the robot)."""
-    keys, order, meta, table = grid
-    speed = math.hypot(vx, vy)
-    cos_half = math.cos(half_angle)
-    best = -1
-    best_d = math.inf
-    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, max(radius, guard), meta)
-    for ix in range(lo_x, hi_x + 1):
-        for iy in range(lo_y, hi_y + 1):
-            lo, hi = _members(table, ix, iy, meta, pos.shape[0])
-            for k in range(lo, hi):
-                j = order[k]
-                if j == i:
-                    continue
-                dx = pos[j, 0] - px
-                dy = pos[j, 1] - py
-                d = math.hypot(dx, dy)
-                if _better(d, j, best_d, best) and in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
-                    best = j
-                    best_d = d
-    return best
-
-
-@kernel
 def in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
     """Whether a robot at offset (dx, dy), distance d, lies in the collision prediction region along
-    (vx, vy) of the given speed (see nearest_in_sector)."""
+    (vx, vy) of the given speed: the sector of that radius along v whose half-angle has the cosine cos_half,
+    and the half of the disc of radius guard that v approaches (where the safety brake would stop the
+    robot)."""
     approach = dx * vx + dy * vy
     return (d < radius and (d < 1e-12 or approach >= cos_half * d * speed)) or (d < guard and approach > 0.0)
-
-
-@kernel
-def any_closer_after(i, px, py, nx, ny, d_safe, pos, grid):
-    """True if moving robot i from (px, py) to (nx, ny) brings it within d_safe of another robot and
-    closer to it than it is now."""
-    keys, order, meta, table = grid
-    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, d_safe + math.hypot(nx - px, ny - py), meta)
-    for ix in range(lo_x, hi_x + 1):
-        for iy in range(lo_y, hi_y + 1):
-            lo, hi = _members(table, ix, iy, meta, pos.shape[0])
-            for k in range(lo, hi):
-                j = order[k]
-                if j == i:
-                    continue
-                d_next = math.hypot(pos[j, 0] - nx, pos[j, 1] - ny)
-                if d_next < d_safe and d_next < math.hypot(pos[j, 0] - px, pos[j, 1] - py):
-                    return True
-    return False
 
 
 @kernel
@@ -343,56 +299,18 @@ def closest_pair_below(pos, radius, grid):
 
 
 @kernel
-def neighbours_within(i, px, py, radius, pos, grid, out):
-    """Fill out (K, 4) with [dx, dy, distance, index] of the other robots closer than radius to (px, py).
+def gather(i, px, py, radius, pos, grid, out):
+    """The one walk of the grid that every sensing query filters: [dx, dy, distance, index, vx, vy] of every
+    other robot closer than radius to (px, py), into out (K, 6) (vx, vy from pos[:, 2:4] when pos has
+    them, else 0), in the grid's order.
 
-    Returns (m, nearest): how many (-1 if there are more than K: then the caller asks per query) and the
-    distance to the nearest of them (inf if none)."""
-    keys, order, meta, table = grid
-    h = meta[2]
-    if h == 0.0:
-        lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
-    else:
-        r = _rings(radius, h)
-        cx = _cell(px, meta[0], h)
-        cy = _cell(py, meta[1], h)
-        lo_x, hi_x, lo_y, hi_y = cx - r, cx + r, cy - r, cy + r
-    m = 0
-    nearest = math.inf
-    for ix in range(lo_x, hi_x + 1):
-        for iy in range(lo_y, hi_y + 1):
-            if h == 0.0:
-                lo, hi = 0, pos.shape[0]
-            else:
-                lo, hi = _cell_members(table, ix, iy, meta[3])
-            for k in range(lo, hi):
-                j = order[k]
-                if j == i:
-                    continue
-                dx = pos[j, 0] - px
-                dy = pos[j, 1] - py
-                d = math.hypot(dx, dy)
-                if d < radius:
-                    nearest = min(nearest, d)
-                    if 0 <= m < out.shape[0]:
-                        out[m, 0] = dx
-                        out[m, 1] = dy
-                        out[m, 2] = d
-                        out[m, 3] = j
-                        m += 1
-                    else:
-                        m = -1
-    return m, nearest
-
-
-@kernel
-def nearest_within(i, px, py, radius, pos, grid, out):
-    """Fill out (K, 4) with [dx, dy, distance, index] of the K nearest other robots closer than radius to
-    (px, py), nearest first (ties: lower index). Returns how many (at most K)."""
+    Returns (m, nearest): how many there are (when m > K only the first K rows were written: gather again
+    into K >= m rows) and the distance to the nearest of them (inf if none)."""
     keys, order, meta, table = grid
     lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, radius, meta)
-    cap = out.shape[0]
+    velocities = pos.shape[1] >= 4
     m = 0
+    nearest = math.inf
     for ix in range(lo_x, hi_x + 1):
         for iy in range(lo_y, hi_y + 1):
             lo, hi = _members(table, ix, iy, meta, pos.shape[0])
@@ -403,18 +321,17 @@ def nearest_within(i, px, py, radius, pos, grid, out):
                 dx = pos[j, 0] - px
                 dy = pos[j, 1] - py
                 d = math.hypot(dx, dy)
-                if d >= radius or (m == cap and not _better(d, j, out[cap - 1, 2], out[cap - 1, 3])):
-                    continue
-                p = min(m, cap - 1)
-                while p > 0 and _better(d, j, out[p - 1, 2], out[p - 1, 3]):
-                    out[p, :] = out[p - 1, :]
-                    p -= 1
-                out[p, 0] = dx
-                out[p, 1] = dy
-                out[p, 2] = d
-                out[p, 3] = j
-                m = min(m + 1, cap)
-    return m
+                if d < radius:
+                    nearest = min(nearest, d)
+                    if m < out.shape[0]:
+                        out[m, 0] = dx
+                        out[m, 1] = dy
+                        out[m, 2] = d
+                        out[m, 3] = j
+                        out[m, 4] = pos[j, 2] if velocities else 0.0
+                        out[m, 5] = pos[j, 3] if velocities else 0.0
+                    m += 1
+    return m, nearest
 
 
 @kernel

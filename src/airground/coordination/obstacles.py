@@ -1,7 +1,7 @@
 """Static obstacles for the compiled kernels: circles and simple polygons (convex or not), their distances,
 the steering around them shared by every avoidance strategy, and the safety brake in front of them.
 
-The obstacles of a scenario are a tuple (circles, edges, polygons) (sim.layout.pack_obstacles):
+The obstacles of a scenario are a tuple (circles, edges, polygons) (pack):
 circles (C, 3) [x, y, radius]; edges (E, 4) [x1, y1, x2, y2], the sides of every polygon one after the
 other, counter-clockwise (the outside on the right of each side); polygons (P, 2) [first, stop) rows of
 edges. Obstacle k < C is circle k, obstacle C + p polygon p.
@@ -25,6 +25,21 @@ HEAD_ON = 0.1
 def no_obstacles():
     """The obstacle tuple of a scenario without obstacles."""
     return np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 2), dtype=np.int64)
+
+
+def pack(shapes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The obstacle tuple of shapes, each a circle (.center, .radius) or a simple polygon (.vertices in
+    either sense, .signed_area > 0 when counter-clockwise): circles first, then the polygons' sides, each
+    polygon turned counter-clockwise."""
+    circles = [(*o.center, o.radius) for o in shapes if o.radius is not None]
+    edges, polygons = [], []
+    for o in shapes:
+        if o.vertices:
+            v = o.vertices if o.signed_area >= 0 else o.vertices[::-1]
+            polygons.append((len(edges), len(edges) + len(v)))
+            edges += [(*v[k], *v[(k + 1) % len(v)]) for k in range(len(v))]
+    return (np.array(circles, dtype=np.float64).reshape(-1, 3), np.array(edges, dtype=np.float64).reshape(-1, 4),
+            np.array(polygons, dtype=np.int64).reshape(-1, 2))
 
 
 @kernel
@@ -156,6 +171,14 @@ def clearance(px, py, obstacles):
 
 
 @kernel
+def clearances(points, obstacles, out):
+    """clearance of every row of points (K, 2) into out (K,)."""
+    for k in range(points.shape[0]):
+        out[k] = clearance(points[k, 0], points[k, 1], obstacles)
+    return out
+
+
+@kernel
 def approaches(pieces, k, vx, vy, horizon, standoff):
     """Whether velocity (vx, vy) would bring a UGV to piece k (near_pieces), inflated by standoff, within
     horizon seconds. A slow approach that ends before (a UGV settling near an obstacle) does not count."""
@@ -172,7 +195,7 @@ def steer_around(vx, vy, mx, my, horizon, standoff, pieces, p):
     lies between it and where it is going. Otherwise the candidates are the two tangents of each approached
     piece that approach no piece: it takes the one closest to the direction it already moves in (its
     velocity (mx, my)), else to v, else, head-on, the one to its right (the boundary on its left, the same
-    sense for every robot, like the region rule of SPEC 4). In a concave corner only the tangents leading
+    sense for every robot, like the paper's region rule). In a concave corner only the tangents leading
     out of it are candidates. No candidate: v is left to the strategy and the brake. Local and memoryless:
     it rounds convex obstacles, concave corners and the U shapes it was tried on, but a trap can hold a
     UGV (see docs/avoidance.md).

@@ -1,13 +1,12 @@
-"""Desired coordination velocity of one UGV (eqs 1-3) with the adaptive coefficients of SPEC 3."""
+"""Desired coordination velocity of one UGV (eqs 1-3) with adaptive coefficients (docs/design.md,
+"Coordination velocity")."""
 
 import math
 
-from ..geometry import wrap
+from ..geometry import chord, wrap
 from ..jit import kernel
-from ..sim.layout import D_NEIGH, D_NEIGH_SET, D_RELAX, D_TARG, EPS, GAP_TOL, K_LIN, NEIGH_TOL, SPACING, V_MAX
+from ..strategies import EVEN
 from .index import nearest_two
-
-PAPER, EVEN = 0, 1  # index in sim.layout.SPACING_METHODS
 
 
 @kernel(inline="always")
@@ -25,15 +24,15 @@ def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale
     others (N, 2): eq 1 (towards VL), eq 2 (two nearest neighbours, the second relaxed inside d_relax of
     the known target when relax is true), eq 3 (adaptive convex combination), saturated to v_max.
 
-    Returns (vx, vy, d_i2VL, spaced): spaced is the paper's parking test on the neighbours, both nearest
-    within tol d_neigh of d_neigh (SPEC 6), with tol = tol_scale parking.neigh_tol. When the UGV counts
-    fewer UGVs in the team than started (failures, network.links.heard) and the file does not set d_neigh,
-    d_neigh is the chord of the even polygon of those it counts."""
-    d_targ = c[D_TARG]
-    d_neigh = c[D_NEIGH]
-    if team < positions.shape[0] and c[D_NEIGH_SET] == 0 and team >= 2:
-        d_neigh = 2.0 * d_targ * math.sin(math.pi / team)
-    k_lin = c[K_LIN]
+    Returns (vx, vy, d_i2VL, spaced): spaced is the paper's parking test on the neighbours, both nearest within tol
+    d_neigh of d_neigh (docs/design.md, "Phases"), with tol = tol_scale parking.neigh_tol. When the UGV counts fewer
+    UGVs in the team than started (failures, network.links.heard) and the file does not set d_neigh, d_neigh is the
+    chord of the even polygon of those it counts."""
+    d_targ = c.d_targ
+    d_neigh = c.d_neigh
+    if team < positions.shape[0] and not c.d_neigh_set and team >= 2:
+        d_neigh = chord(d_targ, team)
+    k_lin = c.k_lin
     d_vl = math.hypot(vlx - px, vly - py)
     vvx, vvy = _pull(px, py, vlx, vly, d_vl, d_targ, k_lin)
     j1, d1, j2, d2 = nearest_two(i, px, py, positions, valid, grid)
@@ -43,20 +42,20 @@ def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale
     if j1 >= 0:
         nvx, nvy = _pull(px, py, positions[j1, 0], positions[j1, 1], d1, d_neigh, k_lin)
         b = abs(d1 - d_neigh) / d_neigh
-    if j2 >= 0 and (d_vl >= c[D_RELAX] or not relax):
+    if j2 >= 0 and (d_vl >= c.d_relax or not relax):
         ax, ay = _pull(px, py, positions[j2, 0], positions[j2, 1], d2, d_neigh, k_lin)
         nvx += ax
         nvy += ay
     a = abs(d_vl - d_targ) / d_targ
-    eps = c[EPS]
+    eps = c.eps
     k_vl = (a + eps) / (a + b + 2.0 * eps)
     vx = k_vl * vvx + (1.0 - k_vl) * nvx
     vy = k_vl * vvy + (1.0 - k_vl) * nvy
     speed = math.hypot(vx, vy)
-    if speed > c[V_MAX]:
-        vx *= c[V_MAX] / speed
-        vy *= c[V_MAX] / speed
-    tol = tol_scale * c[NEIGH_TOL] * d_neigh
+    if speed > c.v_max:
+        vx *= c.v_max / speed
+        vy *= c.v_max / speed
+    tol = tol_scale * c.neigh_tol * d_neigh
     spaced = j1 >= 0 and abs(d1 - d_neigh) < tol and (j2 < 0 or abs(d2 - d_neigh) < tol)
     return vx, vy, d_vl, spaced
 
@@ -71,8 +70,8 @@ def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
     Returns (vx, vy, d_i2VL, spaced): spaced when the robot is closer to its slot's point on the circle than
     tol_scale parking.gap_tol of the arc between two slots, 2 pi d_targ / m, m the robots in the slots (those
     heard from, and this one)."""
-    d_targ = c[D_TARG]
-    k_lin = c[K_LIN]
+    d_targ = c.d_targ
+    k_lin = c.k_lin
     d_vl = math.hypot(vlx - px, vly - py)
     vx, vy = _pull(px, py, vlx, vly, d_vl, d_targ, k_lin)
     rank, _, _, meta = slots
@@ -84,11 +83,11 @@ def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
         # Counter-clockwise tangent at the robot's bearing from the target.
         vx += -vt * (py - vly) / d_vl
         vy += vt * (px - vlx) / d_vl
-        spaced = math.hypot(d_targ * error, d_vl - d_targ) < tol_scale * c[GAP_TOL] * d_targ * 2.0 * math.pi / m
+        spaced = math.hypot(d_targ * error, d_vl - d_targ) < tol_scale * c.gap_tol * d_targ * 2.0 * math.pi / m
     speed = math.hypot(vx, vy)
-    if speed > c[V_MAX]:
-        vx *= c[V_MAX] / speed
-        vy *= c[V_MAX] / speed
+    if speed > c.v_max:
+        vx *= c.v_max / speed
+        vy *= c.v_max / speed
     return vx, vy, d_vl, spaced
 
 
@@ -99,6 +98,6 @@ def coordination_velocity(i, px, py, vlx, vly, positions, valid, grid, slots, re
     grid indexes the received positions (coordination.index; it changes speed, not answers); slots are the
     even slots of the received positions around the known target (index.build_slots); team: how many UGVs
     this one counts in the team (network.links.heard)."""
-    if c[SPACING] == EVEN:
+    if c.spacing == EVEN:
         return even_velocity(i, px, py, vlx, vly, slots, tol_scale, c)
     return paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale, team, c)

@@ -1,1 +1,2 @@
-"""The simulated network: UAV broadcast and UGV-to-UGV messages, with rates and delays (SPEC 2)."""
+"""The medium: UAV broadcast and UGV-to-UGV messages, with rates, delays and faults (docs/design.md,
+"Communication" and "Medium")."""

@@ -1,4 +1,5 @@
-"""The simulated network (SPEC 2 and our faults): the UAV's periodic broadcast and UGV-to-UGV messages.
+"""The medium: how the UAV's periodic broadcast and the UGVs' status messages travel (docs/design.md,
+"Medium").
 
 Every message may be lost (probability loss per message and link), delayed by the link's delay plus a
 uniform jitter, and is dropped when the UGVs are farther apart than ugv_range when it is sent; broadcasts
@@ -9,17 +10,21 @@ messages, and the engine keeps one shared copy (the ring of sent messages) inste
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
 from ..jit import kernel
-from ..sim.layout import JITTER, LOSS, UAV_DELAY, UGV_DELAY, UGV_DELAY_STEPS, UGV_DT, UGV_RANGE, UGV_TIMEOUT
 
-# Columns of the UAV broadcast log: send time, virtual leader x, y, park flag, UAV reference velocity x, y.
-B_T, B_X, B_Y, B_FLAG, B_VX, B_VY = range(6)
-N_BCAST_COLUMNS = 6
-# What a UGV message says besides the position: the sender's phase and how many UGVs it counts in the team.
-M_PHASE, M_TEAM = range(2)
+LINK_PARAMS = np.dtype([
+    ("dt", "f8"),               # control step, s: UGV messages are sent every step
+    ("uav_delay", "f8"),        # UAV -> UGV delay, s
+    ("ugv_delay", "f8"),        # UGV -> UGV delay, s
+    ("ugv_delay_steps", "i8"),  # the same in control steps (the first step at or after send + delay)
+    ("loss", "f8"),             # probability that one message on one link is lost
+    ("jitter", "f8"),           # every message is delayed by its link's delay plus a draw in [0, jitter), s
+    ("ugv_range", "f8"),        # UGVs hear only UGVs within this distance when it is sent, m (inf: any)
+])
 UAV_SENDER = -1  # sender number of the UAV in the draws (UGVs are 0..N-1)
 _LOSS_DRAW, _DELAY_DRAW = 1, 2
 
@@ -66,46 +71,51 @@ def in_outage(t, outages):
 
 @kernel
 def newest_broadcasts(bcast, n_sent, t, last, got, seed, outages, c):
-    """For every UGV i: got[i] = the newest broadcast (index into bcast) that has reached it by time t and is
+    """For every UGV i: got[i] = the newest broadcast (index into bcast, brain.records.BROADCAST records;
+    c: LINK_PARAMS) that has reached it by time t and is
     newer than last[i], its newest so far, or -1. A broadcast reaches UGV i unless it was sent during an
     outage or lost on the link, send time + delay + jitter after it was sent. Without loss and jitter every
     UGV gets the same broadcasts, so the first one's answer is everybody's."""
-    same = c[LOSS] == 0.0 and c[JITTER] == 0.0
+    same = c.loss == 0.0 and c.jitter == 0.0
     for i in range(got.shape[0]):
         if same and i > 0:
             got[i] = got[0] if got[0] > last[i] else -1
             continue
         got[i] = -1
         for b in range(n_sent - 1, int(last[i]), -1):
-            ts = bcast[b, B_T]
-            if in_outage(ts, outages) or lost(seed, i, UAV_SENDER, b, c[LOSS]):
+            ts = bcast[b].t
+            if in_outage(ts, outages) or lost(seed, i, UAV_SENDER, b, c.loss):
                 continue
-            if ts + link_delay(seed, i, UAV_SENDER, b, c[UAV_DELAY], c[JITTER]) <= t + 1e-9:
+            if ts + link_delay(seed, i, UAV_SENDER, b, c.uav_delay, c.jitter) <= t + 1e-9:
                 got[i] = b
                 break
 
 
 @kernel
-def publish(hist, hist_status, hist_t, k, t, positions, phases, teams, talking):
-    """Store the messages the UGVs send at control step k, time t (position, [phase, team count], send time)
-    in the ring of sent messages. A UGV that has stopped talking sends nothing: its entry keeps its last
-    message."""
-    n_slots = hist.shape[0]
+def publish(ring, k, t, j, x, y, phase, team):
+    """Store the status message (brain.records.STATUS fields) UGV j sends at control step k, time t, in the
+    ring of sent messages (Ring)."""
+    slot = k % ring.t.shape[0]
+    ring.pos[slot, j, 0] = x
+    ring.pos[slot, j, 1] = y
+    ring.phase[slot, j] = phase
+    ring.team[slot, j] = team
+    ring.t[slot, j] = t
+
+
+@kernel
+def keep_silent(ring, k, j):
+    """UGV j sends nothing at step k: its entry in the ring keeps its last message (none at k = 0)."""
+    n_slots = ring.t.shape[0]
     slot = k % n_slots
     prev = (k - 1) % n_slots
-    for j in range(positions.shape[0]):
-        if talking[j]:
-            hist[slot, j, 0] = positions[j, 0]
-            hist[slot, j, 1] = positions[j, 1]
-            hist_status[slot, j, M_PHASE] = phases[j]
-            hist_status[slot, j, M_TEAM] = teams[j]
-            hist_t[slot, j] = t
-        elif k == 0:
-            hist_t[slot, j] = -1.0
-        else:
-            hist[slot, j] = hist[prev, j]
-            hist_status[slot, j] = hist_status[prev, j]
-            hist_t[slot, j] = hist_t[prev, j]
+    if k == 0:
+        ring.t[slot, j] = -1.0
+    else:
+        ring.pos[slot, j] = ring.pos[prev, j]
+        ring.phase[slot, j] = ring.phase[prev, j]
+        ring.team[slot, j] = ring.team[prev, j]
+        ring.t[slot, j] = ring.t[prev, j]
 
 
 @kernel
@@ -118,17 +128,20 @@ def received_slot(k, delay_steps, n_slots):
 
 
 @kernel
-def deliver(k, hist, hist_status, hist_t, inbox_pos, inbox_status, inbox_t, inbox_step, seed, c):
-    """Per-link delivery at control step k: each receiver's inbox (N, N, ...) takes, from each sender, the
-    newest message that has arrived (sent at most ring length - 1 steps before) and is newer than the one it
-    holds. A receiver always hears itself, without loss or jitter."""
+def deliver(k, ring, inboxes, seed, c):
+    """Per-link delivery at control step k: each receiver's inbox (Inboxes, N x N) takes, from each sender,
+    the newest message of the ring that has arrived (sent at most ring length - 1 steps before) and is
+    newer than the one it holds. A receiver always hears itself, without loss or jitter. c: LINK_PARAMS."""
+    hist = ring.pos
     n = hist.shape[1]
     n_slots = hist.shape[0]
-    dt = c[UGV_DT]
-    base = c[UGV_DELAY]
-    jitter = c[JITTER]
-    reach = c[UGV_RANGE]
-    newest_sent = k - int(c[UGV_DELAY_STEPS])
+    hist_t = ring.t
+    dt = c.dt
+    base = c.ugv_delay
+    jitter = c.jitter
+    reach = c.ugv_range
+    inbox_step = inboxes.step
+    newest_sent = k - c.ugv_delay_steps
     for i in range(n):
         for j in range(n):
             self_link = i == j
@@ -137,29 +150,33 @@ def deliver(k, hist, hist_status, hist_t, inbox_pos, inbox_status, inbox_t, inbo
                 if hist_t[slot, j] != s * dt:
                     continue  # j sent nothing at step s
                 if not self_link:
-                    if lost(seed, i, j, s, c[LOSS]):
+                    if lost(seed, i, j, s, c.loss):
                         continue
                     if math.hypot(hist[slot, i, 0] - hist[slot, j, 0], hist[slot, i, 1] - hist[slot, j, 1]) > reach:
                         continue
                     if s * dt + link_delay(seed, i, j, s, base, jitter) > k * dt + 1e-9:
                         continue
-                inbox_pos[i, j, 0] = hist[slot, j, 0]
-                inbox_pos[i, j, 1] = hist[slot, j, 1]
-                inbox_status[i, j] = hist_status[slot, j]
-                inbox_t[i, j] = hist_t[slot, j]
+                inboxes.pos[i, j, 0] = hist[slot, j, 0]
+                inboxes.pos[i, j, 1] = hist[slot, j, 1]
+                inboxes.phase[i, j] = ring.phase[slot, j]
+                inboxes.team[i, j] = ring.team[slot, j]
+                inboxes.t[i, j] = hist_t[slot, j]
                 inbox_step[i, j] = s
                 break
 
 
-@kernel
-def heard(sent_t, t, valid, c):
-    """valid[j]: a message from j is held and j was heard within the timeout. Returns the number of UGVs
-    this receiver still counts in the team: all but those silent for longer than the timeout (every UGV
-    counts as heard at t = 0, when the team sets off)."""
-    timeout = c[UGV_TIMEOUT]
-    team = 0
-    for j in range(sent_t.shape[0]):
-        valid[j] = sent_t[j] >= 0.0 and t - sent_t[j] <= timeout + 1e-9
-        if t - max(sent_t[j], 0.0) <= timeout + 1e-9:
-            team += 1
-    return team
+# The stored messages, as columns: the ring of sent status messages, slot k % R holding those of step k
+# (R, N); and the per-link inboxes (N, N), receiver i's row holding the newest from each sender, with the
+# step it was sent at (step, -1: none yet).
+Ring = namedtuple("Ring", "pos phase team t")
+Inboxes = namedtuple("Inboxes", "pos phase team t step")
+
+
+def new_ring(n_slots: int, n: int) -> Ring:
+    return Ring(np.zeros((n_slots, n, 2)), np.zeros((n_slots, n), np.int64), np.zeros((n_slots, n), np.int64),
+                np.full((n_slots, n), -1.0))
+
+
+def new_inboxes(m: int) -> Inboxes:
+    return Inboxes(np.zeros((m, m, 2)), np.zeros((m, m), np.int64), np.zeros((m, m), np.int64),
+                   np.full((m, m), -1.0), np.full((m, m), -1, dtype=np.int64))

@@ -12,8 +12,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from PIL import Image
 
+from ..brain.records import PHASE_NAMES
 from ..metrics import target_position
-from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
 from .figures import index_at, received_broadcast
 from .style import (

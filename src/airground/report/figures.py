@@ -9,8 +9,8 @@ from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ..brain.records import COORD, ORIENT, PARK, PHASE_NAMES
 from ..metrics import angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
-from ..mission import COORD, ORIENT, PARK, PHASE_NAMES
 from ..sim.result import SimResult
 from .style import (
     PHASE_COLORS,

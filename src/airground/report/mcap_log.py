@@ -12,7 +12,7 @@ import numpy as np
 import tomli_w
 
 from .. import __version__
-from ..mission import PHASE_NAMES
+from ..brain.records import PHASE_NAMES
 from ..sim.result import SimResult
 from .common import quaternion_zyx, require
 

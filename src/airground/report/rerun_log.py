@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import to_rgb
 
+from ..brain.records import PHASE_NAMES
 from ..metrics import target_position
-from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
 from .common import require
 from .figures import neighbour_pairs

@@ -1,400 +1,493 @@
-"""The fixed-step multi-rate engine: the UAV at uav_dt (RK4), the UGVs at ugv_dt, the network between
-them, stopping with a reason. Compiled loop in chunks; nothing here plots, prints or reads a clock."""
+"""The in-process host: a fixed-step multi-rate engine that routes (docs/design.md, "Engine").
+
+    state = init(scenario, seed)       every array of the run, allocated once
+    step(state, n_steps)               advance; a host may call it one control step at a time
+    result = simulate(scenario, seed)  init, step to the end, the SimResult
+
+Each control step (ugv_dt) the engine moves the UAV's broadcasts and the UGVs' status messages through the
+medium (network.links), lets every UGV sense the others, calls each brain (brain.ugv, brain.uav) with what
+it received and senses, integrates the plants (the unicycles, and the quadrotor at uav_dt with RK4), logs
+and checks (collisions, divergence, the end of the mission). It decides nothing for a robot; a host may
+replace one robot's command (set_command). Nothing here plots, prints or reads a clock.
+"""
 
 import contextlib
 import math
 import signal
+from collections import namedtuple
 
 import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
-from ..coordination.index import build_grid, build_slots, closest_pair, closest_pair_below, empty_grid, empty_slots
+from ..brain.inbox import Inbox
+from ..brain.records import BROADCAST, COORD, DONE, UAV_MEMORY, UGV_MEMORY
+from ..brain.uav import uav_control, uav_mission
+from ..brain.ugv import Sensed, hear_uav, ugv_decide, ugv_fail, ugv_receive
+from ..coordination.index import (
+    build_grid,
+    closest_pair,
+    closest_pair_below,
+    empty_grid,
+    empty_slots,
+    gather,
+)
 from ..coordination.obstacles import clearance, n_obstacles
-from ..coordination.velocity import EVEN, PAPER
 from ..jit import kernel
 from ..metrics import tracking
-from ..mission import (
-    DONE,
-    FAILED,
-    FLAG,
-    FLAG_T,
-    HAS_VL,
-    NEAREST,
-    PHASE,
-    PSI,
-    PSIR,
-    TEAM,
-    U1,
-    U1R,
-    U2,
-    U2R,
-    VL_T,
-    VLVX,
-    VLVY,
-    VLX,
-    VLY,
-    XR,
-    YR,
-    X,
-    Y,
-    count_parked,
-    decide,
-    known_target,
-    new_agents,
-)
-from ..network.links import (
-    B_FLAG,
-    B_T,
-    B_VX,
-    B_VY,
-    B_X,
-    B_Y,
-    N_BCAST_COLUMNS,
-    deliver,
-    heard,
-    newest_broadcasts,
-    publish,
-    received_slot,
-)
+from ..network.links import deliver, keep_silent, new_inboxes, new_ring, newest_broadcasts, publish, received_slot
 from ..scenario import Scenario
-from ..uav.control import N_INTEGRATORS
-from ..uav.flight import transfer_path, uav_step
-from ..uav.params import quadrotor_params
-from ..uav.path import target_at
+from ..uav.dynamics import rk4_step
+from ..uav.flight import transfer_path
 from ..ugv.kinematics import unicycle_step
-from .layout import (
-    DURATION,
-    GRID_H,
-    N_SUB,
-    ON_TARGET_SPEED,
-    ON_TARGET_TOL,
-    PARALLEL,
-    PER_LINK,
-    RADIUS,
-    SENSE_RADIUS,
-    SPACING,
-    TARGET_X,
-    TARGET_Y,
-    UAV_DT,
-    UAV_PERIOD,
-    UGV_DELAY_STEPS,
-    UGV_DT,
-    UGV_TIMEOUT,
-    pack_config,
-    pack_obstacles,
-    ring_steps,
-)
+from .build import link_params, pack_obstacles, ring_steps, uav_params, ugv_params, world_params
 from .result import SimResult, Status
 
-# Slots of the engine's scalar state.
-(S_K, S_NEXT_BCAST, S_N_BCAST, S_RX_NEXT, S_ON_TARGET, S_MIN_SEP, S_COLLISIONS, S_SAT_STEPS, S_STATUS,
- S_T_END, S_T_FORMATION, S_N_UGV_LOG, S_N_UAV_LOG, S_BAD, S_T_ON_TARGET) = range(15)
-S_MIN_CLEARANCE = 15
-N_STATE = 16
-# Plain integers for the compiled loop (it cannot compare an IntEnum with a float).
+# The engine's own counters and outcome, one record.
+ENGINE_STATE = np.dtype([
+    ("k", "i8"),              # control steps done
+    ("n_bcast", "i8"),        # broadcasts the UAV has sent
+    ("min_sep", "f8"),        # smallest centre distance between two UGVs so far, m
+    ("collisions", "i8"),
+    ("sat_steps", "i8"),      # UAV steps with a saturated rotor
+    ("status", "i8"),         # Status
+    ("t_end", "f8"),          # time reached, s
+    ("t_formation", "f8"),    # when every working UGV was DONE, s (NaN before)
+    ("n_ugv_log", "i8"),      # rows used in the log buffers
+    ("n_uav_log", "i8"),
+    ("bad", "i8"),            # the vehicle that diverged: UGV index, -1 the UAV, -2 none
+    ("min_clearance", "f8"),  # smallest clearance of a UGV to an obstacle so far, m
+])
+# Plain integers for the compiled loop (it cannot compare an IntEnum).
 RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
     int(Status.INTERRUPTED))
-UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3
-  # t, state, rotor speeds, position reference, attitude reference
+UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
+SENSED_NEIGHBOURS = 64  # rows of the buffer a UGV's sensed neighbours go into (a larger crowd: a larger one)
+
+# The plants and the world around them: UGV poses (N, 3) and the commands applied (N, 2), the distance to the
+# nearest robot each sensed, failure times, who still talks, what the UGVs sense of each other (N, 4)
+# [x, y, vx, vy] and its grid, per-thread scratch for the sensed neighbours, and the hosts' command overrides.
+World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command")
+# The medium's state: the ring of sent status messages, per-link inboxes (only when links differ), the
+# broadcast log and what each UGV last received of it, the UAV link's outages, the seed of the link draws;
+# and the shared inbox's scratch.
+Medium = namedtuple("Medium", "ring inboxes bcast last got outages seed valid rgrid slots not_heard")
+# The UAV: its plant state (12,), its memory (UAV_MEMORY array of one) and its reference path.
+Uav = namedtuple("Uav", "x mem path")
+Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
 
 
 @kernel
-def _log_ugv(st, t, a, ugv_log, ugv_phase):
-    row = int(st[S_N_UGV_LOG])
-    ugv_log[row, :, 0] = t
-    ugv_log[row, :, 1] = a[:, X]
-    ugv_log[row, :, 2] = a[:, Y]
-    ugv_log[row, :, 3] = a[:, PSI]
-    ugv_log[row, :, 4] = a[:, U1]
-    ugv_log[row, :, 5] = a[:, U2]
-    ugv_phase[row] = a[:, PHASE]
-    st[S_N_UGV_LOG] = row + 1
+def _log_ugv(st, t, world, mem, logs):
+    row = st.n_ugv_log
+    for i in range(mem.shape[0]):
+        logs.ugv[row, i, 0] = t
+        logs.ugv[row, i, 1] = world.pose[i, 0]
+        logs.ugv[row, i, 2] = world.pose[i, 1]
+        logs.ugv[row, i, 3] = world.pose[i, 2]
+        logs.ugv[row, i, 4] = world.u[i, 0]
+        logs.ugv[row, i, 5] = world.u[i, 1]
+        logs.phase[row, i] = mem[i].phase
+    st.n_ugv_log = row + 1
 
 
 @kernel
-def _log_uav(st, t, x, w, ref, att, uav_log):
-    row = int(st[S_N_UAV_LOG])
-    uav_log[row, 0] = t
-    uav_log[row, 1:13] = x
-    uav_log[row, 13:17] = w
-    uav_log[row, 17:20] = ref[:3]
-    uav_log[row, 20:23] = att
-    st[S_N_UAV_LOG] = row + 1
+def _log_uav(st, t, x, m, logs):
+    row = st.n_uav_log
+    logs.uav[row, 0] = t
+    logs.uav[row, 1:13] = x
+    logs.uav[row, 13:17] = m.w
+    logs.uav[row, 17:20] = m.ref[:3]
+    logs.uav[row, 20:23] = m.att
+    st.n_uav_log = row + 1
 
 
 @kernel
-def _maybe_broadcast(st, tu, uav, ref, bcast, c):
-    """The UAV broadcasts its ground projection, its reference velocity (ref, the target's once it tracks
-    it; zero at rest) and the park flag when its period comes round."""
-    if st[S_NEXT_BCAST] * c[UAV_PERIOD] <= tu + 1e-9:
-        row = int(st[S_N_BCAST])
-        bcast[row, B_T] = tu
-        bcast[row, B_X] = uav[0]
-        bcast[row, B_Y] = uav[1]
-        bcast[row, B_FLAG] = st[S_ON_TARGET]
-        bcast[row, B_VX] = ref[3]
-        bcast[row, B_VY] = ref[4]
-        st[S_N_BCAST] = row + 1
-        st[S_NEXT_BCAST] += 1
+def _uav_mission(st, t, uav, cu, medium):
+    """The UAV's mission side at t; a broadcast it sends goes into the log the medium delivers from."""
+    if uav_mission(t, uav.mem[0], uav.x, uav.path, cu, medium.bcast[st.n_bcast:]):
+        st.n_bcast += 1
 
 
 @kernel
-def _receive_broadcasts(st, t, a, bcast, last, got, talking, seed, outages, c):
-    """Each UGV that is still working holds the newest broadcast it has received (sample and hold); the park
-    flag latches from the first that carries it."""
-    newest_broadcasts(bcast, int(st[S_N_BCAST]), t, last, got, seed, outages, c)
-    for i in range(a.shape[0]):
-        b = got[i]
-        if b < 0 or not talking[i]:
-            continue
-        last[i] = b
-        a[i, VLX] = bcast[b, B_X]
-        a[i, VLY] = bcast[b, B_Y]
-        a[i, VLVX] = bcast[b, B_VX]
-        a[i, VLVY] = bcast[b, B_VY]
-        a[i, VL_T] = bcast[b, B_T]
-        a[i, HAS_VL] = 1.0
-        if bcast[b, B_FLAG] > 0 and a[i, FLAG] == 0:
-            a[i, FLAG] = 1.0
-            a[i, FLAG_T] = t
-
-
-@kernel
-def _index_inbox(i, t, a, rx_pos, rx_sent, valid, rgrid, slots, c):
-    """Validity, team count and the neighbour indexes of one inbox (what UGV i received); returns the team
-    count (links.heard)."""
-    team = heard(rx_sent, t, valid, c)
-    if c[GRID_H] > 0.0 and c[SPACING] == PAPER:
-        build_grid(rx_pos, valid, c[GRID_H], rgrid[0], rgrid[1], rgrid[2], rgrid[3])
-    if c[SPACING] == EVEN and a[i, HAS_VL] > 0:
-        tx, ty = known_target(a[i], t, c)
-        build_slots(tx, ty, rx_pos, valid, slots)
-    return team
-
-
-@kernel
-def _separation(a, grid, c, st):
+def _separation(world, c, st):
     """Track the smallest centre distance between two UGVs, from what each sensed of its nearest
     neighbour, or by a search when nobody sensed anybody (only pairs closer than the smallest so far can
     change it); True if two UGVs are closer than two body radii (a collision)."""
-    d = a[:, NEAREST].min()
-    if not d < c[SENSE_RADIUS] and st[S_MIN_SEP] > c[SENSE_RADIUS]:
-        d = closest_pair_below(a[:, X:Y + 1], st[S_MIN_SEP], grid)
-    if d < st[S_MIN_SEP]:
-        st[S_MIN_SEP] = d
-    return d < 2.0 * c[RADIUS]
+    d = world.nearest.min()
+    if not d < c.sense_radius and st.min_sep > c.sense_radius:
+        d = closest_pair_below(world.pose[:, :2], st.min_sep, world.sgrid)
+    if d < st.min_sep:
+        st.min_sep = d
+    return d < 2.0 * c.radius
 
 
 @kernel
-def _sense(a, sensed):
+def _sense(world):
     """What the UGVs sense of each other this step, taken before any decides: positions and the velocities
     of the commands last applied, [x, y, u1 cos psi, u1 sin psi] (N, 4)."""
-    for i in range(a.shape[0]):
-        sensed[i, 0] = a[i, X]
-        sensed[i, 1] = a[i, Y]
-        sensed[i, 2] = a[i, U1] * math.cos(a[i, PSI])
-        sensed[i, 3] = a[i, U1] * math.sin(a[i, PSI])
+    for i in range(world.pose.shape[0]):
+        world.sensed[i, 0] = world.pose[i, 0]
+        world.sensed[i, 1] = world.pose[i, 1]
+        world.sensed[i, 2] = world.u[i, 0] * math.cos(world.pose[i, 2])
+        world.sensed[i, 3] = world.u[i, 0] * math.sin(world.pose[i, 2])
 
 
 @kernel
-def obstacle_clearance(a, obstacles, c, st):
+def obstacle_clearance(pose, obstacles, c, st):
     """Track the smallest clearance of a UGV to an obstacle (centre distance to the boundary minus its radius,
     m); True if a UGV touches one (a collision)."""
     if n_obstacles(obstacles) == 0:
         return False
     best = math.inf
-    for i in range(a.shape[0]):
-        best = min(best, clearance(a[i, X], a[i, Y], obstacles) - c[RADIUS])
-    if best < st[S_MIN_CLEARANCE]:
-        st[S_MIN_CLEARANCE] = best
+    for i in range(pose.shape[0]):
+        best = min(best, clearance(pose[i, 0], pose[i, 1], obstacles) - c.radius)
+    if best < st.min_clearance:
+        st.min_clearance = best
     return best < 0.0
 
 
 @kernel
-def _grid_of_positions(a, c, grid):
-    keys, order, meta, table = grid
-    if c[GRID_H] > 0.0:
-        build_grid(a[:, X:Y + 1], np.ones(a.shape[0], dtype=np.bool_), c[GRID_H], keys, order, meta, table)
+def _grid_of_positions(world, c):
+    keys, order, meta, table = world.sgrid
+    if c.grid_cell > 0.0:
+        build_grid(world.pose[:, :2], np.ones(world.pose.shape[0], dtype=np.bool_), c.grid_cell, keys, order,
+                   meta, table)
+
+
+@kernel
+def _sense_and_decide(i, t, mem, inbox, team, parked, world, near, obstacles, c):
+    """UGV i senses the others (the world's sensor: every UGV within its sensing radius, in near, or in a
+    larger buffer for a crowd) and its brain decides; the command applied is the brain's unless a host
+    replaced it."""
+    pose, everyone = world.pose, world.sensed
+    m, nearest = gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, world.sgrid, near)
+    if m > near.shape[0]:
+        near = np.empty((m, 6))
+        gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, world.sgrid, near)
+    world.nearest[i] = nearest
+    sensed = Sensed(pose[i, 0], pose[i, 1], pose[i, 2], everyone[i, 2], everyone[i, 3], near, m, obstacles)
+    u1, u2 = ugv_decide(t, mem[i], inbox, team, parked, sensed, c)
+    if world.override[i]:
+        u1 = max(-c.v_max, min(world.command[i, 0], c.v_max))
+        u2 = max(-c.w_max, min(world.command[i, 1], c.w_max))
+    world.u[i, 0] = u1
+    world.u[i, 1] = u2
 
 
 @kernel(parallel=True)
-def decide_all(t, a, talking, rx_pos, rx_status, rx_valid, rgrid, slots, parked, team, sensed, sgrid, near,
-               obstacles, c):
-    """Every working UGV decides (mission.decide) from the same received messages, in parallel: each reads
-    what it received and senses, and writes only its own row, so the order does not matter and the result is
-    the same on any number of threads."""
-    for i in prange(a.shape[0]):
+def _decide_in_parallel(t, mem, pos, phase, team_of, sent, valid, rgrid, slots, team, parked, pose, u, nearest, fail_t,
+                        talking, sensed, sgrid, near, override, command, obstacles, cs):
+    # numba's parallel loops take flat tuples and arrays only: the inbox and the world are put together again
+    # inside, and the parameter record comes as an array of one.
+    for i in prange(mem.shape[0]):
         if talking[i]:
-            decide(i, t, a, rx_pos, rx_status, rx_valid, rgrid, slots, parked, team, sensed, sgrid,
-                   near[get_thread_id()], obstacles, c)
+            c = cs[0]
+            inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots)
+            world = World(pose, u, nearest, fail_t, talking, sensed, sgrid, near, override, command)
+            _sense_and_decide(i, t, mem, inbox, team, parked, world, near[get_thread_id()], obstacles, c)
 
 
 @kernel
-def finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c):
+def decide_all(t, mem, inbox, team, parked, world, obstacles, cs):
+    """Every working UGV decides from the same received messages, in parallel: each reads what it received
+    and senses, and writes only its own memory and command, so the order does not matter and the result is
+    the same on any number of threads."""
+    _decide_in_parallel(t, mem, inbox.pos, inbox.phase, inbox.team, inbox.t, inbox.valid, inbox.grid, inbox.slots,
+                        team, parked, world.pose, world.u, world.nearest, world.fail_t, world.talking, world.sensed,
+                        world.sgrid, world.near, world.override, world.command, obstacles, cs)
+
+
+@kernel
+def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
+    """Deliver the UGV messages of step k and let every working UGV decide (cs: the UGV parameter record, an
+    array of one)."""
+    c = cs[0]
+    n = mem.shape[0]
+    ring = medium.ring
+    if cw.per_link:
+        ib = medium.inboxes
+        deliver(k, ring, ib, medium.seed, cl)
+        for i in range(n):
+            if world.talking[i]:
+                inbox = Inbox(ib.pos[i], ib.phase[i], ib.team[i], ib.t[i], medium.valid, medium.rgrid, medium.slots)
+                team, parked = ugv_receive(t, mem[i], inbox, c)
+                _sense_and_decide(i, t, mem, inbox, team, parked, world, world.near[0], obstacles, c)
+        return
+    # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
+    slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
+    s = max(slot, 0)
+    sent = ring.t[s] if slot >= 0 else medium.not_heard
+    inbox = Inbox(ring.pos[s], ring.phase[s], ring.team[s], sent, medium.valid, medium.rgrid, medium.slots)
+    first = 0
+    while first < n - 1 and not world.talking[first]:
+        first += 1
+    team, parked = ugv_receive(t, mem[first], inbox, c)
+    if cw.parallel:
+        decide_all(t, mem, inbox, team, parked, world, obstacles, cs)
+    else:
+        for i in range(n):
+            if world.talking[i]:
+                _sense_and_decide(i, t, mem, inbox, team, parked, world, world.near[0], obstacles, c)
+
+
+@kernel
+def finish(st, mem, uav, world, logs, grid, cw):
     """Check and log the final state once the run has stopped, whatever stopped it."""
-    d = closest_pair_below(a[:, X:Y + 1], max(st[S_MIN_SEP], 2.0 * c[RADIUS]), grid)
-    if d < st[S_MIN_SEP]:
-        st[S_MIN_SEP] = d
-    if d < 2.0 * c[RADIUS] and st[S_STATUS] != COLLISION:
-        st[S_COLLISIONS] += 1
-        st[S_STATUS] = COLLISION
-    _log_ugv(st, st[S_T_END], a, ugv_log, ugv_phase)
-    _log_uav(st, st[S_T_END], uav, w, ref, att, uav_log)
+    d = closest_pair_below(world.pose[:, :2], max(st.min_sep, 2.0 * cw.radius), grid)
+    if d < st.min_sep:
+        st.min_sep = d
+    if d < 2.0 * cw.radius and st.status != COLLISION:
+        st.collisions += 1
+        st.status = COLLISION
+    _log_ugv(st, st.t_end, world, mem, logs)
+    _log_uav(st, st.t_end, uav.x, uav.mem[0], logs)
 
 
 @kernel
-def run_steps(k_end, st, a, uav, integ, path, p, kg, c, net, ugv_log, ugv_phase, uav_log, ugv_every, uav_every,
-              w, ref, att, near, obstacles):
-    """Advance the mission from step st[S_K] to k_end (exclusive) or until it stops; in place.
-
-    net: the network's state (_network_state); w (4,), ref (9,), att (3,) hold what the UAV applied over
-    its last step (kept across calls); near (threads, K, 4) is scratch for the neighbours each thread's UGV
-    senses; obstacles: the static obstacles (sim.layout.pack_obstacles)."""
-    (hist, hist_status, hist_t, bcast, bc_last, got, inbox_pos, inbox_status, inbox_t, inbox_step, fail_t,
-     outages, seed) = net
-    n = a.shape[0]
-    dt = c[UGV_DT]
-    uav_dt = c[UAV_DT]
-    n_sub = int(c[N_SUB])
-    delay_steps = int(c[UGV_DELAY_STEPS])
-    n_max = int(round(c[DURATION] / dt))
-    per_link = c[PER_LINK] > 0
-    ring_dt = hist.shape[0] * dt  # the longest a message takes, and one step
-    n_wp = int(path[8])
-    target_path = path[9:9 + 3 * n_wp].reshape((n_wp, 3))
-    rx_valid = np.zeros(n, dtype=np.bool_)
-    talking = np.ones(n, dtype=np.bool_)
-    not_heard = np.full(n, -1.0)
-    sensed = np.empty((n, 4))
-    x_before = np.zeros(12)
-    cap = 1
-    while cap < 2 * n:
-        cap *= 2
-    sgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
-    rgrid = (np.arange(n), np.arange(n), np.zeros(5), np.full((cap, 3), -1))
-    slots = empty_slots(n)
-    _grid_of_positions(a, c, sgrid)
-    k = int(st[S_K])
-    while k < k_end and st[S_STATUS] == RUNNING:
+def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacles):
+    """Advance the mission from step st.k to k_end (exclusive), until it stops, or until the log buffers are
+    full; in place. cs (an array of one), cu, cl, cw: the UGV, UAV, link and world parameter records
+    (sim.build)."""
+    n = mem.shape[0]
+    dt = cw.dt
+    uav_dt = cw.uav_dt
+    n_sub = cw.n_sub
+    k = st.k
+    while (k < k_end and st.status == RUNNING and st.n_ugv_log < logs.ugv.shape[0] - 2
+           and st.n_uav_log < logs.uav.shape[0] - 2):
         t = k * dt
         for i in range(n):
-            talking[i] = t < fail_t[i]
-        _maybe_broadcast(st, t, uav, ref, bcast, c)
-        _receive_broadcasts(st, t, a, bcast, bc_last, got, talking, seed, outages, c)
-        # UGV messages: publish this step's; deliver what has arrived.
-        publish(hist, hist_status, hist_t, k, t, a[:, X:Y + 1], a[:, PHASE], a[:, TEAM], talking)
-        _sense(a, sensed)
-        if per_link:
-            deliver(k, hist, hist_status, hist_t, inbox_pos, inbox_status, inbox_t, inbox_step, seed, c)
-            for i in range(n):
-                if talking[i]:
-                    team = _index_inbox(i, t, a, inbox_pos[i], inbox_t[i], rx_valid, rgrid, slots, c)
-                    parked = count_parked(inbox_status[i], rx_valid, team)
-                    decide(i, t, a, inbox_pos[i], inbox_status[i], rx_valid, rgrid, slots, parked, team, sensed,
-                           sgrid, near[0], obstacles, c)
-        else:
-            # Every UGV received the same messages, sent delay_steps ago: one shared inbox.
-            slot = received_slot(k, delay_steps, hist.shape[0])
-            s = max(slot, 0)
-            rx_sent = hist_t[s] if slot >= 0 else not_heard
-            first = 0
-            while first < n - 1 and not talking[first]:
-                first += 1
-            team = _index_inbox(first, t, a, hist[s], rx_sent, rx_valid, rgrid, slots, c)
-            parked = count_parked(hist_status[s], rx_valid, team)
-            if c[PARALLEL] > 0:
-                decide_all(t, a, talking, hist[s], hist_status[s], rx_valid, rgrid, slots, parked, team, sensed,
-                           sgrid, near, obstacles, c)
+            world.talking[i] = t < world.fail_t[i]
+        _uav_mission(st, t, uav, cu, medium)
+        # The UAV's broadcasts that have reached each working UGV.
+        newest_broadcasts(medium.bcast, st.n_bcast, t, medium.last, medium.got, medium.seed, medium.outages, cl)
+        for i in range(n):
+            b = medium.got[i]
+            if b >= 0 and world.talking[i]:
+                medium.last[i] = b
+                hear_uav(t, mem[i], medium.bcast[b:b + 1])
+        # UGV status messages: each working UGV sends its own; a failed one is silent.
+        for j in range(n):
+            if world.talking[j]:
+                publish(medium.ring, k, t, j, world.pose[j, 0], world.pose[j, 1], mem[j].phase, mem[j].team)
             else:
-                for i in range(n):
-                    if talking[i]:
-                        decide(i, t, a, hist[s], hist_status[s], rx_valid, rgrid, slots, parked, team, sensed,
-                               sgrid, near[0], obstacles, c)
+                keep_silent(medium.ring, k, j)
+        _sense(world)
+        _decide(k, t, mem, medium, world, obstacles, cs, cl, cw)
         # A failed UGV stands where it is. The mission is done when every working UGV is, and the others
         # have had the time to notice every failure (its last message delivered, then the timeout).
         all_done = True
         for i in range(n):
-            if not talking[i]:
-                a[i, PHASE] = FAILED
-                for col in (U1, U2, U1R, U2R):
-                    a[i, col] = 0.0
-                if t < fail_t[i] + c[UGV_TIMEOUT] + ring_dt:
+            if not world.talking[i]:
+                ugv_fail(mem[i])
+                world.u[i, 0] = 0.0
+                world.u[i, 1] = 0.0
+                if t < world.fail_t[i] + cw.ugv_timeout + cw.ring_dt:
                     all_done = False
-            elif a[i, PHASE] != DONE:
+            elif mem[i].phase != DONE:
                 all_done = False
-        if _separation(a, sgrid, c, st):
-            st[S_COLLISIONS] += 1
-            st[S_STATUS] = COLLISION
+        if _separation(world, cw, st):
+            st.collisions += 1
+            st.status = COLLISION
             break
-        if k % ugv_every == 0:
-            _log_ugv(st, t, a, ugv_log, ugv_phase)
-        # UAV substeps, broadcasting at its own rate.
+        if k % logs.ugv_every == 0:
+            _log_ugv(st, t, world, mem, logs)
+        # The UAV at its own rate: its brain, then its plant.
         for sub in range(n_sub):
             tu = (k * n_sub + sub) * uav_dt
             if sub > 0:
-                _maybe_broadcast(st, tu, uav, ref, bcast, c)
-            x_before[:] = uav
-            st[S_SAT_STEPS] += uav_step(tu, uav, integ, path, uav_dt, p, kg, ref, w, att) > 0
-            if sub == 0 and k % uav_every == 0:
-                _log_uav(st, t, x_before, w, ref, att, uav_log)
-            if st[S_ON_TARGET] == 0:
-                gx, gy, gvx, gvy = c[TARGET_X], c[TARGET_Y], 0.0, 0.0
-                if n_wp > 0:
-                    gx, gy, gvx, gvy = target_at(tu + uav_dt, target_path)
-                if (math.hypot(uav[0] - gx, uav[1] - gy) < c[ON_TARGET_TOL]
-                        and math.sqrt((uav[6] - gvx) ** 2 + (uav[7] - gvy) ** 2 + uav[8] ** 2) < c[ON_TARGET_SPEED]):
-                    st[S_ON_TARGET] = 1.0
-                    st[S_T_ON_TARGET] = tu + uav_dt
-        # UGVs move with the commands they chose; reference robots with theirs.
+                _uav_mission(st, tu, uav, cu, medium)
+            st.sat_steps += uav_control(tu, uav.mem[0], uav.x, uav.path, cu) > 0
+            if sub == 0 and k % logs.uav_every == 0:
+                _log_uav(st, t, uav.x, uav.mem[0], logs)
+            rk4_step(uav.x, uav.mem[0].w, uav_dt, cu)
+        # The UGVs move with the commands applied (eq 4).
         for i in range(n):
-            a[i, X], a[i, Y], a[i, PSI] = unicycle_step(a[i, X], a[i, Y], a[i, PSI], a[i, U1], a[i, U2], dt)
-            a[i, XR], a[i, YR], a[i, PSIR] = unicycle_step(a[i, XR], a[i, YR], a[i, PSIR], a[i, U1R],
-                                                           a[i, U2R], dt)
+            world.pose[i, 0], world.pose[i, 1], world.pose[i, 2] = unicycle_step(
+                world.pose[i, 0], world.pose[i, 1], world.pose[i, 2], world.u[i, 0], world.u[i, 1], dt)
         k += 1
         t = k * dt
-        st[S_K] = k
-        st[S_T_END] = t
-        _grid_of_positions(a, c, sgrid)
+        st.k = k
+        st.t_end = t
+        _grid_of_positions(world, cw)
         bad = -2
         for v in range(12):
-            if not math.isfinite(uav[v]):
+            if not math.isfinite(uav.x[v]):
                 bad = -1
         for i in range(n):
-            for col in (X, Y, PSI):
-                if not math.isfinite(a[i, col]) and bad == -2:
+            for col in range(3):
+                if not math.isfinite(world.pose[i, col]) and bad == -2:
                     bad = i
         if bad != -2:
-            st[S_STATUS] = DIVERGED
-            st[S_BAD] = bad
-        elif obstacle_clearance(a, obstacles, c, st):
-            st[S_COLLISIONS] += 1
-            st[S_STATUS] = COLLISION
+            st.status = DIVERGED
+            st.bad = bad
+        elif obstacle_clearance(world.pose, obstacles, cw, st):
+            st.collisions += 1
+            st.status = COLLISION
         elif all_done:
-            st[S_STATUS] = DONE_
-            st[S_T_FORMATION] = t - dt
-        elif k >= n_max:
-            st[S_STATUS] = TIMEOUT
-    if st[S_STATUS] != RUNNING:
-        finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, sgrid, c)
+            st.status = DONE_
+            st.t_formation = t - dt
+        elif k >= cw.n_steps:
+            st.status = TIMEOUT
+    if st.status != RUNNING:
+        finish(st, mem, uav, world, logs, world.sgrid, cw)
 
 
-def _network_state(scenario: Scenario, c: np.ndarray, seed: int) -> tuple:
-    """Arrays of the simulated network: the ring of sent UGV messages (positions, [phase, team count], send
-    times), the UAV broadcast log and what each UGV last received of it, per-link inboxes (one per receiver,
-    only when the links differ), failure times, UAV link outages and the seed of the link draws."""
-    n = scenario.n_ugv
-    ring = ring_steps(scenario)
-    m = n if c[PER_LINK] > 0 else 1
-    fail_t = np.full(n, np.inf)
-    for f in scenario.failures:
-        fail_t[scenario.ugv_names.index(f.ugv)] = f.at
-    outages = np.array(scenario.network.outages, dtype=np.float64).reshape(-1, 2)
-    n_bcast = int(math.ceil(scenario.duration * scenario.network.uav_rate_hz)) + 2
-    return (np.zeros((ring, n, 2)), np.zeros((ring, n, 2)), np.full((ring, n), -1.0),
-            np.zeros((n_bcast, N_BCAST_COLUMNS)), np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64),
-            np.zeros((m, m, 2)), np.zeros((m, m, 2)), np.full((m, m), -1.0), np.full((m, m), -1, dtype=np.int64),
-            fail_t, outages, np.int64(seed))
+class State:
+    """Everything one run holds (init): parameter records, memories, the world, the medium, the UAV, logs."""
+
+    def __init__(self, scenario: Scenario, seed: int, chunk_steps: int):
+        self.scenario = scenario
+        self.seed = seed
+        sc = scenario
+        n = sc.n_ugv
+        self.cs = np.array([ugv_params(sc)])
+        self.c, self.cu, self.cl, self.cw = self.cs[0], uav_params(sc), link_params(sc), world_params(sc)
+        self.obstacles = pack_obstacles(sc)
+        self.mem = new_memories(sc.ugv.poses)
+        target = np.array(sc.target.position)
+        self.uav_goal = np.array([target[0], target[1], sc.uav.altitude])
+        path = transfer_path(sc.uav.position, self.uav_goal, sc.uav.cruise_speed, sc.uav.max_accel,
+                             waypoints=sc.target.path(sc.duration) if sc.target.moves else None)
+        x = np.zeros(12)
+        x[:3] = sc.uav.position
+        uav_mem = np.zeros(1, UAV_MEMORY)
+        uav_mem[0]["t_on_target"] = math.nan
+        self.uav = Uav(x, uav_mem, path)
+        fail_t = np.full(n, np.inf)
+        for f in sc.failures:
+            fail_t[sc.ugv_names.index(f.ugv)] = f.at
+        pose = np.array(sc.ugv.poses, dtype=np.float64).reshape(n, 3)
+        self.world = World(pose, np.zeros((n, 2)), np.full(n, np.inf), fail_t, np.ones(n, dtype=np.bool_),
+                           np.empty((n, 4)), empty_grid(n), np.empty((get_num_threads(), SENSED_NEIGHBOURS, 6)),
+                           np.zeros(n, dtype=np.bool_), np.zeros((n, 2)))
+        n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
+        self.medium = Medium(new_ring(ring_steps(sc), n), new_inboxes(n if sc.network.per_link else 1),
+                             np.zeros(n_bcast, BROADCAST), np.full(n, -1, dtype=np.int64),
+                             np.full(n, -1, dtype=np.int64),
+                             np.array(sc.network.outages, dtype=np.float64).reshape(-1, 2), np.int64(seed),
+                             np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n), np.full(n, -1.0))
+        ugv_every = _log_every(sc.log.ugv_rate_hz, sc.sim.ugv_dt)
+        uav_every = _log_every(sc.log.uav_rate_hz, sc.sim.ugv_dt)
+        # Logs fill a buffer of one chunk, kept part by part, so memory follows the simulated time run.
+        rows, uav_rows = chunk_steps // ugv_every + 3, chunk_steps // uav_every + 3
+        self.logs = Logs(np.zeros((rows, n, 6)), np.zeros((rows, n), dtype=np.int8),
+                         np.zeros((uav_rows, UAV_LOG_COLUMNS)), ugv_every, uav_every)
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        st = np.zeros(1, ENGINE_STATE)
+        st["min_sep"] = math.inf
+        st["t_formation"] = math.nan
+        st["bad"] = -2
+        st["min_clearance"] = math.inf
+        self.st = st
+        s = st[0]
+        grid = empty_grid(n)
+        s["min_sep"] = closest_pair(pose[:, :2], self.cw["grid_cell"], grid)
+        obstacle_clearance(pose, self.obstacles, self.cw, s)
+        _grid_of_positions(self.world, self.cw)
+
+    @property
+    def status(self) -> Status:
+        return Status(int(self.st[0]["status"]))
+
+    @property
+    def t(self) -> float:
+        """Simulated time reached, s."""
+        return float(self.st[0]["t_end"])
+
+    def keep_logs(self) -> None:
+        """Move the rows logged so far out of the buffers."""
+        s = self.st[0]
+        nu, na = int(s["n_ugv_log"]), int(s["n_uav_log"])
+        self.parts.append((self.logs.ugv[:nu].copy(), self.logs.phase[:nu].copy(), self.logs.uav[:na].copy()))
+        s["n_ugv_log"] = 0
+        s["n_uav_log"] = 0
+
+
+def new_memories(poses) -> np.ndarray:
+    """The memories (brain.records.UGV_MEMORY, N) of UGVs at rest at poses (N, 3): reference robots start on
+    the robots, in COORD, with no virtual leader yet."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
+    mem = np.zeros(poses.shape[0], UGV_MEMORY)
+    mem["id"] = np.arange(poses.shape[0])
+    mem["phase"] = COORD
+    for i, names in enumerate((("xr", "xg"), ("yr", "yg"), ("psir", "psig"))):
+        for f in names:
+            mem[f] = poses[:, i]
+    return mem
+
+
+def _log_every(rate_hz: float, dt: float) -> int:
+    """Log every this many control steps so that the log rate is at least rate_hz."""
+    return max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
+
+
+def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000) -> State:
+    """The state of a run at t = 0: every array allocated once (seed overrides the scenario's)."""
+    return State(scenario, scenario.seed if seed is None else int(seed), chunk_steps)
+
+
+def step(state: State, n_steps: int = 1) -> Status:
+    """Advance the run by n_steps control steps, or until it stops; returns its status."""
+    k_end = min(int(state.st[0]["k"]) + n_steps, int(state.cw["n_steps"]))
+    s = state.st[0]
+    while s["k"] < k_end and s["status"] == RUNNING:
+        run_steps(k_end, s, state.mem, state.cs, state.uav, state.cu, state.medium, state.cl, state.world, state.cw,
+                  state.logs, state.obstacles)
+        if s["status"] != RUNNING or s["n_ugv_log"] >= state.logs.ugv.shape[0] - 2 or (
+                s["n_uav_log"] >= state.logs.uav.shape[0] - 2):
+            state.keep_logs()
+    return state.status
+
+
+def set_command(state: State, i: int, u1: float | None, u2: float | None = None) -> None:
+    """Apply (u1, u2) to UGV i (index; saturated to its limits) instead of its brain's command from the next
+    step on, until set_command(state, i, None); its brain still runs and keeps its memory."""
+    if u1 is None:
+        state.world.override[i] = False
+        return
+    state.world.override[i] = True
+    state.world.command[i] = (u1, u2)
+
+
+def interrupt(state: State) -> None:
+    """End a running run now, as INTERRUPTED, with its final state checked and logged."""
+    s = state.st[0]
+    if s["status"] != RUNNING:
+        return
+    s["status"] = INTERRUPTED
+    finish(s, state.mem, state.uav, state.world, state.logs, state.world.sgrid, state.cw)
+    state.keep_logs()
+
+
+def result(state: State) -> SimResult:
+    """The SimResult of a stopped run."""
+    sc = state.scenario
+    s = state.st[0]
+    ugv_all = np.concatenate([p[0] for p in state.parts])
+    uav_all = np.concatenate([p[2] for p in state.parts])
+    b = state.medium.bcast[: int(s["n_bcast"])]
+    res = SimResult(
+        scenario=sc, seed=state.seed, status=Status(int(s["status"])), t_end=float(s["t_end"]),
+        t_formation=None if math.isnan(s["t_formation"]) else float(s["t_formation"]),
+        t_on_target=None if math.isnan(state.uav.mem[0]["t_on_target"]) else float(state.uav.mem[0]["t_on_target"]),
+        ugv_t=ugv_all[:, 0, 0], ugv_pose=ugv_all[:, :, 1:4], ugv_u=ugv_all[:, :, 4:6],
+        ugv_phase=np.concatenate([p[1] for p in state.parts]),
+        uav_t=uav_all[:, 0], uav_x=uav_all[:, 1:13], uav_w=uav_all[:, 13:17], uav_ref=uav_all[:, 17:23],
+        broadcasts=np.column_stack([b["t"], b["t"] + sc.network.uav_delay_s, b["x"], b["y"],
+                                    b["park"].astype(np.float64)]),
+        min_separation=float(s["min_sep"]), collisions=int(s["collisions"]),
+        saturated_time=float(s["sat_steps"]) * sc.sim.uav_dt,
+        diverged_vehicle=None if s["bad"] == -2 else ("UAV" if s["bad"] == -1 else f"R{int(s['bad']) + 1}"),
+        uav_goal=state.uav_goal,
+        min_obstacle_clearance=float(s["min_clearance"]) if sc.obstacles else None,
+    )
+    if sc.target.velocity is not None and res.status == Status.TIMEOUT:
+        _judge_escort(res)
+    return res
 
 
 @contextlib.contextmanager
@@ -413,95 +506,22 @@ def _sigint_as_flag():
             signal.signal(signal.SIGINT, previous)
 
 
-def _log_every(rate_hz: float, dt: float) -> int:
-    """Log every this many control steps so that the log rate is at least rate_hz."""
-    return max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
-
-
-def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000) -> SimResult:
+def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, progress=None) -> SimResult:
     """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
 
     seed overrides the scenario's seed. The same scenario and seed give a bit-identical result. Ctrl-C
-    (SIGINT) ends the run early with status INTERRUPTED and everything logged so far.
+    (SIGINT) ends the run early with status INTERRUPTED and everything logged so far. progress, if given,
+    is called as progress(t, duration) after every chunk of chunk_steps control steps.
     """
-    seed = scenario.seed if seed is None else int(seed)
-    c = pack_config(scenario)
-    obstacles = pack_obstacles(scenario)
-    n = scenario.n_ugv
-    a = new_agents(scenario.ugv.poses)
-    qp = quadrotor_params(scenario.uav.params)
-    target = np.array(scenario.target.position)
-    goal = np.array([target[0], target[1], scenario.uav.altitude])
-    path = transfer_path(scenario.uav.position, goal, scenario.uav.cruise_speed, scenario.uav.max_accel,
-                         waypoints=scenario.target.path(scenario.duration) if scenario.target.moves else None)
-    uav = np.zeros(12)
-    uav[:3] = scenario.uav.position
-    integ = np.zeros(N_INTEGRATORS)
-    dt = scenario.sim.ugv_dt
-    n_max = int(round(scenario.duration / dt))
-    net = _network_state(scenario, c, seed)
-    bcast = net[3]
-    ugv_every = _log_every(scenario.log.ugv_rate_hz, dt)
-    uav_every = _log_every(scenario.log.uav_rate_hz, dt)
-    st = np.zeros(N_STATE)
-    st[S_MIN_SEP] = math.inf
-    st[S_T_FORMATION] = math.nan
-    st[S_T_ON_TARGET] = math.nan
-    st[S_BAD] = -2
-    p = qp.as_array()
-    kg = scenario.uav_control.gains().as_array()
-    w = np.zeros(4)
-    ref = np.zeros(9)
-    att = np.zeros(3)
-    # Logs are filled chunk by chunk, so memory follows the simulated time actually run.
-    ugv_log = np.zeros((chunk_steps // ugv_every + 2, n, 6))
-    ugv_phase = np.zeros((chunk_steps // ugv_every + 2, n))
-    uav_log = np.zeros((chunk_steps // uav_every + 2, UAV_LOG_COLUMNS))
-    ugv_parts, phase_parts, uav_parts = [], [], []
-
-    def keep_chunk():
-        ugv_parts.append(ugv_log[: int(st[S_N_UGV_LOG])].copy())
-        phase_parts.append(ugv_phase[: int(st[S_N_UGV_LOG])].astype(np.int8))
-        uav_parts.append(uav_log[: int(st[S_N_UAV_LOG])].copy())
-        st[S_N_UGV_LOG] = 0
-        st[S_N_UAV_LOG] = 0
-
-    near = np.empty((get_num_threads(), 64, 4))
-    grid = empty_grid(n)
-    st[S_MIN_SEP] = closest_pair(a[:, X:Y + 1], c[GRID_H], grid)
-    st[S_MIN_CLEARANCE] = math.inf
-    obstacle_clearance(a, obstacles, c, st)
+    state = init(scenario, seed, chunk_steps)
     with _sigint_as_flag() as interrupted:
-        while st[S_STATUS] == RUNNING:
-            run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, net, ugv_log,
-                      ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near, obstacles)
-            keep_chunk()
-            if interrupted() and st[S_STATUS] == RUNNING:
-                st[S_STATUS] = INTERRUPTED
-                _grid_of_positions(a, c, grid)
-                finish(st, a, uav, w, ref, att, ugv_log, ugv_phase, uav_log, grid, c)
-                keep_chunk()
-    ugv_all = np.concatenate(ugv_parts)
-    uav_all = np.concatenate(uav_parts)
-    nb = int(st[S_N_BCAST])
-    result = SimResult(
-        scenario=scenario, seed=seed, status=Status(int(st[S_STATUS])), t_end=float(st[S_T_END]),
-        t_formation=None if math.isnan(st[S_T_FORMATION]) else float(st[S_T_FORMATION]),
-        t_on_target=None if math.isnan(st[S_T_ON_TARGET]) else float(st[S_T_ON_TARGET]),
-        ugv_t=ugv_all[:, 0, 0], ugv_pose=ugv_all[:, :, 1:4], ugv_u=ugv_all[:, :, 4:6],
-        ugv_phase=np.concatenate(phase_parts),
-        uav_t=uav_all[:, 0], uav_x=uav_all[:, 1:13], uav_w=uav_all[:, 13:17], uav_ref=uav_all[:, 17:23],
-        broadcasts=np.column_stack([bcast[:nb, B_T], bcast[:nb, B_T] + scenario.network.uav_delay_s,
-                                    bcast[:nb, B_X], bcast[:nb, B_Y], bcast[:nb, B_FLAG]]),
-        min_separation=float(st[S_MIN_SEP]), collisions=int(st[S_COLLISIONS]),
-        saturated_time=float(st[S_SAT_STEPS]) * scenario.sim.uav_dt,
-        diverged_vehicle=None if st[S_BAD] == -2 else ("UAV" if st[S_BAD] == -1 else f"R{int(st[S_BAD]) + 1}"),
-        uav_goal=goal,
-        min_obstacle_clearance=float(st[S_MIN_CLEARANCE]) if scenario.obstacles else None,
-    )
-    if scenario.target.velocity is not None and result.status == Status.TIMEOUT:
-        _judge_escort(result)
-    return result
+        while state.status == Status.RUNNING:
+            step(state, chunk_steps)
+            if progress is not None:
+                progress(state.t, scenario.duration)
+            if interrupted():
+                interrupt(state)
+    return result(state)
 
 
 def _judge_escort(result: SimResult) -> None:

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import tomli_w
 
+from ..brain.records import PHASE_NAMES
 from ..metrics import TRACKING_COLUMNS, summary, tracking
-from ..mission import PHASE_NAMES
 from .result import SimResult
 
 UGV_COLUMNS = ["t", "ugv", "x", "y", "psi", "u1", "u2", "phase"]

@@ -1,11 +1,11 @@
-"""Quadrotor Newton-Euler model driven by rotor speeds (SPEC 7, eqs 7-9) and its RK4 integrator."""
+"""Quadrotor Newton-Euler model driven by rotor speeds (eqs 7-9; docs/design.md, "Quadrotor") and its RK4 integrator."""
 
 import math
 
 import numpy as np
 
 from ..jit import kernel
-from .params import IXX, IYY, IZZ, JP, W_MAX, B, D, G, L, M, QuadrotorParams
+from .params import QuadrotorParams, uav_record
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
                "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot")
@@ -18,10 +18,10 @@ def mixer(w, p):
     w2s = w[1] * w[1]
     w3s = w[2] * w[2]
     w4s = w[3] * w[3]
-    U1 = p[B] * (w1s + w2s + w3s + w4s)
-    U2 = p[L] * p[B] * (w2s - w4s)
-    U3 = p[L] * p[B] * (w3s - w1s)
-    U4 = p[D] * (w1s - w2s + w3s - w4s)
+    U1 = p.b * (w1s + w2s + w3s + w4s)
+    U2 = p.L * p.b * (w2s - w4s)
+    U3 = p.L * p.b * (w3s - w1s)
+    U4 = p.d * (w1s - w2s + w3s - w4s)
     Omega = -w[0] + w[1] - w[2] + w[3]
     return U1, U2, U3, U4, Omega
 
@@ -32,14 +32,14 @@ def inverse_mixer(U1, U2, U3, U4, p, out):
 
     Returns the number of rotors that were clipped (saturation is real: the plant sees the clipped speeds).
     """
-    a = U1 / (4.0 * p[B])
-    r = 1.0 / (2.0 * p[L] * p[B])
-    y = U4 / (4.0 * p[D])
+    a = U1 / (4.0 * p.b)
+    r = 1.0 / (2.0 * p.L * p.b)
+    y = U4 / (4.0 * p.d)
     sq0 = a - U3 * r + y
     sq1 = a + U2 * r - y
     sq2 = a + U3 * r + y
     sq3 = a - U2 * r - y
-    wmax2 = p[W_MAX] * p[W_MAX]
+    wmax2 = p.w_max * p.w_max
     clipped = 0
     for k, s in enumerate((sq0, sq1, sq2, sq3)):
         if s < 0.0:
@@ -68,11 +68,11 @@ def rhs(x, w, p, out):
     sth = math.sin(theta)
     cpsi = math.cos(psi)
     spsi = math.sin(psi)
-    Ixx = p[IXX]
-    Iyy = p[IYY]
-    Izz = p[IZZ]
-    Jp = p[JP]
-    a = U1 / p[M]
+    Ixx = p.Ixx
+    Iyy = p.Iyy
+    Izz = p.Izz
+    Jp = p.Jp
+    a = U1 / p.m
     out[0] = x[6]
     out[1] = x[7]
     out[2] = x[8]
@@ -81,7 +81,7 @@ def rhs(x, w, p, out):
     out[5] = dpsi
     out[6] = (cphi * sth * cpsi + sphi * spsi) * a
     out[7] = (cphi * sth * spsi - sphi * cpsi) * a
-    out[8] = cphi * cth * a - p[G]
+    out[8] = cphi * cth * a - p.g
     out[9] = (Iyy - Izz) / Ixx * dtheta * dpsi - Jp / Ixx * dtheta * Omega + U2 / Ixx
     out[10] = (Izz - Ixx) / Iyy * dphi * dpsi + Jp / Iyy * dphi * Omega + U3 / Iyy
     out[11] = (Ixx - Iyy) / Izz * dphi * dtheta + U4 / Izz
@@ -126,19 +126,19 @@ def quadrotor_rhs(t, x, w, params: QuadrotorParams = QuadrotorParams()):
     x = _as_vector("x (quadrotor state)", x, 12)
     w = _as_vector("w (rotor speeds)", w, 4)
     out = np.empty(12)
-    rhs(x, w, params.as_array(), out)
+    rhs(x, w, uav_record(params), out)
     return out
 
 
 def rotor_inputs(w, params: QuadrotorParams = QuadrotorParams()):
     """Eq 9: rotor speeds (4,) -> array [U1, U2, U3, U4, Omega]."""
     w = _as_vector("w (rotor speeds)", w, 4)
-    return np.array(mixer(w, params.as_array()))
+    return np.array(mixer(w, uav_record(params)))
 
 
 def rotor_speeds(U, params: QuadrotorParams = QuadrotorParams()):
     """Eq 9 inverted: [U1, U2, U3, U4] -> rotor speeds (4,), clipped to [0, w_max]."""
     U = _as_vector("U (U1..U4)", U, 4)
     out = np.empty(4)
-    inverse_mixer(U[0], U[1], U[2], U[3], params.as_array(), out)
+    inverse_mixer(U[0], U[1], U[2], U[3], uav_record(params), out)
     return out

@@ -1,41 +1,27 @@
-"""Closed-loop quadrotor flight: reference path -> cascaded controller -> rotor speeds -> RK4 plant."""
+"""Closed-loop quadrotor flight alone: reference path -> the UAV brain's controller -> rotor speeds -> RK4 plant."""
 
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..brain.records import UAV_MEMORY
+from ..brain.uav import uav_control
 from ..jit import kernel
-from .control import N_INTEGRATORS, UAVGains, control
 from .dynamics import rk4_step
-from .params import QuadrotorParams
-from .path import min_jerk, min_jerk_duration
+from .params import QuadrotorParams, UAVGains, uav_record
+from .path import min_jerk_duration
 
 
 @kernel
-def uav_step(t, x, integ, path, dt, p, k, ref, w, att_ref):
-    """Advance the closed-loop UAV by one step dt from time t, in place.
-
-    Fills ref (9,), w (4,) and att_ref (3,) with what was applied over the step. Returns the number of
-    saturated rotors.
-    """
-    min_jerk(t, path, ref)
-    clipped = control(x, integ, ref, dt, p, k, w, att_ref)
-    rk4_step(x, w, dt, p)
-    return clipped
-
-
-@kernel
-def _fly(x, integ, path, n_steps, dt, p, k, log_x, log_w, log_ref, log_att):
-    ref = np.empty(9)
-    w = np.empty(4)
-    att = np.empty(3)
+def _fly(mem, x, path, n_steps, dt, p, log_x, log_w, log_ref, log_att):
     saturated = 0
     for i in range(n_steps):
         log_x[i] = x
-        saturated += uav_step(i * dt, x, integ, path, dt, p, k, ref, w, att) > 0
-        log_w[i] = w
-        log_ref[i] = ref
-        log_att[i] = att
+        saturated += uav_control(i * dt, mem, x, path, p) > 0
+        rk4_step(x, mem.w, dt, p)
+        log_w[i] = mem.w
+        log_ref[i] = mem.ref
+        log_att[i] = mem.att
     log_x[n_steps] = x
     return saturated
 
@@ -79,12 +65,12 @@ def fly(start, goal, duration, params: QuadrotorParams = QuadrotorParams(), gain
     path = transfer_path(start, goal, cruise_speed, max_accel)
     x = np.zeros(12)
     x[:3] = path[:3]
-    integ = np.zeros(N_INTEGRATORS)
+    mem = np.zeros(1, UAV_MEMORY)[0]
     log_x = np.empty((n + 1, 12))
     log_w = np.empty((n, 4))
     log_ref = np.empty((n, 9))
     log_att = np.empty((n, 3))
-    sat = _fly(x, integ, path, n, dt, params.as_array(), gains.as_array(), log_x, log_w, log_ref, log_att)
+    sat = _fly(mem, x, path, n, dt, uav_record(params, gains, dt=dt), log_x, log_w, log_ref, log_att)
     return Flight(np.arange(n + 1) * dt, log_x, log_w, log_ref, log_att, int(sat), path[3:6].copy())
 
 

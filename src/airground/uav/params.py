@@ -1,12 +1,12 @@
-"""Quadrotor physical parameters (SPEC 7): the Bresciani set and the Bouabdallah OS4 set."""
+"""Quadrotor physical parameters (docs/design.md, "Quadrotor"): the Bresciani set and the Bouabdallah OS4 set,
+and the gains of the cascaded controller; both go into the UAV's parameter record (uav_record)."""
 
 import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
-# Index of each parameter in the packed array handed to compiled kernels.
-M, L, IXX, IYY, IZZ, JP, B, D, G, W_MAX = range(10)
+from ..brain.records import UAV_PARAMS
 
 
 @dataclass(frozen=True)
@@ -40,10 +40,40 @@ class QuadrotorParams:
         """Rotor speed at which four equal rotors hold the weight, rad/s."""
         return math.sqrt(self.hover_thrust / (4.0 * self.b))
 
-    def as_array(self) -> np.ndarray:
-        """Packed float64 array for compiled kernels (index constants M, L, ... in this module)."""
-        return np.array([self.m, self.L, self.Ixx, self.Iyy, self.Izz, self.Jp, self.b, self.d,
-                         self.g, self.w_max], dtype=np.float64)
+    def fields(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class UAVGains:
+    """Gains of the cascaded controller (docs/design.md, "Quadrotor")."""
+
+    kp_xy: float = 2.0
+    ki_xy: float = 0.1
+    kd_xy: float = 3.0
+    kp_z: float = 4.0
+    ki_z: float = 1.0
+    kd_z: float = 4.0
+    pos_int_limit: float = 2.0  # m s, clamp of each position error integral
+    kp_att: float = 144.0
+    ki_att: float = 0.0
+    kd_att: float = 24.0
+    att_int_limit: float = 0.5  # rad s
+    tilt_max: float = math.radians(20.0)  # rad, limit on the commanded tilt
+    psi_d: float = 0.0  # rad, constant yaw reference (eq 12 assumes it constant)
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"UAVGains.{f.name} must be a finite number, got {v!r}")
+            if f.name != "psi_d" and v < 0:
+                raise ValueError(f"UAVGains.{f.name} must be >= 0, got {v!r}")
+        if not 0 < self.tilt_max < math.pi / 2:
+            raise ValueError(f"UAVGains.tilt_max must be in (0, pi/2), got {self.tilt_max!r}")
+
+    def fields(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 PARAMETER_SETS = {
@@ -60,3 +90,12 @@ def quadrotor_params(name: str) -> QuadrotorParams:
     except KeyError:
         raise ValueError(f"unknown quadrotor parameter set {name!r}; allowed: "
                          f"{', '.join(sorted(PARAMETER_SETS))}") from None
+
+
+def uav_record(quad: QuadrotorParams = QuadrotorParams(), gains: UAVGains = UAVGains(), **mission) -> np.void:
+    """The UAV's parameter record (brain.records.UAV_PARAMS) with this quadrotor and these gains; mission
+    fields (period, dt, target_x, ...) as given, the others zero."""
+    r = np.zeros(1, UAV_PARAMS)[0]
+    for k, v in {**quad.fields(), **gains.fields(), **mission}.items():
+        r[k] = v
+    return r

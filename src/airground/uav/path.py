@@ -1,5 +1,5 @@
-"""Smooth reference path for the UAV (SPEC 7): a minimum-jerk transfer between two points, or onto a target
-moving through way-points."""
+"""Smooth reference path for the UAV (docs/design.md, "Quadrotor"): a minimum-jerk transfer between two
+points, or onto a target moving through way-points."""
 
 import math
 
@@ -34,6 +34,13 @@ def target_at(t, waypoints):
 
 
 @kernel
+def waypoints(path):
+    """The target's way-points (K, 3) = [t, x, y] of a packed path (min_jerk); K = 0 for a fixed target."""
+    n_wp = int(path[8])
+    return path[9:9 + 3 * n_wp].reshape((n_wp, 3))
+
+
+@kernel
 def min_jerk(t, path, ref):
     """Reference at time t into ref (9,) = position, velocity, acceleration (3 each).
 
@@ -55,9 +62,9 @@ def min_jerk(t, path, ref):
         ds = 0.0
         dds = 0.0
     gx, gy, gvx, gvy = path[3], path[4], 0.0, 0.0
-    n_wp = int(path[8])
-    if n_wp > 0:
-        gx, gy, gvx, gvy = target_at(t, path[9:9 + 3 * n_wp].reshape((n_wp, 3)))
+    wp = waypoints(path)
+    if wp.shape[0] > 0:
+        gx, gy, gvx, gvy = target_at(t, wp)
     for k, g, gv in ((0, gx, gvx), (1, gy, gvy), (2, path[5], 0.0)):
         delta = g - path[k]
         ref[k] = path[k] + delta * s

@@ -1,0 +1,71 @@
+"""A UGV's inbox and its receive rules (docs/design.md, "Inbox"): what it holds of the others' status
+messages, and what it makes of them. How messages travel (delay, loss, jitter, range) is the medium's
+business (network/); what a robot believes is its own, and lives here.
+
+An Inbox holds the newest status message of each sender (brain.records.STATUS fields, as columns: pos
+(N, 2), phase (N,), team (N,), t (N,) the send time, -1 for none) and the receiver's scratch for indexing
+them: valid (N,) bool, a neighbour grid and the even slots (coordination.index). Row j is UGV j; the
+receiver's own row is its own last message.
+"""
+
+from collections import namedtuple
+
+import numpy as np
+
+from ..coordination.index import build_grid, build_slots, empty_grid, empty_slots
+from ..jit import kernel
+from ..strategies import EVEN, PAPER
+from .records import PARK
+
+Inbox = namedtuple("Inbox", "pos phase team t valid grid slots")
+
+
+def new_inbox(n: int) -> Inbox:
+    """An empty inbox for a team of n UGVs (nobody heard yet)."""
+    return Inbox(np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64), np.full(n, -1.0),
+                 np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n))
+
+
+@kernel
+def heard(sent_t, t, valid, timeout):
+    """valid[j]: a message from j is held and j was heard within the timeout (s). Returns how many UGVs this
+    receiver still counts in the team: all but those silent for longer than the timeout (silence means gone;
+    every UGV counts as heard at t = 0, when the team sets off)."""
+    team = 0
+    for j in range(sent_t.shape[0]):
+        valid[j] = sent_t[j] >= 0.0 and t - sent_t[j] <= timeout + 1e-9
+        if t - max(sent_t[j], 0.0) <= timeout + 1e-9:
+            team += 1
+    return team
+
+
+@kernel
+def parked_in_team(phase, team, my_team):
+    """Whether a message says PARK or later with the receiver's team count: a UGV that counts another team
+    is still to notice a change (or this one is), and is not parked with it."""
+    return phase >= PARK and team == my_team
+
+
+@kernel
+def count_parked(inbox, my_team):
+    """How many valid messages of the inbox say parked with this team count (parked_in_team)."""
+    n = 0
+    for j in range(inbox.t.shape[0]):
+        if inbox.valid[j] and parked_in_team(inbox.phase[j], inbox.team[j], my_team):
+            n += 1
+    return n
+
+
+@kernel
+def receive(t, tx, ty, has_target, inbox, c):
+    """The receive rules at time t: which senders are valid, how many UGVs the team counts, the indexes the
+    spacing law queries (a grid of the received positions for the paper's law when c.grid_cell > 0; the
+    even slots around the known target (tx, ty), once it has one) and how many are parked with the team.
+    Returns (team, parked). c: brain.records.UGV_PARAMS."""
+    team = heard(inbox.t, t, inbox.valid, c.ugv_timeout)
+    if c.grid_cell > 0.0 and c.spacing == PAPER:
+        g = inbox.grid
+        build_grid(inbox.pos, inbox.valid, c.grid_cell, g[0], g[1], g[2], g[3])
+    if c.spacing == EVEN and has_target:
+        build_slots(tx, ty, inbox.pos, inbox.valid, inbox.slots)
+    return team, count_parked(inbox, team)

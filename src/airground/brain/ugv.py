@@ -1,0 +1,181 @@
+"""The brain of one UGV: everything it decides at one control step (docs/design.md, "UGV brain").
+
+    ugv_step(t, mem, uav, inbox, sensed, c) -> (u1, u2)
+
+t: time, s. mem: its memory (brain.records.UGV_MEMORY record, updated in place). uav: the UAV broadcasts
+(brain.records.BROADCAST) that reached it this step, oldest first, usually none or one. inbox: the newest
+status message of every UGV (brain.inbox.Inbox). sensed: what its own sensors tell it now (Sensed). c: its
+parameters (brain.records.UGV_PARAMS). Returns the commands (u1, u2), within the limits.
+
+It needs no simulator: the in-process engine calls it for every UGV, a learning environment or a node on a
+real robot calls it for one. The engine may index one inbox for all UGVs that received the same messages
+(receive) and call ugv_decide for each; ugv_step is exactly hear_uav, receive and ugv_decide.
+"""
+
+import math
+from collections import namedtuple
+
+from ..coordination.avoidance import avoid, brake, obstacle_standoff
+from ..coordination.obstacles import n_obstacles, obstacle_brake
+from ..coordination.velocity import coordination_velocity
+from ..geometry import robot_frame_errors, sat
+from ..jit import kernel
+from ..strategies import DOUBLE_TOLERANCES, EVEN, RESTORE_SECOND_NEIGHBOUR
+from ..ugv.control import approach_law, parking_law, reference_inputs, tracking_law
+from ..ugv.kinematics import unicycle_step
+from .inbox import parked_in_team, receive
+from .records import COORD, DONE, FAILED, ORIENT, PARK
+
+# What a UGV senses at one step: its own pose (x, y, psi) and velocity (vx, vy), every other UGV within
+# c.sense_radius as the first m rows of near (K >= m, 6), [dx, dy, distance, index, vx, vy]
+# (coordination.index.gather), and the static obstacles (coordination.obstacles).
+Sensed = namedtuple("Sensed", "x y psi vx vy near m obstacles")
+
+
+@kernel
+def known_target(mem, t, c):
+    """Where the UGV places the target at time t: the virtual leader it last received, carried on with the
+    UAV's reference velocity since it was sent when the target may move (a fixed target is the paper's: the
+    broadcast position as it is)."""
+    if c.moving:
+        return mem.vl_x + mem.vl_vx * (t - mem.vl_t), mem.vl_y + mem.vl_vy * (t - mem.vl_t)
+    return mem.vl_x, mem.vl_y
+
+
+@kernel
+def hear_uav(t, mem, uav):
+    """Sample and hold the newest UAV broadcast that arrived (uav: BROADCAST records, oldest first); the park
+    flag latches from the first that carries it."""
+    if uav.shape[0] == 0:
+        return
+    b = uav[uav.shape[0] - 1]
+    mem.vl_x = b.x
+    mem.vl_y = b.y
+    mem.vl_vx = b.vx
+    mem.vl_vy = b.vy
+    mem.vl_t = b.t
+    mem.has_vl = True
+    if b.park != 0 and not mem.park_flag:
+        mem.park_flag = True
+        mem.park_flag_t = t
+
+
+@kernel
+def ugv_receive(t, mem, inbox, c):
+    """The receive rules (brain.inbox.receive) around the target this UGV knows: returns (team, parked)."""
+    tx, ty = known_target(mem, t, c)
+    return receive(t, tx, ty, mem.has_vl, inbox, c)
+
+
+@kernel
+def ugv_fail(mem):
+    """The UGV has failed: it stops where it is and falls silent for ever (phase FAILED)."""
+    mem.phase = FAILED
+
+
+@kernel
+def ugv_step(t, mem, uav, inbox, sensed, c):
+    """One control step of one UGV: receive, coordinate, avoid, phases, commands (module docstring)."""
+    if mem.phase == FAILED:
+        return 0.0, 0.0
+    hear_uav(t, mem, uav)
+    team, parked = ugv_receive(t, mem, inbox, c)
+    return ugv_decide(t, mem, inbox, team, parked, sensed, c)
+
+
+@kernel
+def ugv_decide(t, mem, inbox, team, parked, sensed, c):
+    """ugv_step after receiving: team is how many UGVs it counts in the team, parked how many messages of
+    the inbox say parked with that team (brain.inbox.receive). Phase transition, commands and the reference
+    robot's step; returns (u1, u2)."""
+    i = mem.id
+    px, py, psi = sensed.x, sensed.y, sensed.psi
+    near, m = sensed.near, sensed.m
+    tx, ty = known_target(mem, t, c)
+    u1 = 0.0
+    u2 = 0.0
+    vx = 0.0
+    vy = 0.0
+    u1r = 0.0
+    u2r = 0.0
+    phase = mem.phase
+    if phase >= ORIENT and team != mem.team:
+        # The team it counts changed (a UGV fell silent, or one came within range): space again.
+        phase = COORD
+        mem.xr, mem.yr, mem.psir = px, py, psi
+    mem.team = team
+    if phase <= PARK and mem.has_vl:
+        # Fallback (our design) fallback_s after the park flag: double the tolerances, or give the
+        # second neighbour back its effect near the target so that no gap is left that nobody closes.
+        late = mem.park_flag and t - mem.park_flag_t > c.fallback_s
+        relax = not (late and c.fallback == RESTORE_SECOND_NEIGHBOUR)
+        tol_scale = 2.0 if late and c.fallback == DOUBLE_TOLERANCES else 1.0
+        vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, inbox.pos, inbox.valid, inbox.grid,
+                                                     inbox.slots, relax, tol_scale, team, c)
+        # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
+        # reference velocity is zero); a parked UGV whose neighbours drift out of tolerance coordinates again
+        # (parking is not a trap for the others).
+        ok = mem.park_flag and abs(d_vl - c.d_targ) < tol_scale * c.radius_tol and spaced
+        if c.moving:
+            ok = ok and mem.vl_vx == 0.0 and mem.vl_vy == 0.0
+            vx += mem.vl_vx  # keep up with the target
+            vy += mem.vl_vy
+        if phase == COORD and ok:
+            phase = PARK
+            mem.xg, mem.yg, mem.psig = px, py, psi
+        elif phase == PARK and not ok:
+            phase = COORD
+            mem.xr, mem.yr, mem.psir = px, py, psi
+        if phase == COORD and c.spacing == EVEN and not c.moving and math.hypot(vx, vy) < c.k_lin * c.approach_radius:
+            # Within approach_radius of its slot (the point p + v / k_lin the law steers to): drive straight
+            # there, and keep the reference robot on the robot for when tracking resumes.
+            u1, u2 = approach_law(vx / c.k_lin, vy / c.k_lin, psi, c.k1, c.k2, c.turn_tol)
+            mem.xr, mem.yr, mem.psir = px, py, psi
+        elif phase == COORD:
+            vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, near, m, sensed.obstacles, c)
+            u1r, u2r = reference_inputs(vx, vy, mem.psir, c.v_max, c.w_max, c.k_psi, c.ref_fraction)
+            e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xr, mem.yr, mem.psir)
+            u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
+    others_parked = parked - (1 if inbox.valid[i] and parked_in_team(inbox.phase[i], inbox.team[i], team) else 0)
+    if phase == PARK and others_parked >= team - 1:
+        phase = ORIENT
+    if phase == PARK:
+        e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xg, mem.yg, mem.psig)
+        u1, u2 = parking_law(e1, e2, e3, t, c.k3, c.k4)
+    elif phase == ORIENT:
+        # Goal: the nearest point of the circle around the known target, facing it. Recomputed from the
+        # current position, so the remaining error is radial: longitudinal once the robot faces T.
+        d = math.hypot(px - tx, py - ty)
+        if d < 1e-9:  # exactly on the target: take the point behind it, so that it already faces T
+            ux, uy = -math.cos(psi), -math.sin(psi)
+        else:
+            ux, uy = (px - tx) / d, (py - ty) / d
+        mem.xg = tx + c.d_targ * ux
+        mem.yg = ty + c.d_targ * uy
+        mem.psig = math.atan2(-uy, -ux)
+        e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xg, mem.yg, mem.psig)
+        if abs(e3) < c.heading_tol and abs(d - c.d_targ) < c.radius_done_tol:
+            phase = DONE
+        else:
+            u1, u2 = parking_law(e1, e2, e3, t, c.k3, c.k4)
+            if abs(e3) > c.turn_tol:
+                u1 = 0.0
+    if phase != COORD:
+        mem.xr, mem.yr, mem.psir = px, py, psi
+    mem.phase = phase
+    u1 = brake(px, py, psi, sat(u1, c.v_max), c.dt, near, m, c.safe_distance)
+    out1 = u1
+    out2 = sat(u2, c.w_max)
+    if n_obstacles(sensed.obstacles) > 0:
+        out1 = obstacle_brake(px, py, psi, u1, out2, c.dt, sensed.obstacles, obstacle_standoff(c))
+        if phase == COORD and u1 != 0.0 and out1 == 0.0:
+            # Held in front of an obstacle: turn in place towards the avoidance velocity, the reference
+            # robot with it, so that tracking resumes from the robot's pose (a reference driving on would
+            # pull the robot on against the obstacle).
+            mem.xr, mem.yr, mem.psir = px, py, psi
+            u2r = reference_inputs(vx, vy, psi, c.v_max, c.w_max, c.k_psi, c.ref_fraction)[1]
+            u1r = 0.0
+            out2 = u2r
+    # The virtual reference robot moves with its own inputs over the step (eq 4).
+    mem.xr, mem.yr, mem.psir = unicycle_step(mem.xr, mem.yr, mem.psir, u1r, u2r, c.dt)
+    return out1, out2

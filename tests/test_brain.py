@@ -1,0 +1,250 @@
+"""The robot brains as one seam: the UGV's phase machine transition by transition, the receive rules, the
+message records and their wire form, the engine's host interface, and a second host in plain Python that
+reproduces simulate() bit for bit."""
+
+import math
+
+import numpy as np
+import pytest
+
+from airground import Status, load_scenario, simulate
+from airground.brain import Sensed, hear_uav, ugv_fail, ugv_step
+from airground.brain.inbox import heard, new_inbox
+from airground.brain.records import (
+    BROADCAST,
+    COORD,
+    DONE,
+    FAILED,
+    KIND_BROADCAST,
+    KIND_STATUS,
+    ORIENT,
+    PARK,
+    STATUS,
+    UGV_MEMORY,
+    UGV_PARAMS,
+    WIRE_VERSION,
+    WireError,
+    decode,
+    encode,
+    new_record,
+)
+from airground.coordination.index import gather, no_grid
+from airground.coordination.obstacles import no_obstacles
+from airground.geometry import chord
+from airground.sim import engine
+from airground.sim.build import ugv_params
+from airground.strategies import AVOIDANCE, FALLBACK, SPACING
+from twin import run as run_twin
+
+SC = load_scenario("paper-3").replace(**{"formation.spacing": "even"})
+C = ugv_params(SC)
+D = SC.formation.d_targ
+
+
+def _on_circle(n, offset=0.0):
+    """Poses of n UGVs on the even n-gon of radius d_targ around the origin, each facing the target."""
+    a = offset + 2 * np.pi * np.arange(n) / n
+    return np.column_stack([D * np.cos(a), D * np.sin(a), a + np.pi])
+
+
+class Team:
+    """n UGV brains and what a host hands them: every UGV hears every other's status of now."""
+
+    def __init__(self, poses, c=C):
+        self.pose = np.array(poses, dtype=float)
+        self.n = len(self.pose)
+        self.c = c
+        self.mem = engine.new_memories(self.pose)
+        self.inbox = new_inbox(self.n)
+
+    def tell(self, t, phases=None, teams=None, silent=()):
+        """Fill the inbox with everybody's status sent at t (silent ones keep their last, or none)."""
+        for j in range(self.n):
+            if j in silent:
+                continue
+            self.inbox.pos[j] = self.pose[j, :2]
+            self.inbox.phase[j] = self.mem[j]["phase"] if phases is None else phases[j]
+            self.inbox.team[j] = self.n if teams is None else teams[j]
+            self.inbox.t[j] = t
+
+    def step(self, i, t, uav=()):
+        everyone = np.column_stack([self.pose[:, :2], np.zeros((self.n, 2))])
+        near = np.empty((self.n, 6))
+        m, _ = gather(i, *self.pose[i, :2], self.c["sense_radius"], everyone, no_grid(self.n), near)
+        sensed = Sensed(*self.pose[i], 0.0, 0.0, near, m, no_obstacles())
+        arrived = np.array(list(uav), dtype=BROADCAST)
+        return ugv_step(t, self.mem[i], arrived, self.inbox, sensed, self.c)
+
+
+def _broadcast(t, park, x=0.0, y=0.0):
+    return new_record(BROADCAST, t=t, x=x, y=y, park=park)
+
+
+def test_a_ugv_without_a_virtual_leader_stands_still():
+    team = Team(_on_circle(3) * [3, 3, 1])
+    team.tell(0.0)
+    assert team.step(0, 0.0) == (0.0, 0.0) and team.mem[0]["phase"] == COORD
+
+
+def test_the_newest_broadcast_is_held_and_the_park_flag_latches():
+    mem = engine.new_memories(np.zeros((1, 3)))[0]
+    hear_uav(1.0, mem, np.array([_broadcast(0.5, 0, 4.0, 5.0)], dtype=BROADCAST))
+    assert (mem["vl_x"], mem["vl_y"], mem["vl_t"], mem["has_vl"], mem["park_flag"]) == (4.0, 5.0, 0.5, True, False)
+    hear_uav(2.0, mem, np.array([_broadcast(1.5, 1, 1.0, 2.0)], dtype=BROADCAST))
+    assert mem["park_flag"] and mem["park_flag_t"] == 2.0 and mem["vl_x"] == 1.0
+    hear_uav(3.0, mem, np.array([_broadcast(2.5, 0, 0.0, 0.0)], dtype=BROADCAST))
+    assert mem["park_flag"] and mem["park_flag_t"] == 2.0  # latched: a later broadcast without it keeps it
+    hear_uav(4.0, mem, np.zeros(0, BROADCAST))
+    assert mem["vl_t"] == 2.5  # nothing arrived: sample and hold
+
+
+def test_silence_longer_than_the_timeout_means_gone():
+    valid = np.zeros(3, dtype=np.bool_)
+    sent = np.array([9.5, 8.9, -1.0])  # R2 silent for 1.1 s, R3 never heard from
+    assert heard(sent, 10.0, valid, 1.0) == 1 and list(valid) == [True, False, False]
+    assert heard(np.array([-1.0, -1.0]), 0.5, np.zeros(2, dtype=np.bool_), 1.0) == 2  # at the start all count
+
+
+def test_coord_to_park_only_with_the_flag_on_the_slot():
+    team = Team(_on_circle(3, offset=0.1))
+    team.tell(10.0)
+    team.step(0, 10.0, [_broadcast(9.5, 0)])
+    assert team.mem[0]["phase"] == COORD  # on its slot, but no park flag yet
+    team.step(0, 10.01, [_broadcast(9.51, 1)])
+    assert team.mem[0]["phase"] == PARK
+    assert (team.mem[0]["xg"], team.mem[0]["yg"]) == tuple(team.pose[0, :2])  # parks where it is
+    team.pose[0, :2] *= 1.2  # pushed off the circle: coordinates again
+    team.tell(10.02)
+    team.step(0, 10.02)
+    assert team.mem[0]["phase"] == COORD
+
+
+def test_park_to_orient_once_every_other_reports_parked_in_the_same_team():
+    team = Team(_on_circle(3, offset=0.1))
+    team.pose[0, 2] += 0.5  # not yet facing the target: ORIENT has a turn to make
+    team.tell(10.0)
+    team.step(0, 10.0, [_broadcast(9.5, 1)])
+    assert team.mem[0]["phase"] == PARK
+    team.tell(10.01, phases=[PARK, PARK, COORD])
+    team.step(0, 10.01)
+    assert team.mem[0]["phase"] == PARK
+    team.tell(10.02, phases=[PARK, PARK, PARK], teams=[3, 3, 2])  # R3 counts another team: not parked with us
+    team.step(0, 10.02)
+    assert team.mem[0]["phase"] == PARK
+    team.tell(10.03, phases=[PARK, PARK, DONE])
+    team.step(0, 10.03)
+    assert team.mem[0]["phase"] == ORIENT
+
+
+def test_orient_turns_in_place_then_done_facing_the_target():
+    team = Team(_on_circle(3, offset=0.1))
+    team.pose[0, 2] += 1.0  # on the circle, facing 1 rad away from the target
+    team.mem[0]["phase"] = ORIENT
+    team.mem[0]["team"] = 3
+    team.mem[0]["has_vl"] = True
+    team.tell(10.0)
+    u1, u2 = team.step(0, 10.0)
+    assert team.mem[0]["phase"] == ORIENT and u1 == 0.0 and u2 < 0  # turns in place, towards the target
+    team.pose[0, 2] -= 1.0 - 0.5 * C["heading_tol"]
+    team.step(0, 10.01)
+    assert team.mem[0]["phase"] == DONE
+
+
+def test_a_done_ugv_spaces_again_when_its_team_changes():
+    team = Team(_on_circle(3, offset=0.1))
+    team.mem["phase"] = DONE
+    team.mem["team"] = 3
+    team.mem["has_vl"] = True
+    team.tell(10.0)
+    team.step(0, 10.0)
+    assert team.mem[0]["phase"] == DONE
+    team.tell(12.0, silent=(2,))  # R3 silent for 2 s, longer than the timeout
+    team.step(0, 12.0)
+    assert team.mem[0]["phase"] == COORD and team.mem[0]["team"] == 2
+
+
+def test_a_failed_ugv_stops_and_its_brain_decides_nothing():
+    team = Team(_on_circle(3, offset=0.1) * [2, 2, 1])
+    team.tell(10.0)
+    team.step(0, 10.0, [_broadcast(9.5, 0)])
+    ugv_fail(team.mem[0])
+    before = team.mem[0].copy()
+    assert team.step(0, 10.01, [_broadcast(9.6, 1)]) == (0.0, 0.0)
+    assert team.mem[0]["phase"] == FAILED and team.mem[0] == before
+
+
+def test_records_are_built_in_one_place_with_every_field():
+    assert set(C.dtype.names) == set(UGV_PARAMS.names)
+    assert C["d_neigh"] == chord(D, 3) == 2 * D * math.sin(math.pi / 3)
+    assert C["spacing"] == SPACING.code("even") and C["avoidance"] == AVOIDANCE.code(SC.avoidance.method)
+    assert C["fallback"] == FALLBACK.code(SC.parking.fallback)
+    assert UGV_MEMORY.names[:2] == ("id", "phase")
+    with pytest.raises(ValueError, match="allowed: paper, even"):
+        SPACING.code("uneven")
+
+
+def test_messages_round_trip_through_their_wire_form():
+    status = new_record(STATUS, t=1.25, x=-3.0, y=4.5, phase=PARK, team=5)
+    data = encode(KIND_STATUS, 2, 77, status)
+    assert len(data) == 16 + STATUS.itemsize
+    kind, sender, back = decode(data, 77)
+    assert (kind, sender) == (KIND_STATUS, 2) and back.tobytes() == status.tobytes()
+    b = new_record(BROADCAST, t=3.0, x=1.0, y=2.0, vx=0.5, vy=0.0, park=1)
+    assert decode(encode(KIND_BROADCAST, -1, 77, b), 77)[2]["vx"] == 0.5
+    with pytest.raises(WireError, match="of run 77, not of this run 78"):
+        decode(data, 78)
+    other = bytearray(data)
+    other[2] = WIRE_VERSION + 1
+    with pytest.raises(WireError, match="wire version"):
+        decode(bytes(other), 77)
+    with pytest.raises(WireError, match="bytes"):
+        decode(data[:-1], 77)
+    with pytest.raises(WireError, match="shorter"):
+        decode(b"AG", 77)
+
+
+def test_stepping_the_engine_one_step_at_a_time_is_simulate():
+    sc = load_scenario("paper-3").replace(duration=12.0)
+    state = engine.init(sc)
+    while engine.step(state, 1) == Status.RUNNING:
+        pass
+    one, whole = engine.result(state), simulate(sc)
+    for name in ("ugv_pose", "ugv_u", "ugv_phase", "uav_x", "uav_w", "broadcasts"):
+        assert np.array_equal(getattr(one, name), getattr(whole, name)), name
+    assert (one.status, one.t_end, one.min_separation) == (whole.status, whole.t_end, whole.min_separation)
+
+
+def test_a_host_can_replace_one_robots_command():
+    sc = load_scenario("paper-3").replace(duration=10.0)
+    state = engine.init(sc)
+    engine.set_command(state, 1, 0.0, 5.0)  # R2 held still, turning as fast as it may
+    assert engine.step(state, 500) == Status.RUNNING
+    assert np.allclose(state.world.pose[1, :2], sc.ugv.poses[1][:2])
+    assert state.world.u[1, 1] == pytest.approx(sc.ugv.w_max)
+    assert state.mem[1]["has_vl"]  # its brain still runs
+    assert not np.allclose(state.world.pose[0, :2], sc.ugv.poses[0][:2])  # the others drive on
+    engine.set_command(state, 1, None)
+    engine.step(state, 100)
+    assert not np.allclose(state.world.pose[1, :2], sc.ugv.poses[1][:2])
+
+
+def _same(name, seconds=None):
+    sc = load_scenario(name)
+    if seconds is not None:
+        sc = sc.replace(duration=seconds)
+    r, w = simulate(sc), run_twin(sc)
+    assert w["status"] == r.status.label and w["t_end"] == r.t_end
+    assert np.array_equal(r.ugv_pose, w["ugv_pose"]) and np.array_equal(r.ugv_u, w["ugv_u"])
+    assert np.array_equal(r.ugv_phase, w["ugv_phase"])
+    assert np.array_equal(np.column_stack([r.uav_t, r.uav_x, r.uav_w, r.uav_ref]), w["uav"])
+    assert np.array_equal(r.broadcasts[:, 0], w["broadcast_t"])
+
+
+def test_a_plain_python_host_of_the_brains_is_simulate_bit_for_bit():
+    _same("paper-3")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper-5", "lossy-links", "failure"])
+def test_a_plain_python_host_is_simulate_on_faulty_links_and_failures(name):
+    _same(name)
