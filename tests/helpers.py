@@ -6,6 +6,7 @@ import numpy as np
 
 from airground.scenario import scenario_from_dict
 from airground.swarm import random_poses
+from airground.uav.path import target_at
 
 
 def random_scenario(n: int, seed: int, slow_links: bool = False):
@@ -28,3 +29,21 @@ def random_scenario(n: int, seed: int, slow_links: bool = False):
     if slow_links:
         d["network"] = {"uav_rate_hz": 0.5, "uav_delay_s": 1.5, "ugv_delay_s": 0.3}
     return scenario_from_dict(d, f"random scenario n={n} seed={seed}")
+
+
+def final_formation(result, alive=None):
+    """Largest neighbour error (%) against the even polygon of the UGVs in alive, radius error (m) and
+    heading error (deg), computed here from the final poses and the true target."""
+    sc = result.scenario
+    p = result.final_poses if alive is None else result.final_poses[alive]
+    target = np.array(target_at(result.t_end, sc.target.path(sc.duration))[:2])
+    rel = p[:, :2] - target
+    th = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
+    m = len(p)
+    gaps = np.diff(np.r_[th, th[0] + 2 * np.pi])
+    chord = 2 * sc.formation.d_targ * np.sin(gaps / 2)
+    even = 2 * sc.formation.d_targ * math.sin(math.pi / m)
+    radius = np.abs(np.hypot(rel[:, 0], rel[:, 1]) - sc.formation.d_targ)
+    facing = np.arctan2(-rel[:, 1], -rel[:, 0])
+    heading = np.degrees(np.abs(np.angle(np.exp(1j * (facing - p[:, 2])))))
+    return 100 * np.abs(chord - even).max() / even, radius.max(), heading.max()
