@@ -39,7 +39,8 @@ def test_ctrl_c_leaves_a_valid_partial_result(tmp_path):
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
     # A run of about half a minute: the UAV at 10 us, and a parking test nobody can pass.
-    sc = load_scenario("paper-3").replace(**{"sim.uav_dt": 1e-5, "parking.neigh_tol": 1e-9, "name": "slow"})
+    sc = load_scenario("paper-3").replace(**{"sim.uav_dt": 1e-5, "parking.paper_rule": "neighbours",
+                                             "parking.neigh_tol": 1e-9, "name": "slow"})
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     simulate(sc.replace(duration=0.01))  # compiled kernels in the cache before the clock starts
     p = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out)],

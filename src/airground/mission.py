@@ -13,7 +13,7 @@ import numpy as np
 from .coordination.avoidance import avoid, brake, obstacle_standoff
 from .coordination.index import neighbours_within
 from .coordination.obstacles import n_obstacles, obstacle_brake
-from .coordination.velocity import EVEN, coordination_velocity
+from .coordination.velocity import EVEN, PAPER, coordination_velocity
 from .geometry import robot_frame_errors, sat
 from .jit import kernel
 from .network.links import M_PHASE, M_TEAM
@@ -29,12 +29,15 @@ from .sim.layout import (
     K_LIN,
     K_PSI,
     MOVING,
+    PAPER_RULE,
     RADIUS_DONE_TOL,
     RADIUS_TOL,
     REF_FRACTION,
     RELAX_FALLBACK,
     SAFE_DISTANCE,
     SENSE_RADIUS,
+    SETTLE_S,
+    SETTLE_TOL,
     SPACING,
     TURN_TOL,
     UGV_DT,
@@ -50,10 +53,11 @@ PHASE_NAMES = ("COORD", "PARK", "ORIENT", "DONE", "FAILED")
 # knows (and whether it has heard one), the latched park flag and when it first heard it, the commands
 # it applies (u1, u2) and those of its reference robot (u1r, u2r), the distance to the nearest robot it
 # senses (inf when none is within its sensing radius), the UAV's reference velocity and the send time of
-# the broadcast it knows the virtual leader from, and how many UGVs it counted in the team last step.
+# the broadcast it knows the virtual leader from, how many UGVs it counted in the team last step, and the
+# last time the paper's law had not settled for it (UNSETTLED_T, the parking rule of paper spacing).
 (X, Y, PSI, XR, YR, PSIR, XG, YG, PSIG, PHASE, VLX, VLY, HAS_VL, FLAG, FLAG_T,
- U1, U2, U1R, U2R, NEAREST, VLVX, VLVY, VL_T, TEAM) = range(24)
-N_COLUMNS = 24
+ U1, U2, U1R, U2R, NEAREST, VLVX, VLVY, VL_T, TEAM, UNSETTLED_T) = range(25)
+N_COLUMNS = 25
 
 
 def new_agents(poses) -> np.ndarray:
@@ -136,10 +140,19 @@ def decide(i, t, a, rx_pos, rx_status, rx_valid, rx_grid, rx_slots, rx_parked, r
         tol_scale = 2.0 if late and c[RELAX_FALLBACK] == 0 else 1.0
         vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, rx_pos, rx_valid, rx_grid, rx_slots,
                                                      relax, tol_scale, rx_team, c)
+        on_circle = abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL]
+        if c[SPACING] == PAPER and c[PAPER_RULE] == 0:
+            # parking.paper_rule "settled": park where the paper's law has settled, on the circle with
+            # |v_coord| < k_lin settle_tol for settle_s without a break. Both neighbours within neigh_tol
+            # (SPEC 6) can hold nowhere once some UGVs are parked; the law's own rest on the circle always
+            # comes, so the fallback does not scale settle_tol (docs/paper-law.md).
+            if not (on_circle and math.hypot(vx, vy) < c[SETTLE_TOL] * c[K_LIN]):
+                r[UNSETTLED_T] = t
+            spaced = t - r[UNSETTLED_T] >= c[SETTLE_S]
         # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
         # reference velocity is zero); a parked UGV whose neighbours drift out of tolerance coordinates again
         # (parking is not a trap for the others).
-        ok = r[FLAG] > 0 and abs(d_vl - c[D_TARG]) < tol_scale * c[RADIUS_TOL] and spaced
+        ok = r[FLAG] > 0 and on_circle and spaced
         if c[MOVING] > 0:
             ok = ok and r[VLVX] == 0.0 and r[VLVY] == 0.0
             vx += r[VLVX]  # keep up with the target
@@ -161,6 +174,8 @@ def decide(i, t, a, rx_pos, rx_status, rx_valid, rx_grid, rx_slots, rx_parked, r
             u1r, u2r = reference_inputs(vx, vy, r[PSIR], c[V_MAX], c[W_MAX], c[K_PSI], c[REF_FRACTION])
             e1, e2, e3 = robot_frame_errors(px, py, psi, r[XR], r[YR], r[PSIR])
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c[K1], c[K2])
+    else:
+        r[UNSETTLED_T] = t
     others_parked = rx_parked - (1 if rx_valid[i] and parked_in_team(rx_status[i], rx_team) else 0)
     if phase == PARK and others_parked >= rx_team - 1:
         phase = ORIENT

@@ -114,12 +114,18 @@ class Parking:
     k3: float = key(1.0, "longitudinal gain of eq 6, 1/s", gt=0)
     k4: float = key(1.0, "heading gain of eq 6, 1/s", gt=0)
     radius_tol: float = key(0.05, "PARK when |d_i2VL - d_targ| is below this, m", gt=0)
-    neigh_tol: float = key(0.03, "paper spacing: PARK when |d_i2cl - d_neigh| is below this fraction of "
-                           "d_neigh, for both nearest neighbours", gt=0)
+    paper_rule: str = key("settled", "paper spacing: PARK when the law has settled (settle_tol, settle_s) or when "
+                          "both nearest neighbours are within neigh_tol (SPEC 6; often never holds for n >= 4, "
+                          "docs/paper-law.md)", choices=("settled", "neighbours"))
+    settle_tol: float = key(0.005, "paper spacing, settled: |v_coord| / k_lin, how far eqs 1-3 still steer the UGV, "
+                            "below this, m (with |d_i2VL - d_targ| below radius_tol)", gt=0)
+    settle_s: float = key(2.0, "paper spacing, settled: for this long without a break, s", ge=0)
+    neigh_tol: float = key(0.03, "paper spacing, neighbours: PARK when |d_i2cl - d_neigh| is below this fraction "
+                           "of d_neigh, for both nearest neighbours; also the escort's test of the formation", gt=0)
     gap_tol: float = key(0.0003, "even spacing: PARK when closer to its slot on the circle than this fraction "
                                  "of the arc between two slots", gt=0)
     fallback_s: float = key(30.0, "the fallback starts if not parked this long after the park flag, s", gt=0)
-    fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6) "
+    fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6; not settle_tol) "
                         "or restore the second neighbour near the target",
                         choices=("double-tolerances", "restore-second-neighbour"))
     turn_tol: float = key(0.2, "in ORIENT, turn in place while |e3| exceeds this, rad", gt=0)

@@ -26,9 +26,9 @@ def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale
     the known target when relax is true), eq 3 (adaptive convex combination), saturated to v_max.
 
     Returns (vx, vy, d_i2VL, spaced): spaced is the paper's parking test on the neighbours, both nearest
-    within tol d_neigh of d_neigh (SPEC 6), with tol = tol_scale parking.neigh_tol. When the UGV counts
-    fewer UGVs in the team than started (failures, network.links.heard) and the file does not set d_neigh,
-    d_neigh is the chord of the even polygon of those it counts."""
+    within tol d_neigh of d_neigh (SPEC 6; used with parking.paper_rule = "neighbours"), with tol = tol_scale
+    parking.neigh_tol. When the UGV counts fewer UGVs in the team than started (failures, network.links.heard)
+    and the file does not set d_neigh, d_neigh is the chord of the even polygon of those it counts."""
     d_targ = c[D_TARG]
     d_neigh = c[D_NEIGH]
     if team < positions.shape[0] and c[D_NEIGH_SET] == 0 and team >= 2:

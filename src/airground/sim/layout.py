@@ -12,11 +12,13 @@ from ..scenario import Scenario, delay_steps  # noqa: F401  (delay_steps: the ke
  HEADING_TOL, RADIUS_DONE_TOL, TARGET_X, TARGET_Y, ALTITUDE, ON_TARGET_TOL, ON_TARGET_SPEED,
  UAV_PERIOD, UAV_DELAY, UGV_DELAY_STEPS, UAV_DT, UGV_DT, N_SUB, DURATION, SPACING, SAFE_DISTANCE,
  GAP_TOL, RELAX_FALLBACK, GRID_H, SENSE_RADIUS, PARALLEL, UGV_DELAY, LOSS, JITTER, UGV_RANGE, UGV_TIMEOUT,
- PER_LINK, MOVING, D_NEIGH_SET, APPROACH_RADIUS, AV_TIME_HORIZON, AV_GAMMA) = range(55)
-N_CONFIG = 55
+ PER_LINK, MOVING, D_NEIGH_SET, APPROACH_RADIUS, AV_TIME_HORIZON, AV_GAMMA, SETTLE_TOL, SETTLE_S,
+ PAPER_RULE) = range(58)
+N_CONFIG = 58
 
 AVOIDANCE_METHODS = ("none", "region", "region-nearest", "orca", "cbf")
 SPACING_METHODS = ("paper", "even")
+PAPER_RULES = ("settled", "neighbours")
 
 
 def sense_radius(sc: Scenario) -> float:
@@ -69,6 +71,7 @@ def pack_config(sc: Scenario) -> np.ndarray:
         UGV_RANGE: math.inf if nw.ugv_range is None else nw.ugv_range, UGV_TIMEOUT: nw.ugv_timeout_s,
         PER_LINK: nw.per_link, MOVING: sc.target.moves, D_NEIGH_SET: f.d_neigh is not None,
         APPROACH_RADIUS: tr.approach_radius, AV_TIME_HORIZON: av.time_horizon_s, AV_GAMMA: av.cbf_gamma,
+        SETTLE_TOL: pk.settle_tol, SETTLE_S: pk.settle_s, PAPER_RULE: PAPER_RULES.index(pk.paper_rule),
     }
     assert sorted(values) == list(range(N_CONFIG)), "every configuration slot is filled once"
     for index, v in values.items():
