@@ -28,3 +28,21 @@ def random_scenario(n: int, seed: int, slow_links: bool = False):
     if slow_links:
         d["network"] = {"uav_rate_hz": 0.5, "uav_delay_s": 1.5, "ugv_delay_s": 0.3}
     return scenario_from_dict(d, f"random scenario n={n} seed={seed}")
+
+
+def paper_sweep_team(n: int, seed: int, spacing: str = "paper", duration: float = 600.0):
+    """A random team as a researcher would try the paper's law on one (issue 18, tools/paper_sweep.py):
+    target (0, 0); n UGVs at random positions in the 24 x 20 m rectangle around it, at least 0.8 m apart and
+    at least 2 m outside the circle, random headings; d_targ = max(2, 0.9 n / pi); the UAV starts hovering
+    at (-12, -9, 3) like the paper's; every other key at its default; logs at 1 Hz."""
+    rng = np.random.default_rng(seed)
+    d_targ = max(2.0, 0.9 * n / math.pi)
+    poses = random_poses(rng, n, [-12, -10], [12, 10], 0.8, keep_out=([0.0, 0.0], d_targ + 2.0))
+    return scenario_from_dict({
+        "name": f"paper-sweep-{n}-{seed}", "seed": seed, "duration": duration,
+        "target": {"position": [0.0, 0.0]},
+        "formation": {"d_targ": d_targ, "spacing": spacing},
+        "ugv": {"poses": poses.tolist()},
+        "uav": {"position": [-12.0, -9.0, 3.0]},
+        "log": {"ugv_rate_hz": 1.0, "uav_rate_hz": 1.0},
+    }, f"paper sweep team n={n} seed={seed}")

@@ -5,41 +5,29 @@ neighbour error, per team size (issue 18).
     python tools/paper_sweep.py --per-size 20 --spacing even --workers 1
     python tools/paper_sweep.py --sizes 5 7 --per-size 4 --runs   # one line per run, for diagnosis
 
-Team k of size n: seed 1000 n + k (+ --first-seed); target (0, 0); n UGVs at random positions in the
-24 x 20 m rectangle around it, at least 0.8 m apart and at least 2 m outside the circle, random headings;
-d_targ = max(2, 0.9 n / pi); the UAV starts hovering at (-12, -9, 3) like the paper's; every other key
-at its default (so avoidance is the default "region-nearest"); 600 s at most. Reproducible: the same
-arguments print the same table. Median and worst are over the runs that ended done (over all runs in
-parentheses when some did not).
+Team k of size n: seed 1000 n + k (+ --first-seed), drawn by tests/helpers.py paper_sweep_team: target
+(0, 0); n UGVs at random positions in the 24 x 20 m rectangle around it, at least 0.8 m apart and at least
+2 m outside the circle, random headings; d_targ = max(2, 0.9 n / pi); the UAV starts hovering at
+(-12, -9, 3) like the paper's; every other key at its default (so avoidance is the default
+"region-nearest"); 600 s at most. Reproducible: the same arguments print the same table. Median and worst
+are over the runs that ended done (over all runs in parentheses when some did not).
 """
 
 import argparse
-import math
 import os
 import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from helpers import paper_sweep_team  # noqa: E402
 
 
 def team(n: int, seed: int, spacing: str = "paper", duration: float = 600.0, overrides=()):
-    """The random team of size n drawn from seed (the module docstring says how)."""
-    from airground.scenario import scenario_from_dict
-    from airground.swarm import random_poses
-
-    rng = np.random.default_rng(seed)
-    d_targ = max(2.0, 0.9 * n / math.pi)
-    poses = random_poses(rng, n, [-12, -10], [12, 10], 0.8, keep_out=([0.0, 0.0], d_targ + 2.0))
-    sc = scenario_from_dict({
-        "name": f"paper-sweep-{n}-{seed}", "seed": seed, "duration": duration,
-        "target": {"position": [0.0, 0.0]},
-        "formation": {"d_targ": d_targ, "spacing": spacing},
-        "ugv": {"poses": poses.tolist()},
-        "uav": {"position": [-12.0, -9.0, 3.0]},
-        "log": {"ugv_rate_hz": 1.0, "uav_rate_hz": 1.0},
-    }, f"paper sweep team n={n} seed={seed}")
+    """The random team of size n drawn from seed (tests/helpers.py paper_sweep_team), keys overridden."""
+    sc = paper_sweep_team(n, seed, spacing, duration)
     return sc.replace(**dict(overrides)) if overrides else sc
 
 
