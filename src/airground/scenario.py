@@ -125,8 +125,8 @@ class Parking:
     gap_tol: float = key(0.0003, "even spacing: PARK when closer to its slot on the circle than this fraction "
                                  "of the arc between two slots", gt=0)
     fallback_s: float = key(30.0, "the fallback starts if not parked this long after the park flag, s", gt=0)
-    fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6; not settle_tol) "
-                        "or restore the second neighbour near the target",
+    fallback: str = key("double-tolerances", "what the fallback does: double the parking tolerances (SPEC 6; "
+                        "not settle_tol) or restore the second neighbour near the target",
                         choices=("double-tolerances", "restore-second-neighbour"))
     turn_tol: float = key(0.2, "in ORIENT, turn in place while |e3| exceeds this, rad", gt=0)
     heading_tol: float = key(0.008, "DONE when |e3| is below this, rad", gt=0)
