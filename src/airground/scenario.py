@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .geometry import chord
-from .strategies import AVOIDANCE, FALLBACK, SPACING
+from .strategies import AVOIDANCE, FALLBACK, PAPER_PARKING, SPACING
 from .uav.params import UAVGains
 
 BUILTIN_PACKAGE = "airground.scenarios"
@@ -113,8 +113,13 @@ class Parking:
     k3: float = key(1.0, "longitudinal gain of eq 6, 1/s", gt=0)
     k4: float = key(1.0, "heading gain of eq 6, 1/s", gt=0)
     radius_tol: float = key(0.05, "PARK when |d_i2VL - d_targ| is below this, m", gt=0)
-    neigh_tol: float = key(0.03, "paper spacing: PARK when |d_i2cl - d_neigh| is below this fraction of "
-                           "d_neigh, for both nearest neighbours", gt=0)
+    paper_rule: str = key("settled", "paper spacing, when to PARK (docs/paper-law.md): " + PAPER_PARKING.doc(),
+                          choices=PAPER_PARKING.names)
+    settle_tol: float = key(0.005, "paper spacing, settled: |v_coord| / k_lin, how far eqs 1-3 still steer the UGV, "
+                            "below this, m (with |d_i2VL - d_targ| below radius_tol)", gt=0)
+    settle_s: float = key(2.0, "paper spacing, settled: for this long without a break, s", ge=0)
+    neigh_tol: float = key(0.03, "paper spacing, neighbours: PARK when |d_i2cl - d_neigh| is below this fraction "
+                           "of d_neigh, for both nearest neighbours; also the escort's test of the formation", gt=0)
     gap_tol: float = key(0.0003, "even spacing: PARK when closer to its slot on the circle than this fraction "
                                  "of the arc between two slots", gt=0)
     fallback_s: float = key(30.0, "the fallback starts if not parked this long after the park flag, s", gt=0)

@@ -60,3 +60,10 @@ FALLBACK = Registry(
     ("restore-second-neighbour", "give the second neighbour back its effect near the target"),
 )
 DOUBLE_TOLERANCES, RESTORE_SECOND_NEIGHBOUR = (FALLBACK.code(n) for n in FALLBACK.names)
+
+PAPER_PARKING = Registry(
+    "paper parking",
+    ("settled", "when the law has settled: on the circle with |v_coord| / k_lin below settle_tol for settle_s"),
+    ("neighbours", "when both nearest neighbours are within neigh_tol of d_neigh (often never, for n >= 4)"),
+)
+SETTLED, NEIGHBOURS = (PAPER_PARKING.code(n) for n in PAPER_PARKING.names)

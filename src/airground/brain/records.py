@@ -47,7 +47,10 @@ UGV_PARAMS = np.dtype([
     ("k3", "f8"), ("k4", "f8"),  # gains of eq 6, 1/s
     # Phase rules.
     ("radius_tol", "f8"),        # PARK when |d_i2VL - d_targ| is below this, m
-    ("neigh_tol", "f8"),         # paper spacing: PARK when both neighbours are within this fraction of d_neigh
+    ("paper_rule", "i8"),        # strategies.PAPER_PARKING code: when a UGV under the paper's law parks
+    ("settle_tol", "f8"),        # paper, settled: PARK once |v_coord| / k_lin stays below this, m ...
+    ("settle_s", "f8"),          # ... for this long, s, on the circle
+    ("neigh_tol", "f8"),         # paper, neighbours: PARK when both neighbours are within this fraction of d_neigh
     ("gap_tol", "f8"),           # even spacing: PARK within this fraction of the arc between two slots
     ("fallback_s", "f8"),        # the fallback starts this long after the park flag, s
     ("fallback", "i8"),          # strategies.FALLBACK code
@@ -72,6 +75,7 @@ UGV_MEMORY = np.dtype([
     ("park_flag", "?"),                          # the park flag, latched
     ("park_flag_t", "f8"),                       # when it first received it, s
     ("team", "i8"),                              # how many UGVs it counted in the team last step
+    ("unsettled_t", "f8"),                       # paper, settled: the last time its law had not settled, s
 ])
 
 UAV_PARAMS = np.dtype([

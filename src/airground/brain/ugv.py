@@ -20,7 +20,7 @@ from ..coordination.obstacles import n_obstacles, obstacle_brake
 from ..coordination.velocity import coordination_velocity
 from ..geometry import robot_frame_errors, sat
 from ..jit import kernel
-from ..strategies import DOUBLE_TOLERANCES, EVEN, RESTORE_SECOND_NEIGHBOUR
+from ..strategies import DOUBLE_TOLERANCES, EVEN, PAPER, RESTORE_SECOND_NEIGHBOUR, SETTLED
 from ..ugv.control import approach_law, parking_law, reference_inputs, tracking_law
 from ..ugv.kinematics import unicycle_step
 from .inbox import parked_in_team, receive
@@ -112,10 +112,19 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         tol_scale = 2.0 if late and c.fallback == DOUBLE_TOLERANCES else 1.0
         vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, inbox.pos, inbox.valid, inbox.grid,
                                                      inbox.slots, relax, tol_scale, team, c)
+        on_circle = abs(d_vl - c.d_targ) < tol_scale * c.radius_tol
+        if c.spacing == PAPER and c.paper_rule == SETTLED:
+            # The paper's law parks where it has settled: on the circle, eqs 1-3 steering it less than
+            # settle_tol, for settle_s without a break. Both neighbours within neigh_tol can hold nowhere
+            # once some UGVs are parked; the law's own rest always comes, so the fallback does not scale
+            # settle_tol (docs/paper-law.md).
+            if not (on_circle and math.hypot(vx, vy) < c.settle_tol * c.k_lin):
+                mem.unsettled_t = t
+            spaced = t - mem.unsettled_t >= c.settle_s
         # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
         # reference velocity is zero); a parked UGV whose neighbours drift out of tolerance coordinates again
         # (parking is not a trap for the others).
-        ok = mem.park_flag and abs(d_vl - c.d_targ) < tol_scale * c.radius_tol and spaced
+        ok = mem.park_flag and on_circle and spaced
         if c.moving:
             ok = ok and mem.vl_vx == 0.0 and mem.vl_vy == 0.0
             vx += mem.vl_vx  # keep up with the target
@@ -136,6 +145,8 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             u1r, u2r = reference_inputs(vx, vy, mem.psir, c.v_max, c.w_max, c.k_psi, c.ref_fraction)
             e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xr, mem.yr, mem.psir)
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
+    else:
+        mem.unsettled_t = t
     others_parked = parked - (1 if inbox.valid[i] and parked_in_team(inbox.phase[i], inbox.team[i], team) else 0)
     if phase == PARK and others_parked >= team - 1:
         phase = ORIENT

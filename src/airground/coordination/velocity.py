@@ -25,7 +25,8 @@ def paper_velocity(i, px, py, vlx, vly, positions, valid, grid, relax, tol_scale
     the known target when relax is true), eq 3 (adaptive convex combination), saturated to v_max.
 
     Returns (vx, vy, d_i2VL, spaced): spaced is the paper's parking test on the neighbours, both nearest within tol
-    d_neigh of d_neigh (docs/design.md, "Phases"), with tol = tol_scale parking.neigh_tol. When the UGV counts fewer
+    d_neigh of d_neigh (docs/design.md, "Phases"; used with parking.paper_rule = "neighbours"), with tol = tol_scale
+    parking.neigh_tol. When the UGV counts fewer
     UGVs in the team than started (failures, network.links.heard) and the file does not set d_neigh, d_neigh is the
     chord of the even polygon of those it counts."""
     d_targ = c.d_targ

@@ -10,7 +10,7 @@ from ..coordination.obstacles import pack
 from ..geometry import chord
 from ..network.links import LINK_PARAMS
 from ..scenario import Scenario, delay_steps
-from ..strategies import AVOIDANCE, FALLBACK, SPACING
+from ..strategies import AVOIDANCE, FALLBACK, PAPER_PARKING, SPACING
 from ..uav.params import quadrotor_params
 
 GRID_FROM = 64  # UGVs: below this a scan of every robot is cheaper than building a grid each step
@@ -71,7 +71,8 @@ def ugv_params(sc: Scenario) -> np.void:
         sense_radius=sense_radius(sc), grid_cell=sense_radius(sc) if uses_grid(sc) else 0.0,
         v_max=ug.v_max, w_max=ug.w_max, radius=ug.radius, k1=tr.k1, k2=tr.k2, k_psi=tr.k_psi,
         ref_fraction=tr.ref_fraction, approach_radius=tr.approach_radius, k3=pk.k3, k4=pk.k4,
-        radius_tol=pk.radius_tol, neigh_tol=pk.neigh_tol, gap_tol=pk.gap_tol, fallback_s=pk.fallback_s,
+        radius_tol=pk.radius_tol, paper_rule=PAPER_PARKING.code(pk.paper_rule), settle_tol=pk.settle_tol,
+        settle_s=pk.settle_s, neigh_tol=pk.neigh_tol, gap_tol=pk.gap_tol, fallback_s=pk.fallback_s,
         fallback=FALLBACK.code(pk.fallback), turn_tol=pk.turn_tol, heading_tol=pk.heading_tol,
         radius_done_tol=pk.radius_done_tol, dt=sc.sim.ugv_dt, ugv_timeout=sc.network.ugv_timeout_s,
         moving=sc.target.moves))
