@@ -106,6 +106,7 @@ def test_orca_half_planes_and_velocity_are_rvo2s():
 
 # ---- control barrier functions -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_barrier_qp_is_the_convex_solvers_optimum():
     """min |v - v_des|^2 subject to n_k . v >= b_k and |v| <= v_max, against cvxpy (Clarabel) on random
     QPs; when they are infeasible, against the problem with every b_k > 0 dropped to 0."""
@@ -179,6 +180,7 @@ def test_signed_distances_match_an_independent_computation():
         assert np.allclose(ours, distance_to_boundary(points, o), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_pieces_are_the_local_minima_of_the_distance():
     obstacles = packed([{"vertices": L_SHAPE}])
     out = np.empty((max_pieces(obstacles), 3))
@@ -286,6 +288,7 @@ def test_without_avoidance_only_the_brake_acts_and_holds_the_ugv_out():
     assert 0.1 - 1e-9 <= r.min_obstacle_clearance < 0.1 + r.scenario.ugv.v_max * r.scenario.sim.ugv_dt
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["orca", "cbf"])
 def test_velocity_strategies_give_the_same_answers_on_any_threads_and_index(method):
     from airground.swarm import swarm_scenario
@@ -298,6 +301,7 @@ def test_velocity_strategies_give_the_same_answers_on_any_threads_and_index(meth
     assert runs[0].min_separation == runs[1].min_separation > 2 * sc.ugv.radius
 
 
+@pytest.mark.slow
 def test_builtin_obstacle_scenario_ends_in_formation_and_saves_its_clearance(tmp_path, paper3):
     sc = load_scenario("obstacles")
     assert len(sc.obstacles) == 3 and sc.formation.spacing == "even"
@@ -367,6 +371,7 @@ def test_a_small_obstacle_at_the_target_inside_the_circle_is_allowed():
     assert sc.obstacles[0].radius == 1.5
 
 
+@pytest.mark.slow
 def test_safety_margin_must_exceed_a_step_with_obstacles(tmp_path):
     d = _with(avoidance={"safety_margin": 0.005})
     with pytest.raises(ScenarioError, match="avoidance.safety_margin = 0.005 .* one step of travel"):

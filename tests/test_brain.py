@@ -241,10 +241,10 @@ def _same(name, seconds=None):
 
 
 def test_a_plain_python_host_of_the_brains_is_simulate_bit_for_bit():
-    _same("paper-3")
+    _same("paper-3", seconds=40.0)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper-5", "lossy-links", "failure"])
+@pytest.mark.parametrize("name", ["paper-3", "paper-5", "lossy-links", "failure"])
 def test_a_plain_python_host_is_simulate_on_faulty_links_and_failures(name):
     _same(name)

@@ -7,8 +7,10 @@ from airground import load_scenario, simulate
 from airground.metrics import summary
 from helpers import final_formation, random_scenario
 
+QUICK = (3, 5, 12, 50)  # the other sizes run with the slow tests
 
-@pytest.mark.parametrize("n", range(3, 51))
+
+@pytest.mark.parametrize("n", [n if n in QUICK else pytest.param(n, marks=pytest.mark.slow) for n in range(3, 51)])
 def test_even_spacing_is_exact_for_every_team_size_from_3_to_50(n):
     sc = random_scenario(n, 100 + n).replace(**{"log.ugv_rate_hz": 1.0, "log.uav_rate_hz": 1.0})
     r = simulate(sc)

@@ -36,6 +36,7 @@ def test_bad_fault_keys_are_one_sentence(change, words):
     assert "\n" not in msg and all(w in msg for w in words), msg
 
 
+@pytest.mark.slow
 def test_a_seed_beyond_64_bits_is_one_sentence_from_the_cli(tmp_path):
     p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--seed", str(2**63),
                         "--out", str(tmp_path / "o"), "--no-figures"], capture_output=True, text=True)

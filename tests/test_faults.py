@@ -30,6 +30,7 @@ def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch
     assert load_result(out).ugv_t[-1] == pytest.approx(0.01)
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_a_valid_partial_result(tmp_path):
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"

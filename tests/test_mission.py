@@ -111,6 +111,7 @@ def test_result_files_have_the_contract_columns_and_rates(paper3, tmp_path):
     assert summary(load_result(out)) == s  # a saved run reads back to the same metrics
 
 
+@pytest.mark.slow
 def test_cli_run_twice_gives_byte_identical_files(tmp_path):
     outs = []
     for k in range(2):
@@ -130,6 +131,7 @@ def test_cli_run_twice_gives_byte_identical_files(tmp_path):
     assert (outs[0] / "summary.json").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_grid_and_threads_change_speed_not_answers():
     from airground.swarm import swarm_scenario
 

@@ -46,6 +46,7 @@ def test_a_slow_escort_never_parks():
     assert final_formation(r)[0] < 0.1
 
 
+@pytest.mark.slow
 def test_moving_target_formation_follows_and_faces_it_once_it_stops(tmp_path):
     p = subprocess.run([sys.executable, "-m", "airground.cli", "run", "moving-target", "--out", str(tmp_path / "m"),
                         "--no-figures"], capture_output=True, text=True)

@@ -4,6 +4,7 @@ the invariants (limits, no NaN, no contact, formation reached)."""
 import math
 
 import numpy as np
+import pytest
 import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -79,6 +80,7 @@ def test_mutated_scenarios_give_a_clean_error_or_a_clean_run(d):
 
 @settings(max_examples=25, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@pytest.mark.slow
 @given(mutated())
 def test_mutated_scenario_files_through_the_cli(tmp_path_factory, capsys, d):
     path = tmp_path_factory.mktemp("m") / "mutated.toml"
@@ -102,6 +104,7 @@ def random_team(draw):
     return n, poses.tolist()
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(random_team())
 def test_random_teams_keep_the_invariants_and_reach_formation(team):

@@ -193,6 +193,7 @@ def _yaw(q):
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+@pytest.mark.slow
 def test_mcap_holds_every_robot_the_run_times_and_final_poses(run, tmp_path):
     reader_mod = pytest.importorskip("mcap.reader")
     r = run["result"]
@@ -279,6 +280,7 @@ def test_log_writers_name_the_extra_when_it_is_missing(run, tmp_path, monkeypatc
         writer(run["result"], tmp_path / "log")
 
 
+@pytest.mark.slow
 def test_cli_run_writes_every_file_and_the_report(tmp_path, capsys):
     from airground.cli import main
 

@@ -119,6 +119,7 @@ def test_every_key_is_documented_and_the_page_is_current():
             assert f"`{f.name}`" in text, f"{name}.{f.name}"
 
 
+@pytest.mark.slow
 def test_cli_bad_scenario_is_one_sentence_and_exit_2(tmp_path):
     bad = write(tmp_path, MINIMAL + "[formation]\nd_targ = -2.0\n")
     p = subprocess.run([sys.executable, "-m", "airground.cli", "run", str(bad), "--out", str(tmp_path / "o")],

@@ -158,6 +158,7 @@ def reference(tmp_path_factory):
     return out, table(out)
 
 
+@pytest.mark.slow
 def test_small_sweep_table_and_plot(reference):
     out, rows = reference
     assert (out / "sweep.png").stat().st_size > 10_000
@@ -175,11 +176,13 @@ def test_small_sweep_table_and_plot(reference):
     assert repr(first["min_separation"]) == rows[0]["min_separation"]
 
 
+@pytest.mark.slow
 def test_two_local_workers_give_the_same_table(reference, tmp_path):
     out = run_sweep(write(tmp_path, SMALL), out_dir=tmp_path / "out", workers=2, progress=False)
     assert without_wall_time(table(out)) == without_wall_time(reference[1])
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_table(reference, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -196,6 +199,7 @@ def test_dask_missing_is_one_sentence_naming_the_extra(tmp_path, monkeypatch):
                   progress=False)
 
 
+@pytest.mark.slow
 def test_resume_runs_only_what_is_missing(reference, tmp_path):
     first = run_sweep(write(tmp_path, SMALL.replace("seeds = 2", "seeds = [0]")), out_dir=tmp_path / "out",
                       workers=1, progress=False)
@@ -218,6 +222,7 @@ def test_resume_runs_only_what_is_missing(reference, tmp_path):
     assert (again / PARTIAL).read_text().splitlines() == lines
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_a_row_not_a_crash(tmp_path):
     sw = load_sweep(write(tmp_path, SMALL.replace("duration = 80.0", "duration = 5.0")))
     t = sw.tasks[1]
@@ -253,6 +258,7 @@ def test_bad_engine_options_are_one_sentence(tmp_path):
         run_sweep(path, out_dir=tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")
 
 
+@pytest.mark.slow
 def test_a_moving_target_gives_its_tracking_errors_as_columns():
     from airground.metrics import summary
     from airground.sim.engine import simulate

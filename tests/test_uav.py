@@ -108,6 +108,7 @@ MANOEUVRE = np.array([[0, 0.4, 0, -0.4], [0, -0.4, 0, 0.4], [-0.4, 0, 0.4, 0], [
                       [2.0, 2.0, 2.0, 2.0], [-2.0, -2.0, -2.0, -2.0], [0, 0, 0, 0]])
 
 
+@pytest.mark.slow
 def test_rk4_at_1ms_agrees_with_solve_ivp():
     dt = 1e-3
     p = uav_record(P)

@@ -76,6 +76,8 @@ def _cmd_run(args) -> int:
     print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
     if result.diverged_vehicle:
         print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
+    if result.stall:
+        print(f"stalled: {result.stall}")
     print(format_table(s, sc.paper))
     _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
                  mcap=args.mcap, rerun=args.rerun)

@@ -131,6 +131,7 @@ def summary(result: SimResult) -> dict:
         "uav_final_error": float(np.linalg.norm(uav_final - result.uav_goal)),
         "uav_saturated_time": result.saturated_time,
         "diverged_vehicle": result.diverged_vehicle,
+        "stall": result.stall,
         "failures": [{"ugv": f.ugv, "at": f.at, "failed": sc.ugv_names.index(f.ugv) not in alive,
                       "position": [float(v) for v in result.final_poses[sc.ugv_names.index(f.ugv), :2]]}
                      for f in sc.failures],

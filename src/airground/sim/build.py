@@ -13,6 +13,13 @@ from ..scenario import Scenario, delay_steps
 from ..strategies import AVOIDANCE, FALLBACK, PAPER_PARKING, SPACING
 from ..uav.params import quadrotor_params
 
+# The world's verdict on a run (docs/design.md, "Engine").
+VERDICT_SPACING = 0.001  # even spacing promises every neighbour distance within 0.1 % of the chord
+VERDICT_RADIUS = 0.01  # every UGV within 1 % of d_targ of the circle around the true target
+VERDICT_HEADING_DEG = 1.0  # and facing it within 1 degree
+STALL_S = 30.0  # s without a working UGV moving more than STALL_MOVE: stalled
+STALL_MOVE = 1e-4  # m
+
 GRID_FROM = 64  # UGVs: below this a scan of every robot is cheaper than building a grid each step
 PARALLEL_FROM = 256  # UGVs: below this, waking the threads costs more than deciding in parallel saves
 
@@ -28,6 +35,16 @@ WORLD_PARAMS = np.dtype([
     ("per_link", "?"),         # every receiver keeps its own inbox (loss, jitter or range)
     ("ugv_timeout", "f8"),     # a UGV silent this long is counted gone, s
     ("ring_dt", "f8"),         # the longest a UGV message takes, and one step, s
+    ("events_until", "f8"),    # the last scheduled event (failure noticed, outage over, last way-point), s
+    ("target_x", "f8"), ("target_y", "f8"),  # the target at t = 0, m
+    # The world's verdict (docs/design.md, "Engine"): DONE needs the true formation, a stall is called.
+    ("d_targ", "f8"),
+    ("spacing", "i8"),         # strategies.SPACING code
+    ("verdict_spacing", "f8"), # even spacing: the largest neighbour error allowed, a fraction of the chord
+    ("verdict_radius", "f8"),  # the largest distance from the circle allowed, m
+    ("verdict_heading", "f8"), # the largest heading error allowed, rad
+    ("stall_steps", "i8"),     # a team none of whose working UGVs moved for this many steps has stalled
+    ("stall_move", "f8"),      # moved: farther than this, m, or turned more than stall_move / radius
 ])
 
 
@@ -106,7 +123,22 @@ def world_params(sc: Scenario) -> np.void:
         dt=sm.ugv_dt, uav_dt=sm.uav_dt, n_sub=round(sm.ugv_dt / sm.uav_dt), n_steps=int(round(sc.duration / sm.ugv_dt)),
         radius=sc.ugv.radius, sense_radius=sense_radius(sc), grid_cell=sense_radius(sc) if uses_grid(sc) else 0.0,
         parallel=sm.parallel == "on" or (sm.parallel == "auto" and sc.n_ugv >= PARALLEL_FROM),
-        per_link=sc.network.per_link, ugv_timeout=sc.network.ugv_timeout_s, ring_dt=ring_steps(sc) * sm.ugv_dt))
+        per_link=sc.network.per_link, ugv_timeout=sc.network.ugv_timeout_s, ring_dt=ring_steps(sc) * sm.ugv_dt,
+        events_until=events_until(sc), target_x=sc.target.position[0], target_y=sc.target.position[1],
+        d_targ=sc.formation.d_targ, spacing=SPACING.code(sc.formation.spacing), verdict_spacing=VERDICT_SPACING,
+        verdict_radius=VERDICT_RADIUS * sc.formation.d_targ, verdict_heading=math.radians(VERDICT_HEADING_DEG),
+        stall_steps=int(round(STALL_S / sm.ugv_dt)), stall_move=STALL_MOVE))
+
+
+def events_until(sc: Scenario) -> float:
+    """When the last scheduled event is over, s: every failure noticed by the others (the timeout after its
+    last message), every outage of the UAV link over and its next broadcast arrived, the target at its last
+    way-point. The mission cannot be done before."""
+    times = [0.0]
+    times += [f.at + sc.network.ugv_timeout_s + ring_steps(sc) * sc.sim.ugv_dt for f in sc.failures]
+    times += [t1 + 1.0 / sc.network.uav_rate_hz + sc.network.uav_delay_s for _, t1 in sc.network.outages]
+    times += [w[0] for w in sc.target.waypoints]
+    return max(times)
 
 
 def pack_obstacles(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 
 from ..brain.inbox import Inbox
-from ..brain.records import BROADCAST, COORD, DONE, UAV_MEMORY, UGV_MEMORY
+from ..brain.records import BROADCAST, COORD, DONE, PHASE_NAMES, UAV_MEMORY, UGV_MEMORY
 from ..brain.uav import uav_control, uav_mission
 from ..brain.ugv import Sensed, hear_uav, ugv_decide, ugv_fail, ugv_receive
 from ..coordination.index import (
@@ -32,14 +32,17 @@ from ..coordination.index import (
     gather,
 )
 from ..coordination.obstacles import clearance, n_obstacles
+from ..geometry import chord, wrap
 from ..jit import kernel
 from ..metrics import tracking
 from ..network.links import deliver, keep_silent, new_inboxes, new_ring, newest_broadcasts, publish, received_slot
 from ..scenario import Scenario
+from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.flight import transfer_path
+from ..uav.path import target_at, waypoints
 from ..ugv.kinematics import unicycle_step
-from .build import link_params, pack_obstacles, ring_steps, uav_params, ugv_params, world_params
+from .build import STALL_S, link_params, pack_obstacles, ring_steps, uav_params, ugv_params, world_params
 from .result import SimResult, Status
 
 # The engine's own counters and outcome, one record.
@@ -56,18 +59,23 @@ ENGINE_STATE = np.dtype([
     ("n_uav_log", "i8"),
     ("bad", "i8"),            # the vehicle that diverged: UGV index, -1 the UAV, -2 none
     ("min_clearance", "f8"),  # smallest clearance of a UGV to an obstacle so far, m
+    ("verdict", "i8"),        # why a run STALLED: MOTIONLESS or OFF_FORMATION (0: it did not)
+    ("verdict_error", "f8"),  # OFF_FORMATION: the largest neighbour error (fraction), radius (m), heading (rad)
+    ("verdict_what", "i8"),   # which of the three: 0, 1, 2
 ])
+MOTIONLESS, OFF_FORMATION = 1, 2
 # Plain integers for the compiled loop (it cannot compare an IntEnum).
-RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED = (
+RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED, STALLED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
-    int(Status.INTERRUPTED))
+    int(Status.INTERRUPTED), int(Status.STALLED))
 UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
 SENSED_NEIGHBOURS = 64  # rows of the buffer a UGV's sensed neighbours go into (a larger crowd: a larger one)
 
 # The plants and the world around them: UGV poses (N, 3) and the commands applied (N, 2), the distance to the
 # nearest robot each sensed, failure times, who still talks, what the UGVs sense of each other (N, 4)
-# [x, y, vx, vy] and its grid, per-thread scratch for the sensed neighbours, and the hosts' command overrides.
-World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command")
+# [x, y, vx, vy] and its grid, per-thread scratch for the sensed neighbours, the hosts' command overrides,
+# and the poses at the start of the stall window.
+World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command snapshot")
 # The medium's state: the ring of sent status messages, per-link inboxes (only when links differ), the
 # broadcast log and what each UGV last received of it, the UAV link's outages, the seed of the link draws;
 # and the shared inbox's scratch.
@@ -177,14 +185,14 @@ def _sense_and_decide(i, t, mem, inbox, team, parked, world, near, obstacles, c)
 
 @kernel(parallel=True)
 def _decide_in_parallel(t, mem, pos, phase, team_of, sent, valid, rgrid, slots, team, parked, pose, u, nearest, fail_t,
-                        talking, sensed, sgrid, near, override, command, obstacles, cs):
+                        talking, sensed, sgrid, near, override, command, snapshot, obstacles, cs):
     # numba's parallel loops take flat tuples and arrays only: the inbox and the world are put together again
     # inside, and the parameter record comes as an array of one.
     for i in prange(mem.shape[0]):
         if talking[i]:
             c = cs[0]
             inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots)
-            world = World(pose, u, nearest, fail_t, talking, sensed, sgrid, near, override, command)
+            world = World(pose, u, nearest, fail_t, talking, sensed, sgrid, near, override, command, snapshot)
             _sense_and_decide(i, t, mem, inbox, team, parked, world, near[get_thread_id()], obstacles, c)
 
 
@@ -195,7 +203,7 @@ def decide_all(t, mem, inbox, team, parked, world, obstacles, cs):
     the same on any number of threads."""
     _decide_in_parallel(t, mem, inbox.pos, inbox.phase, inbox.team, inbox.t, inbox.valid, inbox.grid, inbox.slots,
                         team, parked, world.pose, world.u, world.nearest, world.fail_t, world.talking, world.sensed,
-                        world.sgrid, world.near, world.override, world.command, obstacles, cs)
+                        world.sgrid, world.near, world.override, world.command, world.snapshot, obstacles, cs)
 
 
 @kernel
@@ -229,6 +237,64 @@ def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
         for i in range(n):
             if world.talking[i]:
                 _sense_and_decide(i, t, mem, inbox, team, parked, world, world.near[0], obstacles, c)
+
+
+@kernel
+def formation_holds(t, mem, world, path, cw, st):
+    """The world's verdict when every working UGV believes it is DONE: the true formation around where the
+    target really is keeps what the spacing law promises (every UGV within verdict_radius of the circle,
+    facing the target within verdict_heading; with even spacing every neighbour distance within
+    verdict_spacing of the even polygon's chord). Else the largest error goes into st."""
+    tx, ty = cw.target_x, cw.target_y
+    wp = waypoints(path)
+    if wp.shape[0] > 0:
+        tx, ty, _, _ = target_at(t, wp)
+    n = mem.shape[0]
+    angles = np.empty(n)
+    live = np.empty(n, dtype=np.int64)
+    m = 0
+    worst = np.zeros(3)
+    for i in range(n):
+        if not world.talking[i]:
+            continue
+        dx, dy = world.pose[i, 0] - tx, world.pose[i, 1] - ty
+        angles[m] = math.atan2(dy, dx)
+        live[m] = i
+        m += 1
+        worst[1] = max(worst[1], abs(math.hypot(dx, dy) - cw.d_targ))
+        worst[2] = max(worst[2], abs(wrap(math.atan2(-dy, -dx) - world.pose[i, 2])))
+    if cw.spacing == EVEN and m >= 2:
+        # The distance between neighbours around the circle (as metrics.summary measures it) against the
+        # side of the even m-gon.
+        order = live[:m][np.argsort(angles[:m])]
+        even = chord(cw.d_targ, m)
+        for k in range(m):
+            i, j = order[k], order[(k + 1) % m]
+            d = math.hypot(world.pose[i, 0] - world.pose[j, 0], world.pose[i, 1] - world.pose[j, 1])
+            worst[0] = max(worst[0], abs(d - even) / even)
+    limits = (cw.verdict_spacing, cw.verdict_radius, cw.verdict_heading)
+    for what in range(3):
+        if worst[what] > limits[what]:
+            st.verdict_what = what
+            st.verdict_error = worst[what]
+            return False
+    return True
+
+
+@kernel
+def _stalled(t, mem, world, uav, cw):
+    """Whether the team has stalled: the UAV on target, the scheduled events over, every working UGV told
+    to park, and none of them moved (stall_move) since the last check, stall_steps ago. Keeps the poses
+    for the next check."""
+    still = t >= cw.events_until and uav.mem[0].on_target
+    for i in range(mem.shape[0]):
+        if world.talking[i]:
+            moved = max(abs(world.pose[i, 0] - world.snapshot[i, 0]), abs(world.pose[i, 1] - world.snapshot[i, 1]))
+            turned = abs(wrap(world.pose[i, 2] - world.snapshot[i, 2])) * cw.radius
+            if moved > cw.stall_move or turned > cw.stall_move or not mem[i].park_flag:
+                still = False
+        world.snapshot[i] = world.pose[i]
+    return still
 
 
 @kernel
@@ -277,14 +343,12 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
         _decide(k, t, mem, medium, world, obstacles, cs, cl, cw)
         # A failed UGV stands where it is. The mission is done when every working UGV is, and the others
         # have had the time to notice every failure (its last message delivered, then the timeout).
-        all_done = True
+        all_done = t >= cw.events_until
         for i in range(n):
             if not world.talking[i]:
                 ugv_fail(mem[i])
                 world.u[i, 0] = 0.0
                 world.u[i, 1] = 0.0
-                if t < world.fail_t[i] + cw.ugv_timeout + cw.ring_dt:
-                    all_done = False
             elif mem[i].phase != DONE:
                 all_done = False
         if _separation(world, cw, st):
@@ -326,8 +390,15 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
             st.collisions += 1
             st.status = COLLISION
         elif all_done:
-            st.status = DONE_
-            st.t_formation = t - dt
+            if formation_holds(t, mem, world, uav.path, cw, st):
+                st.status = DONE_
+                st.t_formation = t - dt
+            else:
+                st.status = STALLED
+                st.verdict = OFF_FORMATION
+        elif k % cw.stall_steps == 0 and _stalled(t, mem, world, uav, cw):
+            st.status = STALLED
+            st.verdict = MOTIONLESS
         elif k >= cw.n_steps:
             st.status = TIMEOUT
     if st.status != RUNNING:
@@ -361,7 +432,7 @@ class State:
         pose = np.array(sc.ugv.poses, dtype=np.float64).reshape(n, 3)
         self.world = World(pose, np.zeros((n, 2)), np.full(n, np.inf), fail_t, np.ones(n, dtype=np.bool_),
                            np.empty((n, 4)), empty_grid(n), np.empty((get_num_threads(), SENSED_NEIGHBOURS, 6)),
-                           np.zeros(n, dtype=np.bool_), np.zeros((n, 2)))
+                           np.zeros(n, dtype=np.bool_), np.zeros((n, 2)), pose.copy())
         n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
         self.medium = Medium(new_ring(ring_steps(sc), n), new_inboxes(n if sc.network.per_link else 1),
                              np.zeros(n_bcast, BROADCAST), np.full(n, -1, dtype=np.int64),
@@ -484,10 +555,31 @@ def result(state: State) -> SimResult:
         diverged_vehicle=None if s["bad"] == -2 else ("UAV" if s["bad"] == -1 else f"R{int(s['bad']) + 1}"),
         uav_goal=state.uav_goal,
         min_obstacle_clearance=float(s["min_clearance"]) if sc.obstacles else None,
+        stall=_stall_reason(state) if s["status"] == STALLED else None,
     )
     if sc.target.velocity is not None and res.status == Status.TIMEOUT:
         _judge_escort(res)
     return res
+
+
+def _stall_reason(state: State) -> str:
+    """One sentence: which working UGVs stopped in which phase, and why the run cannot go on."""
+    s, sc = state.st[0], state.scenario
+    live = [i for i in range(sc.n_ugv) if state.world.talking[i]]
+    if s["verdict"] == OFF_FORMATION:
+        what = ("a neighbour distance is {:.3g} % off the even polygon's chord",
+                "a UGV is {:.3g} m off the circle around the target", "a UGV faces {:.3g} degrees away from the target")
+        value = s["verdict_error"] * (100.0 if s["verdict_what"] == 0 else 1.0)
+        if s["verdict_what"] == 2:
+            value = math.degrees(s["verdict_error"])
+        return (f"every working UGV believes it is DONE, but {what[int(s['verdict_what'])].format(value)} (a UGV "
+                f"that hears too few of the others, network.ugv_range, spaces among those it hears)")
+    stopped = ", ".join(f"{sc.ugv_names[i]} in {PHASE_NAMES[state.mem[i]['phase']]}" for i in live
+                        if state.mem[i]["phase"] != DONE)
+    why = ("the paper's law has such equilibria short of its parking test; formation.spacing = \"even\" has none"
+           if state.c["spacing"] == PAPER else
+           "held by the safety brake, an obstacle or a failed UGV, or waiting for a UGV that will not park")
+    return f"no working UGV has moved for {STALL_S:g} s, short of DONE: {stopped}; {why}"
 
 
 @contextlib.contextmanager

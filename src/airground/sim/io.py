@@ -124,5 +124,5 @@ def load_result(run_dir) -> SimResult:
         broadcasts=b.reshape(-1, 5), min_separation=s["min_separation"], collisions=s["collisions"],
         saturated_time=s["uav_saturated_time"], diverged_vehicle=s["diverged_vehicle"],
         uav_goal=np.array([s["target"][0], s["target"][1], sc.uav.altitude]),
-        min_obstacle_clearance=s.get("min_obstacle_clearance"),
+        min_obstacle_clearance=s.get("min_obstacle_clearance"), stall=s.get("stall"),
     )

@@ -17,6 +17,7 @@ class Status(enum.IntEnum):
     COLLISION = 3
     DIVERGED = 4
     INTERRUPTED = 5
+    STALLED = 6  # every UGV stopped short of the formation: it would idle until the timeout
 
     @property
     def label(self) -> str:
@@ -56,6 +57,7 @@ class SimResult:
     diverged_vehicle: str | None
     uav_goal: np.ndarray  # (3,): the point at flight altitude above where the target is at t_end
     min_obstacle_clearance: float | None = None
+    stall: str | None = None  # with STALLED: which UGVs stopped in which phase, and why
 
     @property
     def n_ugv(self) -> int:
