@@ -13,7 +13,6 @@ import pytest
 from airground import ScenarioError, load_scenario
 from airground.sweep import (
     PARTIAL,
-    Progress,
     SweepError,
     builtin_sweeps,
     load_sweep,
@@ -235,14 +234,28 @@ def test_a_failing_run_is_a_row_not_a_crash(tmp_path):
     assert row["status"] == "error" and row["message"].startswith("ValueError:")
 
 
-def test_progress_shows_runs_done_and_time_left():
-    s = io.StringIO()
-    bar = Progress(4, 1, "sweep x", stream=s)
-    for _ in range(3):
-        bar.step()
-    bar.close()
-    text = s.getvalue()
-    assert "1 of 4 runs already done" in text and "4/4 runs" in text and "left" in text
+def test_progress_bar_of_runs_on_a_terminal_and_a_line_when_resuming(tmp_path, monkeypatch):
+    from airground.report import progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    term = Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    path = write(tmp_path, SMALL)
+    run_sweep(path, out_dir=tmp_path / "out", workers=1, plot=False)
+    shown = term.getvalue()
+    assert "sweep small: " in shown and "4/4" in shown and "run/s" in shown and "already done" not in shown
+    quiet = Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    run_sweep(path, out_dir=tmp_path / "out", workers=1, plot=False, progress=False)
+    assert quiet.getvalue() == ""
+    pipe = io.StringIO()  # not a terminal: no bar, but the line that says what a resume skips
+    monkeypatch.setattr(sys, "stderr", pipe)
+    run_sweep(path, out_dir=tmp_path / "out", workers=1, plot=False)
+    assert pipe.getvalue() == "sweep small: 4 of 4 runs already done\n"
 
 
 def test_bad_engine_options_are_one_sentence(tmp_path):

@@ -6,6 +6,7 @@ Bad input (a scenario file, an argument) gets one sentence on stderr and exit co
 import argparse
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -53,9 +54,43 @@ def format_table(s: dict, paper) -> str:
     return "\n".join(lines)
 
 
+COMPILING = ("airground: compiling the simulator, once after installing, editing or checking it out "
+             "(about a minute)...")
+
+
+@contextmanager
+def _compile_notice(quiet: bool):
+    """Say COMPILING on stderr (once) when numba starts to compile a kernel, that is when its cache does not
+    hold it, whatever else the cache holds."""
+    if quiet:
+        yield
+        return
+    from numba.core import event
+
+    class Notice(event.Listener):
+        said = False
+
+        def on_start(self, ev):
+            if not self.said:
+                self.said = True
+                from tqdm import tqdm
+
+                tqdm.write(COMPILING, file=sys.stderr)
+
+        def on_end(self, ev):
+            pass
+
+    listener = Notice()
+    event.register("numba:compile", listener)
+    try:
+        yield
+    finally:
+        event.unregister("numba:compile", listener)
+
+
 def _cmd_run(args) -> int:
-    from .jit import cache_is_warm
     from .metrics import summary
+    from .report.progress import RunProgress
     from .sim.engine import simulate
     from .sim.io import ResultsExistError, save_result
 
@@ -66,10 +101,8 @@ def _cmd_run(args) -> int:
     if (out / "summary.json").exists() and not args.force:
         raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
                                 f"another directory.")
-    if not cache_is_warm():
-        print("airground: compiling the simulator, once after installing or editing it (about half a minute)...",
-              file=sys.stderr)
-    result = simulate(sc, seed=args.seed)
+    with RunProgress(sc.duration, sc.name, quiet=args.quiet) as progress:
+        result = simulate(sc, seed=args.seed, progress=progress)
     save_result(result, out, force=args.force)  # first: the run is kept whatever happens to the printing
     s = summary(result)
     tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
@@ -78,21 +111,21 @@ def _cmd_run(args) -> int:
         print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
     print(format_table(s, sc.paper))
     _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
-                 mcap=args.mcap, rerun=args.rerun)
+                 mcap=args.mcap, rerun=args.rerun, quiet=args.quiet)
     print(f"wrote {out}/")
     if result.status.label == "interrupted":
         return 130
     return 0 if s["status"] == "done" else 1
 
 
-def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False):
-    """Figures, animation and robotics logs of a run, into its results folder."""
+def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False, quiet=False):
+    """Figures, animation and robotics logs of a run, into its results folder (progress bars unless quiet)."""
     from . import report
 
     if figures:
-        report.write_figures(result, out)
+        report.write_figures(result, out, progress=not quiet)
     if animate:
-        report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"))
+        report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"), progress=not quiet)
     if mcap:
         report.write_mcap(result, out / "mission.mcap")
     if rerun:
@@ -109,13 +142,14 @@ def _saved_run(run_dir):
 
 
 def _cmd_animate(args) -> int:
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif)
+    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif,
+                 quiet=args.quiet)
     print(f"wrote {Path(args.run_dir) / ('mission.gif' if args.gif else 'mission.mp4')}")
     return 0
 
 
 def _cmd_figures(args) -> int:
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir))
+    _write_views(_saved_run(args.run_dir), Path(args.run_dir), quiet=args.quiet)
     print(f"wrote the figures into {args.run_dir}/")
     return 0
 
@@ -138,11 +172,15 @@ def _cmd_export(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import run_sweep
+    from .jit import cache_is_warm
+    from .sweep import load_sweep, run_sweep
 
+    sw = load_sweep(args.sweep)
+    if not args.quiet and not cache_is_warm():  # the workers compile, out of sight of _compile_notice
+        print(COMPILING, file=sys.stderr)
     try:
-        out = run_sweep(args.sweep, out_dir=args.out, scheduler=args.scheduler, workers=args.workers,
-                        progress=not args.no_progress, plot=not args.no_plot)
+        out = run_sweep(sw, out_dir=args.out, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.quiet, plot=not args.no_plot)
     except KeyboardInterrupt:
         return 130
     print(f"wrote {out / 'runs.csv'}" + ("" if args.no_plot else f" and {out / 'sweep.png'}"))
@@ -176,6 +214,12 @@ def _cmd_list(args) -> int:
     return 0
 
 
+def _quiet(p, *aliases):
+    p.add_argument("--quiet", *aliases, dest="quiet", action="store_true",
+                   help="no progress bars and no compile notice on stderr (bars are drawn only on a terminal "
+                        "anyway)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="airground", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -189,13 +233,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gif", action="store_true", help="with --animate: a GIF instead of an MP4")
     p.add_argument("--mcap", action="store_true", help="also write mission.mcap (Foxglove); extra 'logs'")
     p.add_argument("--rerun", action="store_true", help="also write mission.rrd (Rerun); extra 'logs'")
+    _quiet(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("animate", help="write the animation of a saved run")
     p.add_argument("run_dir")
     p.add_argument("--gif", action="store_true", help="a GIF instead of an MP4")
+    _quiet(p)
     p.set_defaults(func=_cmd_animate)
     p = sub.add_parser("figures", help="draw the figures of a saved run")
     p.add_argument("run_dir")
+    _quiet(p)
     p.set_defaults(func=_cmd_figures)
     p = sub.add_parser("report", help="write index.html: one self-contained page of a saved run")
     p.add_argument("run_dir")
@@ -210,8 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results directory (default results/sweep-<name>/)")
     p.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://host:8786 (extra 'dask')")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per CPU)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="do not draw sweep.png")
+    _quiet(p, "--no-progress")
     p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("check", help="check a saved run against safety rules; exit 1 if one is broken")
     p.add_argument("run_dir", help="a results folder written by 'airground run'")
@@ -221,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="arena boundary, m")
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("list", help="list the built-in scenarios")
-    p.set_defaults(func=_cmd_list)
+    p.set_defaults(func=_cmd_list, compiles=False)
     p = sub.add_parser("fly", help="fly the quadrotor alone from a start to a goal and print the result")
     p.add_argument("--start", type=float, nargs=3, default=[-12.0, -9.0, 3.0])
     p.add_argument("--goal", type=float, nargs=3, default=[0.0, 0.0, 3.0])
@@ -236,7 +283,8 @@ def main(argv=None) -> int:
     from .sim.io import ResultsExistError
 
     try:
-        return args.func(args)
+        with _compile_notice(getattr(args, "quiet", False) or not getattr(args, "compiles", True)):
+            return args.func(args)
     except (ScenarioError, ResultsExistError) as e:
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -36,12 +36,35 @@ def configure() -> None:
     numba.config.CACHE_DIR = os.path.join(base, "numba-" + digest.hexdigest()[:16])
 
 
-def cache_is_warm() -> bool:
-    """Whether compiled kernels for this source are already cached (else the first run compiles them)."""
-    import numba
+def cache_is_warm(kernels=None) -> bool:
+    """Whether numba will load the kernels from its cache rather than compile them (the first run after
+    installing, editing or checking out the source compiles).
 
-    folder = Path(numba.config.CACHE_DIR or "")
-    return folder.is_dir() and any(folder.rglob("*.nbi"))
+    kernels: numba dispatchers, by default every kernel in the engine's namespace that is compiled on its
+    own (what a run calls). Each is warm when the cache folder of this source hash holds its index for this
+    source folder (numba keeps one per folder: a second checkout has none), the index's stamp matches its
+    source file (an edit makes it stale) and it has an entry for this code on this CPU: numba's own test,
+    without loading anything."""
+    import numba
+    from numba.core.dispatcher import Dispatcher
+
+    if kernels is None:
+        from .sim import engine
+
+        # A kernel inlined into its callers (inline="always") is never compiled, nor cached, on its own.
+        kernels = [v for v in vars(engine).values() if isinstance(v, Dispatcher)
+                   and v.targetoptions.get("inline", "never") == "never"]
+    try:
+        for d in kernels:
+            cache = d._cache
+            index = cache._cache_file._load_index()  # {} when missing or stale
+            codegen = d.targetctx.codegen()
+            if not any(cache._index_key(key[0], codegen) == key for key in index):
+                return False
+        return True
+    except (AttributeError, TypeError):  # numba's cache internals moved: any index file at all
+        folder = Path(numba.config.CACHE_DIR or "")
+        return folder.is_dir() and any(folder.rglob("*.nbi"))
 
 
 def kernel(fn=None, **options):

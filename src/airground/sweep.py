@@ -293,6 +293,8 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     out_dir defaults to results/sweep-<name>/. scheduler: a Dask scheduler address ("tcp://host:8786")
     to run on that cluster instead of local processes; workers: local processes (default os.cpu_count()).
     Runs found in out_dir/runs.partial.jsonl are not run again. Writes runs.csv and, if plot, sweep.png.
+    progress: a bar of runs done on stderr when it is a terminal (report.progress), and a line when
+    resuming or interrupted; False for neither.
     """
     if workers is not None and (not _is_int(workers) or workers < 1):
         raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer >= 1.")
@@ -306,9 +308,14 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     stored = read_partial(partial)
     rows = {t.key: stored[t.key] for t in sw.tasks if t.key in stored}
     todo = [t for t in sw.tasks if t.key not in rows]
-    bar = Progress(len(sw.tasks), len(rows), f"sweep {sw.name}", enabled=progress)
+    from .report.progress import progress_bar
+
+    quiet = not progress
+    if rows and not quiet:
+        print(f"sweep {sw.name}: {len(rows)} of {len(sw.tasks)} runs already done", file=sys.stderr)
     if todo:
-        with _engine(scheduler, workers, len(todo)) as ex, _append(partial) as log:
+        with (_engine(scheduler, workers, len(todo)) as ex, _append(partial) as log,
+              progress_bar(len(sw.tasks), f"sweep {sw.name}", "run", quiet=quiet, initial=len(rows)) as bar):
             futures = {ex.submit(run_one, t): t for t in todo}
             try:
                 for fut in as_completed(futures):
@@ -323,13 +330,15 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
                             log.write(json.dumps({"key": task.key, "row": row}) + "\n")
                             log.flush()
                     rows[task.key] = row
-                    bar.step()
+                    bar.update()
             except KeyboardInterrupt:
                 for f in futures:
                     f.cancel()
-                bar.close(f"interrupted; finished runs are in {partial}, run again to resume")
+                bar.close()
+                if not quiet:
+                    print(f"sweep {sw.name}: interrupted; finished runs are in {partial}, run again to resume",
+                          file=sys.stderr)
                 raise
-    bar.close()
     table = [rows[t.key] for t in sw.tasks]
     write_table(table, list(sw.axes), out / TABLE)
     if plot:
@@ -346,54 +355,6 @@ def _append(path: Path):
             if f.read(1) != "\n":
                 f.write("\n")
         yield f
-
-
-class Progress:
-    """A one-line progress bar on stderr: runs done of all, elapsed time and an estimate of time left."""
-
-    def __init__(self, total: int, done: int, label: str, enabled: bool = True, stream=None):
-        self.total, self.done, self.skipped, self.label = total, done, done, label
-        self.enabled = enabled
-        self.stream = stream if stream is not None else sys.stderr
-        self.tty = getattr(self.stream, "isatty", lambda: False)()
-        self.start = time.monotonic()
-        self.last_draw = -math.inf
-        if enabled and done:
-            self.stream.write(f"{label}: {done} of {total} runs already done\n")
-
-    def step(self):
-        self.done += 1
-        now = time.monotonic()
-        if self.done == self.total or now - self.last_draw >= (0.2 if self.tty else 10.0):
-            self.last_draw = now
-            self._draw(now)
-
-    def _draw(self, now):
-        if not self.enabled:
-            return
-        elapsed = now - self.start
-        new = self.done - self.skipped
-        left = elapsed / new * (self.total - self.done) if new else math.nan
-        filled = int(30 * self.done / max(self.total, 1))
-        line = (f"{self.label}: {self.done}/{self.total} runs [{'#' * filled}{'.' * (30 - filled)}] "
-                f"{_duration(elapsed)} elapsed, {_duration(left)} left")
-        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
-        self.stream.flush()
-
-    def close(self, message: str = ""):
-        if self.enabled:
-            if self.tty and self.done > self.skipped:
-                self.stream.write("\n")
-            if message:
-                self.stream.write(f"{self.label}: {message}\n")
-            self.stream.flush()
-
-
-def _duration(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from ..metrics import target_position
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
 from .figures import index_at, received_broadcast
+from .progress import progress_bar
 from .style import (
     BROADCAST_COLOR,
     TARGET_COLOR,
@@ -170,11 +171,13 @@ class _Scene:
 
 
 def write_animation(result: SimResult, out_path, fps: float | None = None, fmt: str | None = None,
-                    speed: float | None = None, max_frames: int = 600, dpi: float | None = None) -> Path:
+                    speed: float | None = None, max_frames: int = 600, dpi: float | None = None,
+                    progress: bool = False) -> Path:
     """Write the top-view animation to out_path as "mp4" or "gif" (default: from the suffix, else mp4).
 
     fps: frames per second of video (default 20 for mp4, 10 for gif); speed: simulated s per video s
-    (default: a ~30 s video); at most max_frames frames; dpi: pixels per inch of the 9.6 x 8 in frame."""
+    (default: a ~30 s video); at most max_frames frames; dpi: pixels per inch of the 9.6 x 8 in frame;
+    progress: a bar of frames on stderr when it is a terminal (report.progress)."""
     out = Path(out_path)
     fmt = (fmt or out.suffix.lstrip(".") or "mp4").lower()
     if fmt not in DEFAULTS:
@@ -187,6 +190,7 @@ def write_animation(result: SimResult, out_path, fps: float | None = None, fmt: 
     scene = _Scene(result, dpi)
     w, h = scene.size
     out.parent.mkdir(parents=True, exist_ok=True)
+    bar = progress_bar(len(times), out.name, "frame", quiet=not progress, leave=False)
     if fmt == "mp4":
         # superfast: encoding keeps pace with drawing on two cores; faststart: playable while loading.
         writer = imageio_ffmpeg.write_frames(str(out), (w, h), fps=fps, codec="libx264", pix_fmt_in="rgba",
@@ -197,15 +201,19 @@ def write_animation(result: SimResult, out_path, fps: float | None = None, fmt: 
         try:
             for t, row in zip(times, rows):
                 writer.send(scene.draw(t, row, shown_speed))
+                bar.update()
         finally:
             writer.close()
+            bar.close()
     else:
         frames = []
-        for t, row in zip(times, rows):
-            img = Image.frombuffer("RGBA", (w, h), scene.draw(t, row, shown_speed)).convert("RGB")
-            # One palette for all frames (the first frame's legend holds every colour): fast, no flicker.
-            frames.append(img.quantize(colors=255) if not frames else
-                          img.quantize(palette=frames[0], dither=Image.Dither.NONE))
+        with bar:
+            for t, row in zip(times, rows):
+                img = Image.frombuffer("RGBA", (w, h), scene.draw(t, row, shown_speed)).convert("RGB")
+                # One palette for all frames (the first frame's legend holds every colour): fast, no flicker.
+                frames.append(img.quantize(colors=255) if not frames else
+                              img.quantize(palette=frames[0], dither=Image.Dither.NONE))
+                bar.update()
         frames[0].save(out, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0,
                        optimize=False)
     return out

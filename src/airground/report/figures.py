@@ -357,18 +357,25 @@ FIGURES = {
 }
 
 
-def write_figures(result: SimResult, out_dir, names=None) -> list[Path]:
-    """Write the figures (all, or those named) as out_dir/<name>.png; returns their paths."""
+def write_figures(result: SimResult, out_dir, names=None, progress: bool = False) -> list[Path]:
+    """Write the figures (all, or those named) as out_dir/<name>.png; returns their paths. progress: a bar
+    of figures on stderr when it is a terminal and drawing takes a while (report.progress)."""
+    from .progress import progress_bar
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     unknown = set(names or ()) - set(FIGURES)
     if unknown:
         raise ValueError(f"unknown figure(s) {', '.join(sorted(unknown))}; known: {', '.join(FIGURES)}")
     paths = []
-    for name in names or FIGURES:
-        fig = FIGURES[name](result)
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=DPI)
-        fig.clear()
-        paths.append(path)
+    names = list(names or FIGURES)
+    with progress_bar(len(names), "figures", "figure", quiet=not progress, leave=False) as bar:
+        for name in names:
+            bar.set_postfix_str(name)
+            fig = FIGURES[name](result)
+            path = out / f"{name}.png"
+            fig.savefig(path, dpi=DPI)
+            fig.clear()
+            paths.append(path)
+            bar.update()
     return paths

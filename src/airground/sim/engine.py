@@ -418,11 +418,12 @@ def _log_every(rate_hz: float, dt: float) -> int:
     return max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
 
 
-def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000) -> SimResult:
+def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, progress=None) -> SimResult:
     """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
 
     seed overrides the scenario's seed. The same scenario and seed give a bit-identical result. Ctrl-C
-    (SIGINT) ends the run early with status INTERRUPTED and everything logged so far.
+    (SIGINT) ends the run early with status INTERRUPTED and everything logged so far. progress: None, or a
+    callable progress(t_sim, duration) (s) called after each chunk of steps.
     """
     seed = scenario.seed if seed is None else int(seed)
     c = pack_config(scenario)
@@ -476,6 +477,8 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
             run_steps(min(int(st[S_K]) + chunk_steps, n_max), st, a, uav, integ, path, p, kg, c, net, ugv_log,
                       ugv_phase, uav_log, ugv_every, uav_every, w, ref, att, near, obstacles)
             keep_chunk()
+            if progress is not None:
+                progress(float(st[S_K]) * dt, scenario.duration)
             if interrupted() and st[S_STATUS] == RUNNING:
                 st[S_STATUS] = INTERRUPTED
                 _grid_of_positions(a, c, grid)
