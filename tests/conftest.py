@@ -20,3 +20,8 @@ def paper3():
 @pytest.fixture(scope="session")
 def paper5():
     return run_builtin("paper-5")
+
+
+@pytest.fixture(scope="session")
+def even50():
+    return run_builtin("even-50")

@@ -294,3 +294,120 @@ def test_cli_run_writes_every_file_and_the_report(tmp_path, capsys):
     assert main(["figures", str(bare)]) == 0 and len(list(bare.glob("*.png"))) == len(FIGURES)
     assert main(["animate", str(tmp_path / "nowhere")]) == 2
     assert "no saved run" in capsys.readouterr().err
+
+
+# ---- figures at every team size ---------------------------------------------------------------------------
+
+def _drawn(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    return fig
+
+
+@pytest.mark.parametrize("name", ["paper-5", "even-50"])
+def test_figures_and_animation_draw_without_a_matplotlib_warning(name, tmp_path, request):
+    import warnings
+
+    result = request.getfixturevalue(name.replace("-", ""))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        write_figures(result, tmp_path)
+        write_animation(result, tmp_path / "a.gif", max_frames=3)
+
+
+def test_a_big_team_has_a_colour_bar_and_no_legend_entry_per_ugv(even50):
+    from matplotlib.collections import LineCollection
+
+    from airground.report.style import LEGEND_MAX
+
+    assert even50.n_ugv > LEGEND_MAX
+    for name, plot in FIGURES.items():
+        fig = _drawn(plot(even50))
+        texts = [t.get_text() for leg in [*fig.legends, *(ax.get_legend() for ax in fig.axes)] if leg
+                 for t in leg.get_texts()]
+        assert not {f"R{k}" for k in range(1, even50.n_ugv + 1)} & set(texts), name
+        assert len(texts) <= 12, (name, texts)
+        # One artist for the whole team: the artists do not grow with the team.
+        assert sum(len(ax.get_lines()) for ax in fig.axes) < even50.n_ugv, name
+        if name.startswith(("trajectories", "formation", "distances")):
+            assert any(ax.get_ylabel().startswith("UGV, by number") or ax.get_xlabel().startswith("UGV, by number")
+                       for ax in fig.axes), name
+            assert any(isinstance(c, LineCollection) for ax in fig.axes for c in ax.collections), name
+
+
+def test_a_small_team_keeps_a_legend_entry_per_ugv(run):
+    r = run["result"]
+    for plot in (plot_trajectories_xy, plot_distances):
+        labels = [t.get_text() for ax in plot(r).axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+        assert set(r.scenario.ugv_names) <= set(labels)
+
+
+def _overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_event_labels_neither_overlap_nor_leave_the_figure(paper5):
+    from airground.report.figures import milestones, plot_tracking
+
+    r = paper5  # first ORIENT 79.3 s and all DONE 85.5 s, at the end of the axis
+    assert [label for label, _ in milestones(r)][-2:] == ["first ORIENT", "all DONE"]
+    for plot in (plot_distances, plot_tracking):
+        fig = _drawn(plot(r))
+        renderer = fig.canvas.get_renderer()
+        tops = [child for ax in fig.axes for child in ax.child_axes]  # the secondary axes of the events
+        labels = [t for top in tops for t in top.get_xticklabels()]
+        assert len(tops) == 1 and [t.get_text()[:8] for t in labels][-2:] == ["first OR", "all DONE"]
+        boxes = [t.get_window_extent(renderer) for t in labels]
+        page = fig.bbox
+        for k, b in enumerate(boxes):
+            assert page.x0 <= b.x0 and b.x1 <= page.x1 and page.y0 <= b.y0 and b.y1 <= page.y1, plot.__name__
+            assert not any(_overlap(b, c) for c in boxes[k + 1:]), plot.__name__
+
+
+def test_events_close_in_time_share_one_label():
+    from airground.report.figures import _mark_events
+
+    fig = Figure()
+    ax = fig.add_subplot()
+    ax.set_xlim(0, 100)
+    _mark_events([ax], [("a", 10.0), ("b", 11.0), ("c", 99.9)], 0.0, 100.0)
+    top = [c for c in ax.child_axes][0]
+    assert [t.get_text() for t in top.get_xticklabels()] == ["a 10.0 s\nb 11.0 s", "c 99.9 s"]
+
+
+def test_tracking_axis_is_logarithmic_with_an_honest_floor(paper5):
+    from airground.report.figures import FLOOR_M, FLOOR_PCT, plot_tracking
+
+    r = paper5
+    fig = _drawn(plot_tracking(r))
+    errors, percent = fig.axes[:2]
+
+    def series(ax):  # the data, not the event lines
+        return [np.asarray(line.get_ydata()) for line in ax.get_lines() if len(line.get_ydata()) > 2]
+
+    for ax, floor in ((errors, FLOOR_M), (percent, FLOOR_PCT)):
+        assert ax.get_yscale() == "log"
+        lowest = min(y.min() for y in series(ax))
+        assert lowest >= floor and ax.get_ylim()[0] <= lowest
+    # The UAV passes the target at about 20.5 s: that value is under the floor and drawn on it, in a band
+    # that says so.
+    assert series(errors)[0].min() == FLOOR_M
+    assert any("drawn at 1 µm" in t.get_text() for t in errors.texts)
+    assert not percent.texts  # nothing there is under its floor
+
+
+def test_snapshots_of_a_team_that_starts_near_the_target_are_spread_in_time(even50):
+    times = [t for _, t in snapshot_times(even50)]
+    assert 0 == times[0] < times[1] < times[2] < times[3] == even50.ugv_t[-1]
+    # Not the first sample (some UGVs start within 1.5 d_targ), nor a UGV that drifts in (a quarter of them).
+    assert times[2] > 10.0
+
+
+def test_report_of_a_big_team_folds_the_rows_per_ugv(even50, tmp_path):
+    out = save_result(even50, tmp_path / "even-50")
+    page = write_report(out).read_text()
+    assert page.count("<details>") == 3 and "50 UGVs, largest error" in page
+    cells = _Cells()
+    cells.feed(page)
+    assert "distance_to_target.49.actual" in cells.cells

@@ -8,6 +8,7 @@ from pathlib import Path
 import imageio_ffmpeg
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from PIL import Image
@@ -24,8 +25,11 @@ from .style import (
     circle_xy,
     draw_obstacles,
     draw_target,
+    many,
+    marker_area,
     obstacle_points,
     set_square_limits,
+    ugv_colorbar,
     ugv_colors,
 )
 
@@ -52,7 +56,7 @@ class _Scene:
         sc = result.scenario
         self.fig = Figure(figsize=FIGSIZE, dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
-        ax = self.fig.add_axes((0.07, 0.07, 0.62, 0.86))
+        ax = self.fig.add_axes((0.085, 0.07, 0.605, 0.86))
         self.ax = ax
         draw_target(ax, sc)
         draw_obstacles(ax, sc)
@@ -62,17 +66,25 @@ class _Scene:
         ax.set_ylabel("Y (m)")
         ax.grid(True, alpha=0.3)
         ax.set_title(f"{sc.name}: top view")
+        n = result.n_ugv
+        # A big team: one artist for all trails, no names, phases counted, colours along a colour bar.
+        self.big = many(n)
         self.arrow = 0.05 * 2 * half
-        colors = ugv_colors(result.n_ugv)
+        if self.big:  # about the spacing on the circle, so that neighbours' arrows do not cover each other
+            self.arrow = min(self.arrow, max(0.8 * sc.d_neigh, 0.01 * 2 * half))
+        colors = ugv_colors(n)
         moving = dict(animated=True)
-        self.trails = [ax.plot([], [], color=c, lw=1.2, alpha=0.6, **moving)[0] for c in colors]
-        self.bodies = ax.scatter(result.ugv_pose[0, :, 0], result.ugv_pose[0, :, 1], s=70, color=colors,
-                                 zorder=4, **moving)
-        self.headings = ax.quiver(result.ugv_pose[0, :, 0], result.ugv_pose[0, :, 1], np.zeros(result.n_ugv),
-                                  np.zeros(result.n_ugv), color=colors, angles="xy", scale_units="xy", scale=1.0,
-                                  width=0.006, zorder=4, **moving)
-        self.names = [ax.text(0, 0, n, color=c, fontsize=9, fontweight="bold", **moving)
-                      for n, c in zip(sc.ugv_names, colors)]
+        if self.big:
+            self.trails = [ax.add_collection(LineCollection([], colors=colors, lw=0.8, alpha=0.5, **moving))]
+        else:
+            self.trails = [ax.plot([], [], color=c, lw=1.2, alpha=0.6, **moving)[0] for c in colors]
+        self.bodies = ax.scatter(result.ugv_pose[0, :, 0], result.ugv_pose[0, :, 1], s=marker_area(n, 70.0),
+                                 color=colors, zorder=4, lw=0, **moving)
+        self.headings = ax.quiver(result.ugv_pose[0, :, 0], result.ugv_pose[0, :, 1], np.zeros(n), np.zeros(n),
+                                  color=colors, angles="xy", scale_units="xy", scale=1.0,
+                                  width=0.006 if not self.big else 0.002, zorder=4, **moving)
+        self.names = [] if self.big else [ax.text(0, 0, name, color=c, fontsize=9, fontweight="bold", **moving)
+                                          for name, c in zip(sc.ugv_names, colors)]
         self.uav_trail = ax.plot([], [], color=UAV_COLOR, lw=0.8, alpha=0.5, **moving)[0]
         self.uav = ax.plot([], [], color=UAV_COLOR, marker="X", ms=11, ls="none", zorder=5, **moving)[0]
         self.leader = ax.plot([], [], color=UAV_COLOR, marker="o", mfc="none", ms=18, ls="none", zorder=5,
@@ -83,7 +95,10 @@ class _Scene:
         # A moving target: where it is now, with its circle (the static scene shows its start and path).
         self.target = ax.plot([], [], color=TARGET_COLOR, marker="x", ms=9, mew=2, ls="none", **moving)[0]
         self.circle = ax.plot([], [], color=TARGET_COLOR, ls="--", lw=1.0, **moving)[0]
-        legend = [Line2D([], [], color=c, marker="o", ls="none", label=n) for n, c in zip(sc.ugv_names, colors)]
+        legend = [] if self.big else [Line2D([], [], color=c, marker="o", ls="none", label=name)
+                                      for name, c in zip(sc.ugv_names, colors)]
+        if self.big:
+            legend.append(Line2D([], [], color="0.3", marker="o", ls="none", label=f"{n} UGVs (colour bar)"))
         legend += [Line2D([], [], color=UAV_COLOR, marker="X", ms=9, ls="none", label="UAV (top view)"),
                    Line2D([], [], color=UAV_COLOR, marker="o", mfc="none", ms=12, ls="none",
                           label="virtual leader\n(UAV projection)"),
@@ -95,9 +110,15 @@ class _Scene:
         self.clock = self.fig.text(x, 0.93, "", fontsize=13, fontweight="bold", va="top", **moving)
         self.altitude = self.fig.text(x, 0.885, "", fontsize=9, va="top", family="monospace", **moving)
         self.info = self.fig.text(x, 0.85, "", fontsize=9, va="top", family="monospace", **moving)
-        self.phases = [self.fig.text(x, 0.70 - 0.035 * i, "", color=c, fontsize=10, family="monospace",
-                                     va="top", **moving) for i, c in enumerate(colors)]
-        self.fig.text(x, 0.735, "phases", fontsize=10, va="top")
+        if self.big:  # how many UGVs are in each phase, and the colour bar of their numbers
+            self.phases = [self.fig.text(x, 0.70, "", fontsize=10, family="monospace", va="top", **moving)]
+            self.fig.text(x, 0.735, "UGVs in each phase", fontsize=10, va="top")
+            ugv_colorbar(self.fig, None, n, nbins=2, cax=self.fig.add_axes((x, 0.50, 0.22, 0.02)),
+                         orientation="horizontal")
+        else:
+            self.phases = [self.fig.text(x, 0.70 - 0.035 * i, "", color=c, fontsize=10, family="monospace",
+                                         va="top", **moving) for i, c in enumerate(colors)]
+            self.fig.text(x, 0.735, "phases", fontsize=10, va="top")
         self.canvas.draw()
         self.static = self.canvas.copy_from_bbox(self.fig.bbox)
         # Two layers: texts that change now and then (phases, last broadcast) are drawn onto a copy of the
@@ -122,8 +143,11 @@ class _Scene:
         k = index_at(r.ugv_t, t)
         k0 = index_at(r.ugv_t, t - TRAIL_S)
         pose = r.ugv_pose
-        for i, line in enumerate(self.trails):
-            line.set_data(pose[k0:k + 1, i, 0], pose[k0:k + 1, i, 1])
+        if self.big:
+            self.trails[0].set_segments(np.swapaxes(pose[k0:k + 1, :, :2], 0, 1))
+        else:
+            for i, line in enumerate(self.trails):
+                line.set_data(pose[k0:k + 1, i, 0], pose[k0:k + 1, i, 1])
         xy = pose[k, :, :2]
         psi = pose[k, :, 2]
         self.bodies.set_offsets(xy)
@@ -157,8 +181,12 @@ class _Scene:
         state = (heard, tuple(r.ugv_phase[k]))
         if state != self.slow_state:
             self.info.set_text(heard)
-            for text, name, code in zip(self.phases, r.scenario.ugv_names, r.ugv_phase[k]):
-                text.set_text(f"{name}: {PHASE_NAMES[code]}")
+            if self.big:
+                counts = np.bincount(r.ugv_phase[k].astype(np.int64), minlength=len(PHASE_NAMES))
+                self.phases[0].set_text("\n".join(f"{p:<7}{c:>6}" for p, c in zip(PHASE_NAMES, counts)))
+            else:
+                for text, name, code in zip(self.phases, r.scenario.ugv_names, r.ugv_phase[k]):
+                    text.set_text(f"{name}: {PHASE_NAMES[code]}")
             self.canvas.restore_region(self.static)
             for a in self.slow:
                 self.fig.draw_artist(a)

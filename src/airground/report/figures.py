@@ -4,10 +4,12 @@ optional Axes and returns the matplotlib Figure; nothing here touches pyplot's g
 from pathlib import Path
 
 import numpy as np
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from ..metrics import angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
 from ..mission import COORD, ORIENT, PARK, PHASE_NAMES
@@ -18,8 +20,12 @@ from .style import (
     UAV_COLOR,
     draw_obstacles,
     draw_target,
+    many,
+    marker_area,
     obstacle_points,
     set_square_limits,
+    thinned,
+    ugv_colorbar,
     ugv_colors,
 )
 
@@ -45,9 +51,12 @@ def received_broadcast(result: SimResult, times) -> np.ndarray:
 
 
 def surround_time(result: SimResult) -> float:
-    """First time (s) any UGV leaves COORD or comes within 1.5 d_targ of the target (else t_end)."""
+    """First time (s) any UGV leaves COORD, or a quarter of the team (at least one UGV) has come within
+    1.5 d_targ of the target from farther out (UGVs that start that close do not count); else t_end."""
     d = np.linalg.norm(result.ugv_pose[:, :, :2] - target_position(result, result.ugv_t)[:, None, :], axis=2)
-    hit = np.any((result.ugv_phase != COORD) | (d < 1.5 * result.scenario.formation.d_targ), axis=1)
+    near = d < 1.5 * result.scenario.formation.d_targ
+    arrived = np.count_nonzero(near & ~near[:1], axis=1) >= max(1, result.n_ugv // 4)
+    hit = np.any(result.ugv_phase != COORD, axis=1) | arrived
     return float(result.ugv_t[np.argmax(hit)]) if hit.any() else float(result.t_end)
 
 
@@ -83,6 +92,10 @@ def milestones(result: SimResult) -> list[tuple[str, float]]:
 
 
 # ---- plots ----------------------------------------------------------------------------------------------
+#
+# Up to LEGEND_MAX UGVs every robot is one artist with its own legend entry. Past that a team is drawn with
+# one artist for all (LineCollection, scatter), coloured by number along a colour bar: the figure reads
+# and draws as fast at 1,000 UGVs as at 50. Long series are thinned to MAX_POINTS samples.
 
 def _figure_axes(ax, figsize, projection=None):
     if ax is None:
@@ -112,30 +125,61 @@ def _start_end_legend_handles():
             Line2D([], [], color="0.3", marker="s", ls="none", label="end")]
 
 
+def _team_legend_handle(n: int):
+    return Line2D([], [], color="0.3", lw=1.5, label=f"{n} UGVs (colour bar)")
+
+
+def _ugv_paths(result: SimResult, upto: int | None = None) -> np.ndarray:
+    """UGV paths (n, K, 2), m, thinned, from the start to log row upto (default: the end)."""
+    k = len(result.ugv_t) if upto is None else upto + 1
+    return np.swapaxes(result.ugv_pose[thinned(k), :, :2], 0, 1)
+
+
 def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
     """UAV and UGV paths in 3D (m); the UGVs drive on z = 0."""
     fig, ax = _figure_axes(ax, (8.5, 7.5), "3d")
+    n = result.n_ugv
     pose = result.ugv_pose
-    for i, (name, c) in enumerate(zip(result.scenario.ugv_names, ugv_colors(result.n_ugv))):
-        ax.plot(pose[:, i, 0], pose[:, i, 1], 0.0, color=c, lw=1.5, label=name)
-        ax.scatter(*pose[0, i, :2], 0.0, color=c, marker="o", facecolor="white", s=30)
-        ax.scatter(*pose[-1, i, :2], 0.0, color=c, marker="s", s=30)
+    colors = ugv_colors(n)
+    if many(n):
+        paths = _ugv_paths(result)
+        ax.add_collection3d(Line3DCollection(np.concatenate([paths, np.zeros(paths.shape[:2] + (1,))], axis=2),
+                                             colors=colors, linewidths=0.8))
+        size = marker_area(n, 30.0)
+        ax.scatter(pose[0, :, 0], pose[0, :, 1], 0.0, edgecolors=colors, marker="o", facecolor="white", s=size,
+                   linewidths=0.6)
+        ax.scatter(pose[-1, :, 0], pose[-1, :, 1], 0.0, color=colors, marker="s", s=size)
+    else:
+        for i, (name, c) in enumerate(zip(result.scenario.ugv_names, colors)):
+            idx = thinned(len(result.ugv_t))
+            ax.plot(pose[idx, i, 0], pose[idx, i, 1], 0.0, color=c, lw=1.5, label=name)
+            ax.scatter(*pose[0, i, :2], 0.0, color=c, marker="o", facecolor="white", s=30)
+            ax.scatter(*pose[-1, i, :2], 0.0, color=c, marker="s", s=30)
+    m = thinned(len(result.uav_t))
     x = result.uav_x
-    ax.plot(result.uav_ref[:, 0], result.uav_ref[:, 1], result.uav_ref[:, 2], color=REFERENCE_COLOR, ls="--",
+    ax.plot(result.uav_ref[m, 0], result.uav_ref[m, 1], result.uav_ref[m, 2], color=REFERENCE_COLOR, ls="--",
             lw=1.0, label="UAV reference")
-    ax.plot(x[:, 0], x[:, 1], x[:, 2], color=UAV_COLOR, lw=1.8, label="UAV")
+    ax.plot(x[m, 0], x[m, 1], x[m, 2], color=UAV_COLOR, lw=1.8, label="UAV")
     ax.scatter(*x[0, :3], color=UAV_COLOR, marker="o", facecolor="white", s=30)
     ax.scatter(*x[-1, :3], color=UAV_COLOR, marker="s", s=30)
     draw_target(ax, result.scenario)
     draw_obstacles(ax, result.scenario)
+    # The box of everything drawn (a collection does not move the limits by itself).
+    pts = np.vstack([pose[:, :, :2].reshape(-1, 2), x[:, :2], obstacle_points(result.scenario),
+                     np.asarray(result.scenario.target.position)[None]])
+    pad = 0.03 * max(float(np.ptp(pts[:, 0])), float(np.ptp(pts[:, 1])), 1.0)
+    ax.set_xlim(pts[:, 0].min() - pad, pts[:, 0].max() + pad)
+    ax.set_ylim(pts[:, 1].min() - pad, pts[:, 1].max() + pad)
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_zlabel("Z (m)")
     ax.set_zlim(0.0, 1.2 * max(float(x[:, 2].max()), result.scenario.uav.altitude))
     ax.set_box_aspect((1.0, 1.0, 0.45))
     ax.view_init(elev=28, azim=-60)
-    ax.legend(handles=ax.get_legend_handles_labels()[0] + _start_end_legend_handles(), loc="upper left",
-              fontsize="small", ncol=2)
+    handles = ax.get_legend_handles_labels()[0] + ([_team_legend_handle(n)] if many(n) else [])
+    ax.legend(handles=handles + _start_end_legend_handles(), loc="upper left", fontsize="small", ncol=2)
+    if many(n):
+        ugv_colorbar(fig, ax, n, shrink=0.6, pad=0.08)
     ax.set_title(_title(result, "trajectories of the UAV and the UGVs in 3D"))
     return fig
 
@@ -143,23 +187,40 @@ def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
 def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
     """UAV and UGV paths on the X-Y plane (m), with start and end markers."""
     fig, ax = _figure_axes(ax, (8.5, 7.5))
+    n = result.n_ugv
     pose = result.ugv_pose
+    colors = ugv_colors(n)
     draw_target(ax, result.scenario)
     draw_obstacles(ax, result.scenario)
+    m = thinned(len(result.uav_t))
     x = result.uav_x
-    ax.plot(x[:, 0], x[:, 1], color=UAV_COLOR, lw=1.8, label="UAV (its projection is the virtual leader)")
+    ax.plot(x[m, 0], x[m, 1], color=UAV_COLOR, lw=1.8, label="UAV (its projection is the virtual leader)")
     ax.plot(x[0, 0], x[0, 1], color=UAV_COLOR, marker="o", mfc="white", ls="none")
     ax.plot(x[-1, 0], x[-1, 1], color=UAV_COLOR, marker="s", ls="none")
-    for i, (name, c) in enumerate(zip(result.scenario.ugv_names, ugv_colors(result.n_ugv))):
-        ax.plot(pose[:, i, 0], pose[:, i, 1], color=c, lw=1.5, label=name)
-        ax.plot(pose[0, i, 0], pose[0, i, 1], color=c, marker="o", mfc="white", ms=7, ls="none")
-        ax.plot(pose[-1, i, 0], pose[-1, i, 1], color=c, marker="s", ms=6, ls="none")
+    if many(n):
+        ax.add_collection(LineCollection(_ugv_paths(result), colors=colors, linewidths=1.0), autolim=True)
+        size = marker_area(n, 40.0)
+        ax.scatter(pose[0, :, 0], pose[0, :, 1], s=size, facecolor="white", edgecolors=colors, linewidths=0.8,
+                   zorder=3)
+        ax.scatter(pose[-1, :, 0], pose[-1, :, 1], s=size, marker="s", color=colors, zorder=3)
+        ax.autoscale_view()
+        ugv_colorbar(fig, ax, n, shrink=0.8)
+    else:
+        idx = thinned(len(result.ugv_t))
+        for i, (name, c) in enumerate(zip(result.scenario.ugv_names, colors)):
+            ax.plot(pose[idx, i, 0], pose[idx, i, 1], color=c, lw=1.5, label=name)
+            ax.plot(pose[0, i, 0], pose[0, i, 1], color=c, marker="o", mfc="white", ms=7, ls="none")
+            ax.plot(pose[-1, i, 0], pose[-1, i, 1], color=c, marker="s", ms=6, ls="none")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(handles=ax.get_legend_handles_labels()[0] + _start_end_legend_handles(), loc="best",
-              fontsize="small")
+    handles = ax.get_legend_handles_labels()[0]
+    if many(n):  # below the plot: a big team fills it, and "best" does not see a LineCollection
+        handles = handles + [_team_legend_handle(n)] + _start_end_legend_handles()
+        fig.legend(handles=handles, loc="outside lower center", fontsize="small", ncol=3)
+    else:
+        ax.legend(handles=handles + _start_end_legend_handles(), loc="best", fontsize="small")
     ax.set_title(_title(result, "trajectories on the X-Y plane"))
     return fig
 
@@ -167,15 +228,21 @@ def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
 def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     """One top-view snapshot at time t (s): trails so far, robots with heading arrows, UAV, target, circle."""
     k = index_at(result.ugv_t, t)
+    n = result.n_ugv
     pose = result.ugv_pose
-    colors = ugv_colors(result.n_ugv)
+    colors = ugv_colors(n)
     draw_target(ax, result.scenario)
     draw_obstacles(ax, result.scenario, label=False)
-    for i, (name, c) in enumerate(zip(result.scenario.ugv_names, colors)):
-        ax.plot(pose[:k + 1, i, 0], pose[:k + 1, i, 1], color=c, lw=1.0, alpha=0.45)
-        ax.plot(pose[k, i, 0], pose[k, i, 1], color=c, marker="o", ms=7, ls="none", label=name)
-    m = index_at(result.uav_t, t)
-    uav = result.uav_x[:m + 1, :2]
+    if many(n):
+        ax.add_collection(LineCollection(_ugv_paths(result, k), colors=colors, linewidths=0.7, alpha=0.35))
+        ax.scatter(pose[k, :, 0], pose[k, :, 1], s=marker_area(n, 42.0), color=colors, zorder=3, lw=0)
+    else:
+        idx = thinned(k + 1)
+        for i, (name, c) in enumerate(zip(result.scenario.ugv_names, colors)):
+            ax.plot(pose[idx, i, 0], pose[idx, i, 1], color=c, lw=1.0, alpha=0.45)
+            ax.plot(pose[k, i, 0], pose[k, i, 1], color=c, marker="o", ms=7, ls="none", label=name)
+    mk = index_at(result.uav_t, t)
+    uav = result.uav_x[thinned(mk + 1), :2]
     ax.plot(uav[:, 0], uav[:, 1], color=UAV_COLOR, lw=0.8, alpha=0.45)
     ax.plot(uav[-1, 0], uav[-1, 1], color=UAV_COLOR, marker="X", ms=9, ls="none", label="UAV")
     # Zoom: the first panel shows the whole run, the others the robots now, the circle and the UAV.
@@ -186,10 +253,13 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     lo = np.minimum(pts.min(axis=0), np.asarray(result.scenario.target.position) - r) - 0.8
     hi = np.maximum(pts.max(axis=0), np.asarray(result.scenario.target.position) + r) + 0.8
     # Square limits, so that every panel keeps the same size at equal aspect.
-    arrow = 0.14 * set_square_limits(ax, lo, hi)
+    half = set_square_limits(ax, lo, hi)
+    # Arrows of 14 % of the panel, shorter in a big team: at most about the spacing on the circle, so that
+    # neighbours' arrows do not cover each other (and at least 2 % of the panel, to stay visible).
+    arrow = 0.14 * half if not many(n) else min(0.14 * half, max(0.8 * result.scenario.d_neigh, 0.02 * half))
     psi = pose[k, :, 2]
     ax.quiver(pose[k, :, 0], pose[k, :, 1], arrow * np.cos(psi), arrow * np.sin(psi), color=colors,
-              angles="xy", scale_units="xy", scale=1.0, width=0.008, zorder=3)
+              angles="xy", scale_units="xy", scale=1.0, width=0.008 if not many(n) else 0.003, zorder=3)
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.grid(True, alpha=0.3)
@@ -198,35 +268,51 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
 def plot_formation_snapshots(result: SimResult, axes=None) -> Figure:
     """Four top views (m): initial, coordinated motion, start of surrounding, final; headings as arrows."""
     fig, axes = _figure_panels(axes, 4, (11, 10.5), nrows=2, ncols=2)
-    for n, (ax, (label, t)) in enumerate(zip(axes, snapshot_times(result))):
-        _snapshot(ax, result, t, full_extent=n == 0)
-        ax.set_title(f"({'abcd'[n]}) {label}, t = {t:.1f} s")
+    n = result.n_ugv
+    for k, (ax, (label, t)) in enumerate(zip(axes, snapshot_times(result))):
+        _snapshot(ax, result, t, full_extent=k == 0)
+        ax.set_title(f"({'abcd'[k]}) {label}, t = {t:.1f} s")
     handles, _ = axes[0].get_legend_handles_labels()
+    if many(n):
+        handles.append(Line2D([], [], color="0.3", marker="o", ls="none", label=f"{n} UGVs (colour bar)"))
+        ugv_colorbar(fig, list(axes), n, shrink=0.6)
     handles.append(Line2D([], [], color="0.3", marker=r"$\rightarrow$", ms=14, ls="none", label="heading"))
     fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 6))
     fig.suptitle(_title(result, "formation snapshots (trails: path so far)"))
     return fig
 
 
-def _mark_events(axes, events):
-    """Dotted vertical lines at events [(label, time in s)] on axes, labelled on top of the first one."""
+EVENT_GAP = 0.03  # events closer than this fraction of the time axis share one label
+
+
+def _mark_events(axes, events, t0: float, t1: float):
+    """Dotted vertical lines at events [(label, time in s)] on axes, labelled upright above the first one
+    (whose time axis runs t0..t1 s); events closer than EVENT_GAP of the axis share a label, so that no
+    two labels overlap and none runs off the figure."""
     for ax in axes:
         for _, tm in events:
             ax.axvline(tm, color="0.35", ls=":", lw=1.0)
+    groups: list[tuple[float, list[str]]] = []
+    for label, tm in sorted(events, key=lambda e: e[1]):
+        text = f"{label} {tm:.1f} s"
+        if groups and tm - groups[-1][0] < EVENT_GAP * (t1 - t0):
+            groups[-1][1].append(text)
+        else:
+            groups.append((tm, [text]))
     top = axes[0].secondary_xaxis("top")
-    top.set_xticks([tm for _, tm in events], [f"{label} {tm:.1f} s" for label, tm in events], fontsize="small")
-    top.tick_params(labelrotation=25)
-    for label in top.get_xticklabels():
-        label.set_horizontalalignment("left")
+    top.set_xticks([tm for tm, _ in groups], ["\n".join(texts) for _, texts in groups], fontsize="small")
+    top.tick_params(labelrotation=90)
 
 
 def _vs_reference(result: SimResult, axes, cols, labels, scale, unit, min_span, what):
     fig, axes = _figure_panels(axes, 3, (9, 7.5), nrows=3, sharex=True)
+    m = thinned(len(result.uav_t))
+    t = result.uav_t[m]
     for ax, col, label in zip(axes, cols, labels):
-        ref = scale * result.uav_ref[:, col]
-        val = scale * result.uav_x[:, col]
-        ax.plot(result.uav_t, ref, color=REFERENCE_COLOR, ls="--", lw=1.5, label=f"{label} reference")
-        ax.plot(result.uav_t, val, color=UAV_COLOR, lw=1.0, label=label)
+        ref = scale * result.uav_ref[m, col]
+        val = scale * result.uav_x[m, col]
+        ax.plot(t, ref, color=REFERENCE_COLOR, ls="--", lw=1.5, label=f"{label} reference")
+        ax.plot(t, val, color=UAV_COLOR, lw=1.0, label=label)
         # A constant signal would otherwise be scaled up to show rounding noise.
         lo, hi = min(ref.min(), val.min()), max(ref.max(), val.max())
         if hi - lo < min_span:
@@ -236,9 +322,9 @@ def _vs_reference(result: SimResult, axes, cols, labels, scale, unit, min_span, 
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="small")
     if result.t_on_target is not None:
-        _mark_events(axes, [("UAV on target", result.t_on_target)])
+        _mark_events(axes, [("UAV on target", result.t_on_target)], t[0], t[-1])
     axes[-1].set_xlabel("time (s)")
-    axes[-1].set_xlim(result.uav_t[0], result.uav_t[-1])
+    axes[-1].set_xlim(t[0], t[-1])
     fig.suptitle(_title(result, what))
     return fig
 
@@ -267,57 +353,110 @@ def _phase_runs(phase: np.ndarray):
     return zip(starts, stops, phase[starts])
 
 
+def _series(t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Polylines (n, K, 2) of n series values (K, n) over times t (K,), for a LineCollection."""
+    return np.stack([np.broadcast_to(t, values.T.shape), values.T], axis=-1)
+
+
+def _phase_counts(ax, result: SimResult, idx):
+    """A big team's phases: how many UGVs are in each phase over time, stacked (dark is further along)."""
+    t = result.ugv_t[idx]
+    ph = result.ugv_phase[idx]
+    counts = [np.count_nonzero(ph == code, axis=1) for code in range(len(PHASE_NAMES))]
+    ax.stackplot(t, counts, colors=PHASE_COLORS, step="post", edgecolor="0.5", lw=0.3)
+    ax.set_ylim(0, result.n_ugv)
+    ax.set_ylabel("UGVs in\neach phase")
+    ax.grid(True, alpha=0.3, axis="y")
+
+
 def plot_distances(result: SimResult, axes=None) -> Figure:
     """Distances (m) to the target and between final angular neighbours over time (s), and each UGV's phase."""
+    n = result.n_ugv
+    big = many(n)
     fig, axes = _figure_panels(axes, 3, (10, 9), nrows=3, sharex=True,
-                               gridspec_kw={"height_ratios": [3, 3, 0.4 + 0.25 * result.n_ugv]})
+                               gridspec_kw={"height_ratios": [3, 3, 1.6 if big else 0.4 + 0.25 * n]})
     sc = result.scenario
-    t = result.ugv_t
-    xy = result.ugv_pose[:, :, :2]
+    idx = thinned(len(result.ugv_t))
+    t = result.ugv_t[idx]
+    xy = result.ugv_pose[idx, :, :2]
     names = sc.ugv_names
-    colors = ugv_colors(result.n_ugv)
+    colors = ugv_colors(n)
     d = np.linalg.norm(xy - target_position(result, t)[:, None, :], axis=2)
+    pairs = neighbour_pairs(result)
     ax = axes[0]
-    for i in range(result.n_ugv):
-        ax.plot(t, d[:, i], color=colors[i], lw=1.3, label=names[i])
+    if big:
+        ax.add_collection(LineCollection(_series(t, d), colors=colors, linewidths=0.8), autolim=True)
+        ax.autoscale_view()
+    else:
+        for i in range(n):
+            ax.plot(t, d[:, i], color=colors[i], lw=1.3, label=names[i])
     ax.axhline(sc.formation.d_targ, color="0.2", ls="--", lw=1.0, label=f"d_targ = {sc.formation.d_targ:g} m")
     ax.set_ylabel("distance to target (m)")
-    ax.legend(loc="upper right", fontsize="small", ncol=2)
+    ax.legend(loc="upper right", fontsize="small", ncol=1 if big else 2)
     ax = axes[1]
     handles = []
-    for i, j in neighbour_pairs(result):
-        dij = np.linalg.norm(xy[:, i] - xy[:, j], axis=1)
-        # A pair is drawn in both robots' colours: solid in one, dashed in the other on top.
-        a, = ax.plot(t, dij, color=colors[i], lw=1.6)
-        b, = ax.plot(t, dij, color=colors[j], lw=1.6, ls=(0, (3, 3)))
-        handles.append(((a, b), f"{names[i]}-{names[j]}"))
+    if big:
+        dij = np.stack([np.linalg.norm(xy[:, i] - xy[:, j], axis=1) for i, j in pairs], axis=1)
+        ax.add_collection(LineCollection(_series(t, dij), colors=[colors[i] for i, _ in pairs], linewidths=0.8),
+                          autolim=True)
+        ax.autoscale_view()
+    else:
+        for i, j in pairs:
+            dij = np.linalg.norm(xy[:, i] - xy[:, j], axis=1)
+            # A pair is drawn in both robots' colours: solid in one, dashed in the other on top.
+            a, = ax.plot(t, dij, color=colors[i], lw=1.6)
+            b, = ax.plot(t, dij, color=colors[j], lw=1.6, ls=(0, (3, 3)))
+            handles.append(((a, b), f"{names[i]}-{names[j]}"))
     d_neigh = survivor_d_neigh(sc, len(survivors(result)))
     ref = ax.axhline(d_neigh, color="0.2", ls="--", lw=1.0)
     handles.append((ref, f"d_neigh = {d_neigh:.3f} m"))
+    title = (f"final angular neighbours: {len(pairs)} pairs,\neach in its first UGV's colour" if big
+             else "final angular neighbours")
     ax.legend([h for h, _ in handles], [s for _, s in handles], handler_map={tuple: HandlerTuple(ndivide=1)},
-              loc="upper right", fontsize="small", ncol=2, title="final angular neighbours",
-              title_fontsize="small")
+              loc="upper right", fontsize="small", ncol=1 if big else 2, title=title, title_fontsize="small")
     ax.set_ylabel("neighbour distance (m)")
     for ax in axes[:2]:
         ax.grid(True, alpha=0.3)
-    _mark_events(axes[:2], milestones(result))
+    _mark_events(axes[:2], milestones(result), t[0], t[-1])
     ax = axes[2]
-    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2] if len(t) > 1 else 0.0))
-    for i in range(result.n_ugv):
-        for a, b, code in _phase_runs(result.ugv_phase[:, i]):
-            ax.broken_barh([(t[a], t[b - 1] + dt[b - 1] - t[a])], (i - 0.4, 0.8), color=PHASE_COLORS[code],
-                           lw=0)
-    ax.set_yticks(range(result.n_ugv), names)
-    for label, c in zip(ax.get_yticklabels(), colors):
-        label.set_color(c)
-    ax.set_ylim(result.n_ugv - 0.5, -0.5)
-    ax.set_ylabel("phase")
+    if big:
+        _phase_counts(ax, result, idx)
+        ugv_colorbar(fig, list(axes[:2]), n, shrink=0.8)
+    else:
+        tt = result.ugv_t
+        dt = np.diff(tt, append=tt[-1] + (tt[-1] - tt[-2] if len(tt) > 1 else 0.0))
+        for i in range(n):
+            for a, b, code in _phase_runs(result.ugv_phase[:, i]):
+                ax.broken_barh([(tt[a], tt[b - 1] + dt[b - 1] - tt[a])], (i - 0.4, 0.8), color=PHASE_COLORS[code],
+                               lw=0)
+        ax.set_yticks(range(n), names)
+        for label, c in zip(ax.get_yticklabels(), colors):
+            label.set_color(c)
+        ax.set_ylim(n - 0.5, -0.5)
+        ax.set_ylabel("phase")
     ax.set_xlabel("time (s)")
-    fig.legend(handles=[Patch(facecolor=c, edgecolor="0.5", label=n) for n, c in zip(PHASE_NAMES, PHASE_COLORS)],
+    fig.legend(handles=[Patch(facecolor=c, edgecolor="0.5", label=p) for p, c in zip(PHASE_NAMES, PHASE_COLORS)],
                loc="outside lower center", ncol=5, fontsize="small", title="phase", title_fontsize="small")
     ax.set_xlim(t[0], t[-1])
     fig.suptitle(_title(result, "distances to the target and between neighbours; phases"))
     return fig
+
+
+FLOOR_M = 1e-6  # m: the tracking figure draws smaller errors at this floor (a log axis has no zero)
+FLOOR_PCT = 1e-3  # %, the same for the neighbour error
+
+
+def _log_axis_with_floor(ax, lowest: float, floor: float, floor_text: str):
+    """A log y axis for values >= floor. When some value (lowest is the smallest) is below the floor, they
+    are drawn on it and a shaded band under the floor says so: no value looks like zero, none disappears."""
+    ax.set_yscale("log")
+    if lowest >= floor:
+        return
+    bottom = floor / 4
+    ax.set_ylim(bottom=bottom)
+    ax.axhspan(bottom, floor, color="0.92", lw=0, zorder=0)
+    ax.text(0.995, np.sqrt(bottom * floor), f"below {floor_text}: drawn at {floor_text}", fontsize="x-small",
+            color="0.35", ha="right", va="center", transform=ax.get_yaxis_transform())
 
 
 def plot_tracking(result: SimResult, axes=None) -> Figure:
@@ -325,22 +464,23 @@ def plot_tracking(result: SimResult, axes=None) -> Figure:
     UGVs' centroid from the target, the largest radius error, and the largest neighbour error."""
     fig, axes = _figure_panels(axes, 2, (10, 6), nrows=2, sharex=True)
     track = tracking(result)
+    track = track[thinned(len(track))]
     t = track[:, 0]
     ax = axes[0]
-    ax.plot(t, track[:, 3], color=UAV_COLOR, lw=1.3, label="UAV to target")
-    ax.plot(t, track[:, 6], color="tab:green", lw=1.3, label="UGV centroid to target")
-    ax.plot(t, track[:, 4], color="0.3", lw=1.3, label="largest |distance to target - d_targ|")
+    for col, color, label in ((3, UAV_COLOR, "UAV to target"), (6, "tab:green", "UGV centroid to target"),
+                              (4, "0.3", "largest |distance to target - d_targ|")):
+        ax.plot(t, np.maximum(track[:, col], FLOOR_M), color=color, lw=1.3, label=label)
     ax.set_ylabel("error (m)")
-    ax.set_yscale("symlog", linthresh=1e-3)
-    ax.legend(loc="upper right", fontsize="small")
+    _log_axis_with_floor(ax, float(track[:, [3, 4, 6]].min()), FLOOR_M, "1 µm")
+    ax.legend(loc="best", fontsize="small")
     ax = axes[1]
-    ax.plot(t, track[:, 5], color="0.3", lw=1.3)
+    ax.plot(t, np.maximum(track[:, 5], FLOOR_PCT), color="0.3", lw=1.3)
     ax.set_ylabel("largest neighbour error (%)")
-    ax.set_yscale("symlog", linthresh=0.1)
+    _log_axis_with_floor(ax, float(track[:, 5].min()), FLOOR_PCT, "0.001 %")
     ax.set_xlabel("time (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    _mark_events(axes, milestones(result))
+    _mark_events(axes, milestones(result), t[0], t[-1])
     ax.set_xlim(t[0], t[-1])
     fig.suptitle(_title(result, "tracking errors over time"))
     return fig

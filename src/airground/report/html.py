@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..sim.io import load_result
 from .figures import FIGURES, write_figures
+from .style import many
 
 ANIMATIONS = (("mission.mp4", "video/mp4"), ("mission.gif", "image/gif"))
 CSS = """
@@ -111,9 +112,20 @@ def _errors(sc, s: dict) -> str:
     headings = _table(["UGV", "heading error (deg)"], rows)
     source = f"<p>Paper's numbers: {escape(paper.source)}.</p>" if paper.source else (
         "<p>This scenario has no published numbers.</p>")
+    if many(sc.n_ugv):  # a row per UGV: folded, under a line with the worst of them
+        distance = _folded(distance, f"{len(s['distance_to_target'])} UGVs, largest error "
+                           f"{s['max_distance_error_pct']:.2f} %")
+        headings = _folded(headings, f"{len(s['heading_error_deg'])} UGVs, largest error "
+                           f"{s['max_heading_error_deg']:.2f} deg")
+        neighbours = _folded(neighbours, f"{len(s['neighbour_distance'])} pairs, largest error "
+                             f"{s['max_neighbour_error_pct']:.2f} %, mean {s['mean_neighbour_error_pct']:.2f} %")
     return (f'<div class="tables"><div><h3>Distance to the target</h3>{distance}</div>'
             f"<div><h3>Heading error (facing the target)</h3>{headings}</div></div>"
             f"<h3>Distance between angular neighbours</h3>{neighbours}{source}")
+
+
+def _folded(table: str, summary: str) -> str:
+    return f"<details><summary>{escape(summary)} (show every row)</summary>{table}</details>"
 
 
 def write_report(run_dir) -> Path:

@@ -2,6 +2,9 @@
 
 import numpy as np
 from matplotlib import colormaps
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import ListedColormap, Normalize
+from matplotlib.ticker import MaxNLocator
 
 # tab10 without red (the target) and grey (broadcasts), in its usual order.
 _UGV_PALETTE = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
@@ -21,6 +24,44 @@ def ugv_colors(n: int) -> list:
         return list(_UGV_PALETTE[:n])
     cmap = colormaps["turbo"]
     return [cmap(k) for k in np.linspace(0.05, 0.95, n)]
+
+
+# Past this many UGVs a figure colours them by number along a colour bar instead of a legend entry each.
+LEGEND_MAX = 12
+MAX_POINTS = 5000  # samples drawn of one time series or path at most (every k-th, the last one kept)
+
+
+def many(n: int) -> bool:
+    """Whether a team of n UGVs is drawn with a colour bar and shared artists rather than one legend entry
+    and one artist per UGV."""
+    return n > LEGEND_MAX
+
+
+def thinned(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Indices of the samples of a series of k to draw: every m-th so that at most max_points (about), the
+    first and the last always."""
+    step = max(1, -(-k // max_points))
+    idx = np.arange(0, k, step)
+    return idx if len(idx) and idx[-1] == k - 1 else np.append(idx, k - 1)
+
+
+def marker_area(n: int, few: float = 36.0) -> float:
+    """Scatter marker area (points^2) of a team of n UGVs: smaller for big teams, so that markers on a
+    circle do not merge."""
+    return few if not many(n) else max(3.0, few * LEGEND_MAX / n)
+
+
+def ugv_colorbar(fig, ax, n: int, nbins: int = 5, **options):
+    """A colour bar of the UGVs' colours (ugv_colors) against their numbers R1, about nbins round numbers,
+    Rn, beside ax (an Axes or a list of them; options go to Figure.colorbar)."""
+    inner = [int(k) for k in MaxNLocator(nbins=nbins, integer=True, steps=[1, 2, 5, 10]).tick_values(1, n)
+             if 0.1 * n < k < 0.9 * n]
+    ticks = [1, *inner, n]
+    mappable = ScalarMappable(norm=Normalize(0.5, n + 0.5), cmap=ListedColormap(ugv_colors(n)))
+    bar = fig.colorbar(mappable, ax=ax, ticks=ticks, **options)
+    bar.set_ticklabels([f"R{k}" for k in ticks])
+    bar.set_label(f"UGV, by number (R1 .. R{n})")
+    return bar
 
 
 def circle_xy(center, radius: float, n: int = 200) -> np.ndarray:
