@@ -277,3 +277,37 @@ def test_a_moving_target_gives_its_tracking_errors_as_columns():
     assert row["tracking_final_max_radius_error"] == want["final"]["max_radius_error"]
     assert row["tracking_max_centroid_error"] == want["max_in_formation"]["centroid_error"]
     assert "tracking" not in row and row["status"] == "done"
+
+
+def test_sweep_axes_carry_units(tmp_path):
+    from airground.sweep import column_label, plot_sweep
+
+    sw = load_sweep(write(tmp_path, SMALL.replace("[axes]", '[axes]\n"network.uav_delay_s" = [0.5, 1.0]')))
+    rows = [run_one(t) for t in sw.tasks]
+    fig = plot_sweep(rows, sw, tmp_path / "sweep.png")
+    xlabels = [ax.get_xlabel() for ax in fig.axes if ax.get_xlabel()]
+    assert xlabels == ["network.uav_delay_s (s)", "n_ugv: team size (UGVs)"]
+    ylabels = [ax.get_ylabel() for ax in fig.axes]
+    assert "t_formation\nformation reached (s)" in ylabels and "min_separation\nclosest two UGVs (m)" in ylabels
+    assert all(y.endswith(")") for y in ylabels), ylabels
+    title = fig.get_suptitle()
+    assert "collisions = 0" in title and "uav_saturated_time = 0.0 s" in title, title
+    assert column_label("formation.d_targ") == "formation.d_targ (m)"
+
+
+def test_every_metric_column_has_a_label_with_its_unit():
+    from airground.scenario import LISTS, SECTIONS, key_unit
+    from airground.sweep import COLUMNS, Task
+
+    sc = load_scenario("escort").replace(duration=40.0)  # a moving target: the tracking columns too
+    row = run_one(Task({}, 0, sc, "k"))
+    numeric = {k for k, v in row.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    assert "tracking_max_centroid_error" in numeric or "tracking_final_centroid_error" in numeric
+    assert numeric - set(COLUMNS) == set(), "add the new columns to sweep.COLUMNS with their units"
+    # Scenario keys: every number declares its unit at the end of its meaning, but these.
+    unitless = {f"{name}.{f.name}" for name, cls in {**SECTIONS, **LISTS}.items()
+                for f in dataclasses.fields(cls) if f.type in (float, int, float | None, int | None)
+                and not f.metadata["choices"] and not key_unit(f"{name}.{f.name}")}
+    assert unitless == {"coordination.eps", "avoidance.max_turns", "tracking.ref_fraction", "parking.neigh_tol",
+                        "parking.gap_tol", "network.loss", "log.ugv_rate_hz", "log.uav_rate_hz"}
+    assert key_unit("network.uav_delay_s") == "s" and key_unit("duration") == "s" and key_unit("nope.x") == ""

@@ -652,6 +652,25 @@ def _check_consistency(sc: Scenario):
 
 MAX_PER_LINK = 2000  # UGVs: per-link inboxes take N^2 memory and time
 
+# Units a key's meaning ends with (", m"), as docs/scenario.md shows them.
+UNITS = ("m", "s", "m/s", "m/s^2", "rad", "rad/s", "deg", "degrees", "Hz", "%", "1/s", "1/s^2", "1/s^3", "m s",
+         "rad s")
+_TOP_LEVEL_UNITS = {"duration": "s"}
+
+
+def key_unit(dotted: str) -> str:
+    """The unit of a scenario key, "network.uav_delay_s" -> "s", read from its meaning ("..., s"); "" when
+    it has none (a count, a fraction, a name) or is not a scenario key."""
+    if dotted in _TOP_LEVEL_UNITS:
+        return _TOP_LEVEL_UNITS[dotted]
+    section, _, name = dotted.partition(".")
+    cls = SECTIONS.get(section) or LISTS.get(section) or (Obstacle if section == "obstacles" else None)
+    f = {f.name: f for f in fields(cls)}.get(name) if cls else None
+    if f is None:
+        return ""
+    last = f.metadata["doc"].split(";")[0].rsplit(", ", 1)[-1].strip()
+    return last if last in UNITS else ""
+
 
 def builtin_names() -> list[str]:
     """Names of the built-in scenarios."""

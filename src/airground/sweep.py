@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import MAX_SEED, Scenario, ScenarioError, load_scenario, name_and_description, read_toml
+from .scenario import MAX_SEED, Scenario, ScenarioError, key_unit, load_scenario, name_and_description, read_toml
 from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
@@ -42,6 +42,48 @@ MIN_START_SIDE = 2.0  # m, the n_ugv start rectangle is at least this wide and t
 MIN_START_GAP = 1.0  # m, and UGVs start at least this (and 4 ugv.radius) apart
 # Summary keys that describe a run rather than measure it: in the table, not plotted.
 NOT_PLOTTED = {"seed", "n_ugv", "d_targ", "d_neigh"}
+# The columns of runs.csv as sweep.png labels them: column -> (what it is, unit). Scenario keys (the axes)
+# take their unit from the key's declaration (scenario.key_unit).
+_TRACKING = {"uav_error": ("UAV from the target", "m"), "max_radius_error": ("largest radius error", "m"),
+             "max_neighbour_error_pct": ("largest neighbour error", "%"),
+             "centroid_error": ("UGV centroid from the target", "m")}
+COLUMNS = {
+    "n_ugv": ("team size", "UGVs"),
+    "seed": ("seed", ""),
+    "t_end": ("end of the run", "s"),
+    "t_formation": ("formation reached", "s"),
+    "t_uav_on_target": ("UAV on target", "s"),
+    "d_targ": ("circle radius", "m"),
+    "d_neigh": ("neighbour distance", "m"),
+    "max_distance_error_pct": ("largest distance error", "%"),
+    "max_neighbour_error_pct": ("largest neighbour error", "%"),
+    "mean_neighbour_error_pct": ("mean neighbour error", "%"),
+    "max_heading_error_deg": ("largest heading error", "deg"),
+    "min_separation": ("closest two UGVs", "m"),
+    "min_obstacle_clearance": ("closest to an obstacle", "m"),
+    "collisions": ("collisions", "count"),
+    "uav_final_error": ("UAV final error", "m"),
+    "uav_saturated_time": ("UAV rotors saturated", "s"),
+    "wall_time_s": ("wall-clock time", "s"),
+    **{f"tracking_final_{k}": (f"final: {what}", unit) for k, (what, unit) in _TRACKING.items()},
+    **{f"tracking_max_{k}": (f"in formation, max: {what}", unit) for k, (what, unit) in _TRACKING.items()},
+}
+
+
+def column_label(column: str) -> str:
+    """An axis label of a runs.csv column with its unit: "t_formation: formation reached (s)",
+    "network.uav_delay_s (s)"; the bare name when its unit is not known."""
+    if column in COLUMNS:
+        what, unit = COLUMNS[column]
+        return f"{column}: {what}" + (f" ({unit})" if unit else "")
+    unit = key_unit(column)
+    return f"{column} ({unit})" if unit else column
+
+
+def _unit_after(column: str) -> str:
+    """" s" after a value of column, or "" (no unit, a count)."""
+    unit = COLUMNS[column][1] if column in COLUMNS else key_unit(column)
+    return "" if unit in ("", "count", "UGVs") else (unit if unit == "%" else f" {unit}")
 
 
 class SweepError(ScenarioError):
@@ -397,10 +439,11 @@ def _is_number(v) -> bool:
 
 
 def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
-    """sweep.png: the fraction of runs done and each varying metric against each axis.
+    """sweep.png: the fraction of runs done and each varying metric against each axis; returns the Figure.
 
     Each series is one combination of the other axes (or all runs, past 8 combinations); markers are
-    medians over seeds, thick bars the interquartile range, thin bars min to max.
+    medians over seeds, thick bars the interquartile range, thin bars min to max. Axes are labelled with
+    their units (column_label).
     """
     from matplotlib.figure import Figure
 
@@ -425,11 +468,13 @@ def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
     grid = fig.subplots(len(panels), len(axes), squeeze=False, sharex="col")
     title = f"sweep {sw.name}: {len(rows)} runs of {sw.base.name}, {len(sw.seeds)} seeds each point"
     if constant:
-        title += "\nthe same in every run: " + ", ".join(f"{c} = {_cell(v)}" for c, v in constant.items())
+        title += "\nthe same in every run: " + ", ".join(f"{c} = {_cell(v)}{_unit_after(c)}"
+                                                         for c, v in constant.items())
     fig.suptitle(title, fontsize=10)
     for j, a in enumerate(axes):
         _plot_axis(grid[:, j], rows, a, [b for b in axes if b != a and b != "seed"], panels)
     fig.savefig(path, dpi=dpi)
+    return fig
 
 
 def _plot_axis(column, rows, a, others, panels):
@@ -444,7 +489,7 @@ def _plot_axis(column, rows, a, others, panels):
         others, groups = [], [()]
     cmap = matplotlib.colormaps["viridis"]
     for k, g in enumerate(groups):
-        label = ", ".join(f"{b} = {_cell(v)}" for b, v in zip(others, g)) or "all runs"
+        label = ", ".join(f"{b} = {_cell(v)}{_unit_after(b)}" for b, v in zip(others, g)) or "all runs"
         color = cmap(0.9 * k / max(len(groups) - 1, 1))
         dx = (k - (len(groups) - 1) / 2) * 0.4 * gap / len(groups)
         sel = [[r for r in rows if r[a] == v and tuple(r[b] for b in others) == g] for v in values]
@@ -461,11 +506,12 @@ def _plot_axis(column, rows, a, others, panels):
             ax.errorbar(x, med, yerr=[med - q1, q3 - med], fmt="o-", color=color, ms=3, lw=1,
                         elinewidth=2.0, capsize=0, label=label)
     for ax, m in zip(column, panels):
-        ax.set_ylabel("fraction done" if m == "done" else m, fontsize=8)
+        ax.set_ylabel("fraction of runs done" if m == "done" else "\n".join(column_label(m).split(": ", 1)),
+                      fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
     column[0].legend(fontsize=6, ncol=2, loc="best")
     bottom = column[-1]
-    bottom.set_xlabel(a)
+    bottom.set_xlabel(column_label(a))
     if not numeric:
         bottom.set_xticks(xs, [_cell(v) for v in values])
