@@ -1,8 +1,13 @@
 """The command line as a newcomer meets it: progress on stderr, the compile notice, --quiet."""
 
+import argparse
 import io
+import json
+import os
+import shlex
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +146,184 @@ def test_cache_is_warm_sees_another_checkout_and_an_edit(tmp_path, monkeypatch):
     assert not cache_is_warm([load("a", 2)])  # an edit
     sys.modules.pop("kernels_for_the_test", None)
     assert cache_is_warm()  # the engine's kernels, compiled in this session
+
+
+# ---- a newcomer's first hour ------------------------------------------------------------------------------
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _using_it() -> list[list[str]]:
+    """The commands of the README's "Using it" block, as argument lists ("[--gif]" taken as given)."""
+    text = README.read_text()
+    block = text[text.index("## Using it"):].split("```sh\n", 1)[1].split("```", 1)[0]
+    lines = [line.split("#", 1)[0].replace("[", "").replace("]", "") for line in block.splitlines()]
+    return [shlex.split(line) for line in lines if line.strip()]
+
+
+def test_readme_commands_parse_and_say_how_to_reach_them():
+    from airground.cli import build_parser
+
+    commands = _using_it()
+    assert len(commands) >= 10 and all(c[0] == "airground" for c in commands)
+    for argv in commands:
+        build_parser().parse_args(argv[1:])  # exits 2 on an unknown command or option
+    names = [c[1] for c in commands]
+    assert names.index("new") < [k for k, c in enumerate(commands) if "my-team.toml" in c and c[1] == "run"][0]
+    text = README.read_text()
+    assert ". .venv/bin/activate" in text and ".venv/bin/airground" in text
+
+
+def test_readme_first_steps_in_a_fresh_shell(tmp_path):
+    """In a fresh shell with a bare PATH, activating the venv gives 'airground'; the README's own scenario
+    file comes from 'airground new' and runs."""
+    activate = Path(sys.executable).parent / "activate"
+    if not activate.exists():
+        pytest.skip("the tests do not run in a venv")
+    env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", str(tmp_path))}
+    for k in ("AIRGROUND_CACHE_DIR", "NUMBA_CACHE_DIR", "XDG_CACHE_HOME"):
+        if k in os.environ:
+            env[k] = os.environ[k]
+    new, run = [c for c in _using_it() if "my-team.toml" in c]
+    script = (f". {shlex.quote(str(activate))} && airground --version && {shlex.join(new)} && "
+              f"{shlex.join([a for a in run if a != '--animate'])} --no-figures --quiet")
+    p = subprocess.run(["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert p.stdout.startswith("airground ") and "my-team: done" in p.stdout
+    assert (tmp_path / "runs" / "a" / "summary.json").is_file()
+
+
+def test_version(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out == f"airground {version('airground')}\n"
+
+
+def test_new_writes_a_commented_starter_that_runs_and_never_replaces_a_file(tmp_path, capsys):
+    path = tmp_path / "teams" / "my-team.toml"
+    assert main(["new", str(path)]) == 0
+    text = path.read_text()
+    assert text.startswith("#:schema ./scenario.schema.json\n")
+    assert sum(line.lstrip().startswith("#") for line in text.splitlines()) >= 10
+    assert (tmp_path / "teams" / "scenario.schema.json").is_file()
+    sc = load_scenario(path)
+    assert sc.name == "my-team" and sc.n_ugv >= 3
+    assert simulate(sc).status.label == "done"
+    capsys.readouterr()
+    path.write_text("# mine\n")
+    assert main(["new", str(path)]) == 2
+    assert "already exists" in capsys.readouterr().err and path.read_text() == "# mine\n"
+    assert main(["new", str(tmp_path / "x.txt")]) == 2
+    other = tmp_path / "b"
+    other.mkdir()
+    (other / "scenario.schema.json").write_text("not ours")
+    assert main(["new", str(other / "t.toml")]) == 0
+    assert (other / "scenario.schema.json").read_text() == "not ours" and "kept" in capsys.readouterr().err
+
+
+def test_every_option_says_its_meaning_unit_and_default():
+    from airground.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help and len(action.help) > 15, (name, action.dest)
+            takes_value = action.nargs != 0
+            if takes_value and action.option_strings:
+                assert "default" in action.help, (name, action.dest, action.help)
+    fly = {a.dest: a.help for a in sub.choices["fly"]._actions}
+    assert ", m (default: -12 -9 3)" in fly["start"] and ", s (default: 25)" in fly["duration"]
+    assert "(default: bresciani)" in fly["params"]
+
+
+def test_list_is_aligned(capsys):
+    from airground.scenario import builtin_names
+
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == builtin_names()
+    starts = {len(line) - len(line[len(line.split()[0]):].lstrip()) for line in lines}
+    assert len(starts) == 1
+
+
+def test_a_big_team_prints_the_largest_errors_not_every_row(capsys):
+    from airground.cli import format_table
+    from airground.metrics import summary
+
+    sc = load_scenario("even-50")
+    text = format_table(summary(simulate(sc)), sc.paper)
+    assert len(text.splitlines()) < 20 and text.count("more with smaller errors") == 2
+
+
+# ---- the JSON Schema of scenario files --------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def validator():
+    from jsonschema import Draft7Validator
+
+    from airground.scenario import json_schema
+
+    schema = json_schema()
+    Draft7Validator.check_schema(schema)
+    return Draft7Validator(schema)
+
+
+def test_every_builtin_scenario_and_the_starter_fit_the_schema(validator, tmp_path):
+    import tomllib
+    from importlib import resources
+
+    from airground.scenario import builtin_names
+
+    for name in builtin_names():
+        data = tomllib.loads(resources.files("airground.scenarios").joinpath(f"{name}.toml").read_text())
+        assert not list(validator.iter_errors(data)), name
+    assert main(["new", str(tmp_path / "s.toml")]) == 0
+    assert not list(validator.iter_errors(tomllib.loads((tmp_path / "s.toml").read_text())))
+
+
+@pytest.mark.parametrize("edit, where", [
+    (lambda d: d["formation"].update(d_tar=2.0), "d_tar"),  # a misspelt key
+    (lambda d: d.update(formations={}), "formations"),
+    (lambda d: d["formation"].update(d_targ=-2.0), "d_targ"),  # out of range
+    (lambda d: d["formation"].update(spacing="odd"), "spacing"),  # not a choice
+    (lambda d: d["ugv"].update(poses=[[0.0, 0.0]]), "poses"),  # the wrong shape
+    (lambda d: d["network"].update(uav_delay_s="half a second"), "uav_delay_s"),  # the wrong type
+    (lambda d: d.pop("uav"), "uav"),  # a required table
+    (lambda d: d.update(obstacles=[{"center": [1.0, 1.0]}]), "obstacles"),  # half a circle
+    (lambda d: d.update(obstacles=[{"center": [1.0, 1.0], "radius": 1.0, "vertices": [[0, 0], [1, 0], [0, 1]]}]),
+     "obstacles"),
+    (lambda d: d.update(name="a/b"), "name"),
+])
+def test_a_bad_key_or_value_fails_the_schema(validator, edit, where):
+    import copy
+
+    data = copy.deepcopy(load_scenario("paper-3").to_dict())
+    assert not list(validator.iter_errors(data))
+    edit(data)
+    errors = list(validator.iter_errors(data))
+    assert errors and any(where in (e.message + str(list(e.absolute_path))) or where in str(e.schema_path)
+                          for e in errors), [e.message for e in errors]
+
+
+def test_schema_command_and_the_key_table(tmp_path, capsys, validator):
+    from dataclasses import fields
+
+    from airground.scenario import SECTIONS, json_schema
+
+    assert main(["schema"]) == 0
+    assert json.loads(capsys.readouterr().out) == json_schema()
+    assert main(["schema", "--out", str(tmp_path / "s.json")]) == 0
+    assert json.loads((tmp_path / "s.json").read_text()) == json_schema()
+    props = json_schema()["properties"]
+    for name, cls in SECTIONS.items():  # the same keys as docs/scenario.md, with their meanings and defaults
+        assert set(props[name]["properties"]) == {f.name for f in fields(cls)}
+        for f in fields(cls):
+            assert props[name]["properties"][f.name]["description"].startswith(f.metadata["doc"])
+    assert props["formation"]["properties"]["d_targ"] == {
+        "description": "radius of the circle around the target, m", "type": "number", "exclusiveMinimum": 0,
+        "default": 2.0}

@@ -3,6 +3,7 @@ the file, the key, the value and what is allowed. Every key is declared once, in
 with its default, its allowed range and its meaning; docs/scenario.md documents the same keys."""
 
 import dataclasses
+import inspect
 import math
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -705,3 +706,90 @@ def load_scenario(name_or_path) -> Scenario:
     """A built-in scenario by name (e.g. "paper-3") or a scenario file by path; raises ScenarioError."""
     raw, source, _, stem = read_toml(name_or_path, BUILTIN_PACKAGE, "scenario")
     return scenario_from_dict(raw, source, default_name=stem)
+
+
+# ---------------------------------------------------------------------------------------------------
+# JSON Schema of scenario files, from the declarations above (as docs/scenario.md)
+
+SCHEMA_TITLE = "airground scenario"
+_ARRAYS = {"vec2": (2, "x, y"), "vec3": (3, "x, y, z"), "poses": (3, "x, y, psi"), "waypoints": (3, "t, x, y"),
+           "intervals": (2, "t0, t1"), "points": (2, "x, y")}
+
+
+def _numbers(n: int) -> dict:
+    return {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
+
+
+def _key_schema(f) -> dict:
+    meta = f.metadata
+    kind = meta["kind"]
+    if kind in ("vec2", "vec3"):
+        out = _numbers(_ARRAYS[kind][0])
+    elif kind in _ARRAYS:
+        out = {"type": "array", "items": _numbers(_ARRAYS[kind][0])}
+        if kind == "poses":
+            out["minItems"] = 2
+        if kind == "points":
+            out["minItems"] = 3
+    elif kind == "floats":
+        out = {"type": "array", "items": {"type": "number"}}
+    elif kind == "strings":
+        out = {"type": "array", "items": {"type": "string"}}
+    elif meta["choices"] is not None:
+        out = {"type": "string", "enum": list(meta["choices"])}
+    elif f.type in (str, "str"):
+        out = {"type": "string"}
+    else:
+        out = {"type": "integer" if f.type in (int, "int") else "number"}
+        for k, word in (("gt", "exclusiveMinimum"), ("ge", "minimum"), ("lt", "exclusiveMaximum"), ("le", "maximum")):
+            if meta[k] is not None:
+                out[word] = meta[k]
+    default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+    doc = meta["doc"]
+    if default is not dataclasses.MISSING and default is not None:
+        out["default"] = [list(v) if isinstance(v, tuple) else v for v in default] if isinstance(
+            default, tuple) else default
+    elif default is None:
+        doc += " (not set by default)"
+    return {"description": doc, **out}
+
+
+def _table_schema(cls, description: str = "") -> dict:
+    keys = fields(cls)
+    out = {"type": "object", "additionalProperties": False,
+           "properties": {f.name: _key_schema(f) for f in keys}}
+    required = [f.name for f in keys if f.default is REQUIRED and f.default_factory is REQUIRED]
+    if required:
+        out["required"] = required
+    doc = description or inspect.cleandoc(cls.__doc__ or "")
+    if doc and not doc.startswith(cls.__name__ + "("):
+        out["description"] = doc
+    return out
+
+
+def json_schema() -> dict:
+    """A JSON Schema (draft 7) of scenario files, made from the key declarations above, as docs/scenario.md
+    is: editors that read JSON Schema for TOML (Taplo, Even Better TOML: a first line `#:schema PATH`)
+    complete and check the keys. It checks each key and value alone; what only the whole scenario can tell
+    (UGVs that start too close, a failure naming no UGV) is left to load_scenario."""
+    obstacle = _table_schema(Obstacle)
+    obstacle["oneOf"] = [{"required": ["center", "radius"], "not": {"required": ["vertices"]}},
+                         {"required": ["vertices"], "not": {"anyOf": [{"required": ["center"]},
+                                                                       {"required": ["radius"]}]}}]
+    properties = {
+        "name": {"type": "string", "minLength": 1, "pattern": r"^[^/\\\s]([^/\\]*[^/\\\s])?$",
+                 "description": TOP_LEVEL["name"] + " (default: the file's stem; no slashes)"},
+        "description": {"type": "string", "description": TOP_LEVEL["description"], "default": ""},
+        "seed": {"type": "integer", "minimum": 0, "maximum": MAX_SEED, "default": 0,
+                 "description": TOP_LEVEL["seed"]},
+        "duration": {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_DURATION, "default": 300.0,
+                     "description": TOP_LEVEL["duration"]},
+        **{name: _table_schema(cls) for name, cls in SECTIONS.items()},
+        **{name: {"type": "array", "items": _table_schema(cls), "description": inspect.cleandoc(cls.__doc__)}
+           for name, cls in LISTS.items()},
+        "obstacles": {"type": "array", "items": obstacle, "description": TOP_LEVEL["obstacles"]},
+    }
+    return {"$schema": "http://json-schema.org/draft-07/schema#", "title": SCHEMA_TITLE,
+            "description": "A scenario file of airground (docs/scenario.md), made by 'airground schema'.",
+            "type": "object", "additionalProperties": False, "required": ["target", "ugv", "uav"],
+            "properties": properties}
