@@ -311,3 +311,16 @@ def test_every_metric_column_has_a_label_with_its_unit():
     assert unitless == {"coordination.eps", "avoidance.max_turns", "tracking.ref_fraction", "parking.neigh_tol",
                         "parking.gap_tol", "network.loss", "log.ugv_rate_hz", "log.uav_rate_hz"}
     assert key_unit("network.uav_delay_s") == "s" and key_unit("duration") == "s" and key_unit("nope.x") == ""
+
+
+def test_the_numbers_of_docs_sweep_md_are_current():
+    """docs/sweep.md's measured part is what tools/sweep_doc.py makes from a run of delay-vs-team (300
+    deterministic runs, in this process)."""
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    sys.path.insert(0, str(tools))
+    try:
+        import sweep_doc
+    finally:
+        sys.path.remove(str(tools))
+    page = sweep_doc.PAGE.read_text()
+    assert sweep_doc.render(page, sweep_doc.rows()) == page, "run: python tools/sweep_doc.py"
