@@ -1,9 +1,17 @@
-"""Figures, animation, HTML report and robotics log formats (MCAP, Rerun) of a run: they only read a SimResult."""
+"""Figures, animation, HTML report and robotics log formats (MCAP, Rerun) of a run: they only read a SimResult.
 
-from .animation import write_animation
-from .figures import FIGURES, write_figures
-from .html import write_report
-from .mcap_log import write_mcap
-from .rerun_log import write_rerun
+The names below are imported on first use, so that a run without figures (or report.progress alone) does
+not load matplotlib and ffmpeg."""
 
-__all__ = ["FIGURES", "write_figures", "write_animation", "write_report", "write_mcap", "write_rerun"]
+import importlib
+
+_WHERE = {"FIGURES": "figures", "write_figures": "figures", "write_animation": "animation",
+          "write_report": "html", "write_mcap": "mcap_log", "write_rerun": "rerun_log"}
+
+__all__ = list(_WHERE)
+
+
+def __getattr__(name):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
