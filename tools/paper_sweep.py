@@ -35,7 +35,7 @@ def run_one(args) -> dict:
     n, seed, spacing, duration, overrides = args
     from airground import simulate
     from airground.metrics import summary
-    from airground.mission import PHASE_NAMES
+    from airground.brain.records import PHASE_NAMES
 
     start = time.perf_counter()
     r = simulate(team(n, seed, spacing, duration, overrides))
