@@ -21,31 +21,46 @@ class _Parser(argparse.ArgumentParser):
 
 
 def format_table(s: dict, paper) -> str:
-    """The paper's Table I/II layout: desired, actual and error per distance, the paper's numbers beside."""
+    """The paper's Table I/II layout: desired, actual and error per distance, the paper's numbers beside ours
+    matched by UGV and by pair label (metrics.published_pairs); pairs the paper lists that are not neighbours
+    in our final formation follow as "paper only" rows."""
+    from .metrics import error_pct, published_pairs
+
     has_paper = bool(paper.neighbour_actual)
     head = f"{'distance':<14}{'desired':>9}{'actual':>9}{'error %':>9}"
     if has_paper:
         head += f"   {'paper':<8}{'actual':>8}{'error %':>9}"
     lines = [head, "-" * len(head)]
-    for k, r in enumerate(s["distance_to_target"]):
+    for r in s["distance_to_target"]:
         line = f"{r['ugv'] + ' to T':<14}{r['desired']:9.3f}{r['actual']:9.3f}{r['error_pct']:9.2f}"
+        k = int(r["ugv"][1:]) - 1
         if has_paper and k < len(paper.distance_actual):
-            line += f"   {'':<8}{paper.distance_actual[k]:8.2f}{0.0:9.2f}"
+            pa = paper.distance_actual[k]
+            line += f"   {'':<8}{pa:8.2f}{error_pct(pa, r['desired']):9.2f}"
         lines.append(line)
-    for k, r in enumerate(s["neighbour_distance"]):
+    published = published_pairs(paper)
+    for r in s["neighbour_distance"]:
         a, b = r["pair"]
         line = f"{a + ' to ' + b:<14}{r['desired']:9.3f}{r['actual']:9.3f}{r['error_pct']:9.2f}"
-        if has_paper and k < len(paper.neighbour_actual):
-            line += (f"   {paper.neighbour_pairs[k] if k < len(paper.neighbour_pairs) else '':<8}"
-                     f"{paper.neighbour_actual[k]:8.2f}{paper.neighbour_error_pct[k]:9.2f}")
+        if has_paper and frozenset((a, b)) in published:
+            label, pa, pe = published.pop(frozenset((a, b)))
+            line += f"   {label:<8}{pa:8.2f}{pe:9.2f}"
         lines.append(line)
+    if has_paper:
+        for label, pa, pe in published.values():
+            lines.append(f"{'(paper only)':<14}{'':>9}{'':>9}{'':>9}   {label:<8}{pa:8.2f}{pe:9.2f}")
     lines.append("-" * len(head))
-    ours = f"neighbour error max {s['max_neighbour_error_pct']:.2f} %, mean {s['mean_neighbour_error_pct']:.2f} %"
+    if s["neighbour_distance"]:
+        ours = (f"neighbour error max {s['max_neighbour_error_pct']:.2f} %, mean "
+                f"{s['mean_neighbour_error_pct']:.2f} %")
+    else:
+        ours = f"no neighbour pairs: {len(s['survivors'])} UGV left"
     if has_paper and paper.neighbour_error_pct:
         pe = paper.neighbour_error_pct
         ours += f"   (paper: max {max(pe):.2f} %, mean {sum(pe) / len(pe):.2f} %)"
     lines.append(ours)
-    lines.append(f"heading error max {s['max_heading_error_deg']:.2f} deg, min separation "
+    against = " (against the target's motion)" if s.get("heading_reference") == "motion" else ""
+    lines.append(f"heading error max {s['max_heading_error_deg']:.2f} deg{against}, min separation "
                  f"{s['min_separation']:.3f} m, collisions {s['collisions']}, UAV final error "
                  f"{s['uav_final_error'] * 100:.2f} cm")
     if s["min_obstacle_clearance"] is not None:

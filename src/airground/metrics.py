@@ -24,9 +24,31 @@ def angular_neighbours(positions, target) -> list[tuple[int, int]]:
     rel = np.asarray(positions)[:, :2] - np.asarray(target)
     order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")
     n = len(order)
+    if n < 2:  # one UGV has no neighbour
+        return []
     if n == 2:
         return [tuple(sorted((int(order[0]), int(order[1]))))]
     return [tuple(sorted((int(order[k]), int(order[(k + 1) % n])))) for k in range(n)]
+
+
+def published_pairs(paper) -> dict:
+    """The paper's neighbour numbers by pair: {frozenset of the two names: (label, actual, error_pct)}, in the
+    paper's order; labels are "R1-R2" (either order, spaces allowed); one that is not is left out."""
+    out = {}
+    for label, actual, err in zip(paper.neighbour_pairs, paper.neighbour_actual, paper.neighbour_error_pct):
+        a, sep, b = label.partition("-")
+        if sep and a.strip() and b.strip():
+            out[frozenset((a.strip(), b.strip()))] = (label, actual, err)
+    return out
+
+
+def target_velocity(result: SimResult, t: float) -> tuple[float, float]:
+    """How fast the target moves at time t (vx, vy), m/s: zero for a fixed target and after its last way-point."""
+    sc = result.scenario
+    if not sc.target.moves:
+        return 0.0, 0.0
+    _, _, vx, vy = target_at(float(t), sc.target.path(sc.duration))
+    return float(vx), float(vy)
 
 
 def target_position(result: SimResult, t) -> np.ndarray:
@@ -49,7 +71,8 @@ def survivor_d_neigh(sc, m: int) -> float:
 def survivors(result: SimResult) -> list[int]:
     """Indices of the UGVs that had not failed by the end of the run."""
     sc = result.scenario
-    failed = {sc.ugv_names.index(f.ugv) for f in sc.failures if f.at < result.t_end}
+    index = {name: i for i, name in enumerate(sc.ugv_names)}
+    failed = {index[f.ugv] for f in sc.failures if f.at < result.t_end}
     return [i for i in range(sc.n_ugv) if i not in failed]
 
 
@@ -86,20 +109,27 @@ def tracking(result: SimResult) -> np.ndarray:
 
 def summary(result: SimResult) -> dict:
     """The metrics of summary.json (see docs/outputs.md). With failures, the final errors are those of the
-    survivors, around the even polygon of the survivors."""
+    survivors, around the even polygon of the survivors. Everything is measured against the target where it
+    is at the end; while it still moves (an escort), the headings against the direction of its motion, which
+    the UGVs follow. Linear in the team size."""
     sc = result.scenario
     target = target_position(result, result.t_end)
+    moving = target_velocity(result, result.t_end)
     alive = survivors(result)
+    alive_set = set(alive)
+    all_names = sc.ugv_names
+    index = {name: i for i, name in enumerate(all_names)}
     final = result.final_poses[alive]
-    names = [sc.ugv_names[i] for i in alive]
+    names = [all_names[i] for i in alive]
     d_targ = sc.formation.d_targ
-    d_neigh = survivor_d_neigh(sc, len(alive))
+    d_neigh = survivor_d_neigh(sc, len(alive)) if len(alive) >= 2 else None
+    motion = math.hypot(*moving) > 0.0
     to_target = []
     headings = []
     for i, (x, y, psi) in enumerate(final):
         d = math.hypot(x - target[0], y - target[1])
         to_target.append({"ugv": names[i], "desired": d_targ, "actual": d, "error_pct": error_pct(d, d_targ)})
-        facing = math.atan2(target[1] - y, target[0] - x)
+        facing = math.atan2(moving[1], moving[0]) if motion else math.atan2(target[1] - y, target[0] - x)
         headings.append({"ugv": names[i], "value": math.degrees(abs(wrap(facing - psi)))})
     neighbours = []
     for i, j in angular_neighbours(final, target):
@@ -107,6 +137,7 @@ def summary(result: SimResult) -> dict:
         neighbours.append({"pair": [names[i], names[j]], "desired": d_neigh, "actual": d,
                            "error_pct": error_pct(d, d_neigh)})
     uav_final = result.uav_x[-1, :3]
+    goal = np.array([target[0], target[1], sc.uav.altitude])
     track = tracking(result) if sc.target.moves else None
     return {
         "scenario": sc.name,
@@ -122,18 +153,19 @@ def summary(result: SimResult) -> dict:
         "distance_to_target": to_target,
         "neighbour_distance": neighbours,
         "heading_error_deg": headings,
+        "heading_reference": "motion" if motion else "target",
         "max_distance_error_pct": max(r["error_pct"] for r in to_target),
-        "max_neighbour_error_pct": max(r["error_pct"] for r in neighbours),
-        "mean_neighbour_error_pct": float(np.mean([r["error_pct"] for r in neighbours])),
+        "max_neighbour_error_pct": max(r["error_pct"] for r in neighbours) if neighbours else None,
+        "mean_neighbour_error_pct": float(np.mean([r["error_pct"] for r in neighbours])) if neighbours else None,
         "max_heading_error_deg": max(r["value"] for r in headings),
         "min_separation": result.min_separation,
         "min_obstacle_clearance": result.min_obstacle_clearance,
         "collisions": result.collisions,
-        "uav_final_error": float(np.linalg.norm(uav_final - result.uav_goal)),
+        "uav_final_error": float(np.linalg.norm(uav_final - goal)),
         "uav_saturated_time": result.saturated_time,
         "diverged_vehicle": result.diverged_vehicle,
-        "failures": [{"ugv": f.ugv, "at": f.at, "failed": sc.ugv_names.index(f.ugv) not in alive,
-                      "position": [float(v) for v in result.final_poses[sc.ugv_names.index(f.ugv), :2]]}
+        "failures": [{"ugv": f.ugv, "at": f.at, "failed": index[f.ugv] not in alive_set,
+                      "position": [float(v) for v in result.final_poses[index[f.ugv], :2]]}
                      for f in sc.failures],
         "survivors": names,
         "tracking": None if track is None else _tracking_summary(track, result.t_formation),

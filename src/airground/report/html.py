@@ -6,6 +6,7 @@ import json
 from html import escape
 from pathlib import Path
 
+from ..metrics import published_pairs
 from ..sim.io import load_result
 from .figures import FIGURES, write_figures
 
@@ -77,42 +78,40 @@ def _outcome(s: dict) -> str:
     return _table(["outcome", "value"], rows)
 
 
-def _pair_label(a: str, b: str) -> frozenset:
-    return frozenset((a.strip(), b.strip()))
-
-
 def _errors(sc, s: dict) -> str:
-    """Tables of final distance errors (ours from summary.json, the paper's from the scenario file)."""
+    """Tables of final distance errors (ours from summary.json, the paper's from the scenario file, matched by
+    UGV name and by pair label)."""
     paper = sc.paper
     rows = []
     for k, d in enumerate(s["distance_to_target"]):
-        pa = paper.distance_actual[k] if k < len(paper.distance_actual) else None
+        i = int(d["ugv"][1:]) - 1
+        pa = paper.distance_actual[i] if i < len(paper.distance_actual) else None
         key = f"distance_to_target.{k}"
         rows.append([_name(d["ugv"]), _num(d["desired"], 3, key + ".desired"), _num(d["actual"], 3, key + ".actual"),
                      _num(d["error_pct"], 2, key + ".error_pct"), _num(pa, 3)])
     distance = _table(["UGV", "desired (m)", "actual (m)", "error (%)", "paper actual (m)"], rows)
-    published = {_pair_label(*p.split("-", 1)): (a, e) for p, a, e in
-                 zip(paper.neighbour_pairs, paper.neighbour_actual, paper.neighbour_error_pct) if "-" in p}
+    published = published_pairs(paper)
     rows = []
     for k, n in enumerate(s["neighbour_distance"]):
-        pa, pe = published.pop(_pair_label(*n["pair"]), (None, None))
+        _, pa, pe = published.pop(frozenset(n["pair"]), (None, None, None))
         key = f"neighbour_distance.{k}"
         rows.append([_name("-".join(n["pair"])), _num(n["desired"], 3, key + ".desired"),
                      _num(n["actual"], 3, key + ".actual"), _num(n["error_pct"], 2, key + ".error_pct"),
                      _num(pa, 2), _num(pe, 2)])
     # Pairs the paper lists that are not angular neighbours of our final formation.
-    for pair, (pa, pe) in published.items():
-        rows.append([_name("-".join(sorted(pair)) + " (paper only)"), _num(None, 3), _num(None, 3), _num(None, 2),
+    for label, pa, pe in published.values():
+        rows.append([_name(f"{label} (paper only)"), _num(None, 3), _num(None, 3), _num(None, 2),
                      _num(pa, 2), _num(pe, 2)])
     neighbours = _table(["pair", "desired (m)", "actual (m)", "error (%)", "paper actual (m)", "paper error (%)"],
                         rows)
     rows = [[_name(h["ugv"]), _num(h["value"], 2, f"heading_error_deg.{k}.value")]
             for k, h in enumerate(s["heading_error_deg"])]
     headings = _table(["UGV", "heading error (deg)"], rows)
+    facing = "against the target's motion" if s.get("heading_reference") == "motion" else "facing the target"
     source = f"<p>Paper's numbers: {escape(paper.source)}.</p>" if paper.source else (
         "<p>This scenario has no published numbers.</p>")
     return (f'<div class="tables"><div><h3>Distance to the target</h3>{distance}</div>'
-            f"<div><h3>Heading error (facing the target)</h3>{headings}</div></div>"
+            f"<div><h3>Heading error ({facing})</h3>{headings}</div></div>"
             f"<h3>Distance between angular neighbours</h3>{neighbours}{source}")
 
 

@@ -54,7 +54,8 @@ class SimResult:
     collisions: int
     saturated_time: float
     diverged_vehicle: str | None
-    uav_goal: np.ndarray  # (3,): the point at flight altitude above where the target is at t_end
+    uav_goal: np.ndarray  # (3,): the point at flight altitude above the target at the start (metrics.summary
+    # measures the UAV against where the target is at t_end)
     min_obstacle_clearance: float | None = None
 
     @property

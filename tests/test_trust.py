@@ -1,0 +1,118 @@
+"""Trust at the edges (issue 15): the headline numbers are measured against the right thing, and huge or
+odd values are refused before anything runs."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from airground import load_scenario, simulate
+from airground.cli import format_table
+from airground.metrics import angular_neighbours, summary
+from airground.sim.result import SimResult, Status
+from airground.uav.path import target_at
+
+
+def synthetic(sc, final, status=Status.DONE, t_end=10.0, uav=None) -> SimResult:
+    """A SimResult with the UGVs at their start poses at t = 0 and at `final` (N, 3) at t_end, the UAV at `uav`
+    (x, y, z) at the end: for the metrics, without a simulation."""
+    n = sc.n_ugv
+    start = np.array(sc.ugv.poses)
+    pose = np.stack([start, np.asarray(final, dtype=float)])
+    uav_x = np.zeros((2, 12))
+    uav_x[0, :3] = sc.uav.position
+    uav_x[1, :3] = uav if uav is not None else (*sc.target.position, sc.uav.altitude)
+    return SimResult(
+        scenario=sc, seed=0, status=status, t_end=t_end, t_formation=t_end if status == Status.DONE else None,
+        t_on_target=None, ugv_t=np.array([0.0, t_end]), ugv_pose=pose, ugv_u=np.zeros((2, n, 2)),
+        ugv_phase=np.zeros((2, n), dtype=np.int8), uav_t=np.array([0.0, t_end]), uav_x=uav_x,
+        uav_w=np.zeros((2, 4)), uav_ref=np.zeros((2, 6)), broadcasts=np.zeros((0, 5)), min_separation=1.0,
+        collisions=0, saturated_time=0.0, diverged_vehicle=None,
+        uav_goal=np.array([*sc.target.position, sc.uav.altitude]))
+
+
+def circle(n, d_targ, centre=(0.0, 0.0), facing="target"):
+    a = 2 * np.pi * np.arange(n) / n
+    x, y = centre[0] + d_targ * np.cos(a), centre[1] + d_targ * np.sin(a)
+    psi = a + np.pi if facing == "target" else np.full(n, facing)
+    return np.column_stack([x, y, psi])
+
+
+# ---- the headline numbers ---------------------------------------------------------------------------------
+
+def test_an_escort_is_measured_against_the_target_where_it_is_at_the_end():
+    sc = load_scenario("escort").replace(duration=60.0)
+    r = simulate(sc)
+    s = summary(r)
+    x, y, vx, vy = target_at(r.t_end, sc.target.path(sc.duration))
+    assert s["target"] == pytest.approx([x, y])
+    goal = np.array([x, y, sc.uav.altitude])
+    assert s["uav_final_error"] == pytest.approx(float(np.linalg.norm(r.uav_x[-1, :3] - goal)), abs=1e-12)
+    assert s["uav_final_error"] < 0.01  # not the 14 m to where the target started
+    # The UGVs follow the target's motion: their headings are measured against it.
+    assert s["heading_reference"] == "motion"
+    motion = math.atan2(vy, vx)
+    for h, p in zip(s["heading_error_deg"], r.final_poses):
+        assert h["value"] == pytest.approx(math.degrees(abs(math.remainder(motion - p[2], 2 * math.pi))), abs=1e-9)
+    assert s["max_heading_error_deg"] < 1.0
+    assert "against the target's motion" in format_table(s, sc.paper)
+
+
+def test_a_target_that_stopped_is_faced():
+    sc = load_scenario("paper-3").replace(**{"target.waypoints": [[5.0, 3.0, 4.0]], "duration": 20.0})
+    final = circle(3, sc.formation.d_targ, centre=(3.0, 4.0))
+    s = summary(synthetic(sc, final, t_end=20.0, uav=(3.0, 4.0, sc.uav.altitude)))
+    assert s["target"] == [3.0, 4.0] and s["heading_reference"] == "target"
+    assert s["uav_final_error"] == 0.0 and s["max_heading_error_deg"] < 1e-9
+    assert s["max_distance_error_pct"] < 1e-9
+
+
+def test_one_survivor_has_no_neighbour_rows():
+    sc = load_scenario("paper-3").replace(**{"formation.spacing": "even", "failures": [
+        {"ugv": "R1", "at": 1.0}, {"ugv": "R2", "at": 2.0}]})
+    final = circle(3, sc.formation.d_targ)
+    s = summary(synthetic(sc, final))
+    assert s["survivors"] == ["R3"] and s["neighbour_distance"] == []
+    assert s["max_neighbour_error_pct"] is None and s["mean_neighbour_error_pct"] is None and s["d_neigh"] is None
+    assert [f["failed"] for f in s["failures"]] == [True, True]
+    table = format_table(s, sc.paper)
+    assert "R3 to R3" not in table and "R3 to T" in table and "no neighbour pairs" in table
+    assert angular_neighbours(final[:1], (0.0, 0.0)) == []
+
+
+def test_the_cli_table_sets_the_papers_pairs_beside_ours_by_label():
+    sc = load_scenario("paper-5")
+    s = summary(synthetic(sc, circle(5, sc.formation.d_targ)))
+    lines = format_table(s, sc.paper).splitlines()
+    published = dict(zip(sc.paper.neighbour_pairs, zip(sc.paper.neighbour_actual, sc.paper.neighbour_error_pct)))
+    ours = [r["pair"] for r in s["neighbour_distance"]]
+    seen = set()
+    for line in lines:
+        if " to " in line and " to T" not in line:
+            a, _, b = line.split()[:3]
+            label = next((p for p in published if set(p.split("-")) == {a, b}), None)
+            if label is None:
+                assert len(line.split()) == 6, line  # no paper numbers beside a pair the paper does not list
+            else:
+                assert line.split()[6:9] == [label, f"{published[label][0]:.2f}", f"{published[label][1]:.2f}"]
+                seen.add(label)
+    only = [line.split()[2] for line in lines if line.startswith("(paper only)")]
+    assert seen | set(only) == set(published) and not seen & set(only)
+    assert ["R1", "R3"] not in ours and "R1-R3" in only  # the paper lists R1-R3; they are not our neighbours
+
+
+def test_summary_is_linear_in_the_team_size():
+    from airground.scenario import scenario_from_dict
+
+    n = 100_000
+    d_targ = 0.3 * n / math.pi  # neighbours 0.6 m apart
+    final = circle(n, d_targ)
+    sc = scenario_from_dict({"ugv": {"poses": final.tolist(), "radius": 0.2}, "target": {"position": [0.0, 0.0]},
+                             "formation": {"d_targ": d_targ, "spacing": "even"},
+                             "uav": {"position": [0.0, 0.0, 3.0]},
+                             "failures": [{"ugv": f"R{k}", "at": 1.0} for k in range(1, n, 1000)]}, "big")
+    start = time.perf_counter()
+    s = summary(synthetic(sc, final))
+    assert time.perf_counter() - start < 30.0  # the name list rebuilt per UGV took hours
+    assert len(s["distance_to_target"]) == n - 100 and len(s["neighbour_distance"]) == n - 100
