@@ -67,7 +67,7 @@ def without_wall_time(rows):
     ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = 0.5\n', "must be a non-empty list"),
     ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = []\n', "must be a non-empty list"),
     ('base = "paper-3"\nseeds = 2\n[axes]\n"coordination.k_lin" = [0.3, 0.3]\n', "must be distinct"),
-    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [1, 3]\n', "integers >= 2"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [1, 3]\n', "integers from 2 to 100000"),
     ('base = "paper-3"\nseeds = 2\n[axes]\nseed = [1, 2]\n', "cannot sweep seed"),
     ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [3]\n"ugv.poses" = [[[0, 0, 0], [1, 1, 0]]]\n',
      "cannot sweep both n_ugv and ugv.poses"),
@@ -247,7 +247,7 @@ def test_progress_shows_runs_done_and_time_left():
 
 def test_bad_engine_options_are_one_sentence(tmp_path):
     path = write(tmp_path, SMALL)
-    with pytest.raises(SweepError, match=r"workers = 0 is not allowed; it must be an integer >= 1\.$"):
+    with pytest.raises(SweepError, match=r"workers = 0 is not allowed; it must be an integer from 1 to 256\.$"):
         run_sweep(path, out_dir=tmp_path / "out", workers=0)
     with pytest.raises(SweepError, match="applies to local processes only"):
         run_sweep(path, out_dir=tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")

@@ -116,3 +116,87 @@ def test_summary_is_linear_in_the_team_size():
     s = summary(synthetic(sc, final))
     assert time.perf_counter() - start < 30.0  # the name list rebuilt per UGV took hours
     assert len(s["distance_to_target"]) == n - 100 and len(s["neighbour_distance"]) == n - 100
+
+
+# ---- huge values ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("change, words", [
+    ({"ugv.poses": [[1e308, 0.0, 0.0], [5.0, 5.0, 0.0], [9.0, 1.0, 0.0]]}, ["ugv.poses[0]", "|x|", "1e+06 m"]),
+    ({"ugv.poses": [[0.0, 0.0, 1e300], [5.0, 5.0, 0.0], [9.0, 1.0, 0.0]]}, ["ugv.poses[0]", "|psi|", "1000 rad"]),
+    ({"target.position": [0.0, -2e6]}, ["target.position", "|y|", "1e+06 m"]),
+    ({"target.velocity": [1e9, 0.0]}, ["target.velocity", "|x|", "1000 m/s"]),
+    ({"target.waypoints": [[1e300, 1.0, 1.0]]}, ["target.waypoints[0]", "|t|", "1e+06 s"]),
+    ({"uav.position": [0.0, 0.0, 1e7]}, ["uav.position", "|z|"]),
+    ({"network.jitter_s": 1e9}, ["network.jitter_s", "<= 3600"]),
+    ({"network.ugv_delay_s": 1e5}, ["network.ugv_delay_s", "<= 3600"]),
+    ({"network.uav_delay_s": 1e5}, ["network.uav_delay_s", "<= 3600"]),
+    ({"network.outages": [[0.0, 1e300]]}, ["network.outages[0]", "|t1|"]),
+    ({"formation.d_targ": 1e300}, ["formation.d_targ", "<= 1e+06"]),
+    ({"ugv.v_max": 1e300}, ["ugv.v_max", "<= 1000"]),
+    ({"sim.uav_dt": 1e-9}, ["sim.uav_dt", ">= 1e-05"]),
+    ({"sim.ugv_dt": 1e-6, "sim.uav_dt": 1e-6}, ["sim.uav_dt", ">= 1e-05"]),
+    ({"duration": 1e6}, ["duration", "<= 36000"]),
+    ({"obstacles": [{"vertices": [[float(k), float(k % 2)] for k in range(1001)]}]},
+     ["obstacles[0].vertices", "at most 1000 points"]),
+    ({"name": "."}, ["name = '.'", "not . or .."]),
+    ({"name": ".."}, ["name = '..'"]),
+    ({"name": "x" * 300}, ["name = 'xxxxxxxxxxxxxxxxxxxx...(300 characters)'", "1 to 128 characters"]),
+    ({"name": "a\x00b"}, ["name = 'a\\x00b'", "control characters"]),
+    ({"name": "a/b"}, ["name = 'a/b'", "slashes"]),
+])
+def test_huge_and_odd_values_are_one_sentence_naming_the_key_and_range(change, words):
+    from airground import ScenarioError
+
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("paper-3").replace(**change)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.endswith(".") and all(w in msg for w in words), msg
+
+
+def test_a_team_beyond_the_bound_is_refused_without_reading_every_pose():
+    from airground import ScenarioError
+    from airground.scenario import MAX_UGV, scenario_from_dict
+
+    poses = [[float(k), 0.0, 0.0] for k in range(MAX_UGV + 1)]
+    with pytest.raises(ScenarioError, match=r"ugv.poses = '<a list of 100001>' is not allowed; it may hold at "
+                                            r"most 100000 poses"):
+        scenario_from_dict({"ugv": {"poses": poses}, "target": {"position": [0.0, 0.0]},
+                            "uav": {"position": [0.0, 0.0, 3.0]}}, "big.toml")
+
+
+@pytest.mark.parametrize("text, match", [
+    ('base = "paper-3"\nseeds = 100000000000\n', "seeds = 100000000000 is not allowed; it must be a count from 1 "
+                                                 "to 100000"),
+    ('base = "paper-3"\nseeds = 50000\n[axes]\n"network.uav_delay_s" = [0.5, 1.0, 1.5]\n',
+     "the sweep has 150000 runs .50000 seeds x 3 combinations.; at most 100000"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [3, 1000000000]\n', "integers from 2 to 100000"),
+])
+def test_huge_sweeps_are_one_sentence(tmp_path, text, match):
+    from airground.sweep import SweepError, load_sweep
+
+    p = tmp_path / "big.toml"
+    p.write_text(text)
+    start = time.perf_counter()
+    with pytest.raises(SweepError, match=match):
+        load_sweep(p)
+    assert time.perf_counter() - start < 5.0  # refused before building the runs
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["fly", "--duration", "1e6"], ["--duration 1e+06", "600 s"]),
+    (["fly", "--duration", "nan"], ["--duration nan"]),
+    (["fly", "--start", "1e308", "0", "3"], ["--start 1e+308", "1e+06 m"]),
+    (["fly", "--goal", "0", "inf", "3"], ["--goal inf"]),
+    (["sweep", "delay-vs-team", "--workers", "100000"], ["workers = 100000", "1 to 256"]),
+    (["check", "nowhere", "--near-miss", "1e300"], ["--near-miss 1e+300", "100 m"]),
+    (["check", "nowhere", "--near-miss", "-1"], ["--near-miss -1"]),
+    (["check", "nowhere", "--max-saturation", "nan"], ["--max-saturation nan"]),
+    (["check", "nowhere", "--bounds", "5", "1", "0", "1"], ["--bounds 5 1 0 1", "XMIN < XMAX"]),
+    (["check", "nowhere", "--bounds", "0", "1", "0", "1e300"], ["--bounds 1e+300"]),
+])
+def test_huge_options_are_one_sentence(capsys, argv, words):
+    from airground.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and all(w in err for w in words), err

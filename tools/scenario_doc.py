@@ -33,6 +33,8 @@ def _default(f) -> str:
 def _allowed(meta) -> str:
     parts = [f"{op} {meta[k]:g}" for k, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
              if meta.get(k) is not None]
+    if meta.get("bound"):
+        parts.append(f"each within +-{meta['bound'][0]:g}")
     if meta.get("choices"):
         parts.append(" or ".join(f'`"{c}"`' for c in meta["choices"]))
     return ", ".join(parts)

@@ -4,15 +4,27 @@ Bad input (a scenario file, an argument) gets one sentence on stderr and exit co
 """
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .scenario import MAX_SEED, ScenarioError, load_scenario
+from .scenario import MAX_COORD, MAX_SEED, ScenarioError, load_scenario
 
 EXIT_BAD_INPUT = 2
+MAX_FLY_S = 600.0  # s: fly logs every 1 ms step, about 0.2 MB per simulated second
+MAX_NEAR_MISS = 100.0  # m: check --near-miss
+
+
+def _number_in(option: str, v: float, lo: float, hi: float, lo_open: bool = False, unit: str = "") -> float:
+    """An option's number, finite and in [lo, hi] ((lo, hi] with lo_open); else one sentence (ScenarioError)."""
+    ok = math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+    if not ok:
+        rng = f"more than {lo:g} and at most {hi:g}{unit}" if lo_open else f"from {lo:g} to {hi:g}{unit}"
+        raise ScenarioError(f"{option} {v:g} is not allowed; it must be a number {rng}.")
+    return v
 
 
 class _Parser(argparse.ArgumentParser):
@@ -167,6 +179,16 @@ def _cmd_sweep(args) -> int:
 def _cmd_check(args) -> int:
     from .check import check_run
 
+    if args.near_miss is not None:
+        _number_in("--near-miss", args.near_miss, 0.0, MAX_NEAR_MISS, lo_open=True, unit=" m")
+    _number_in("--max-saturation", args.max_saturation, 0.0, 1e9, unit=" s")
+    if args.bounds is not None:
+        for v in args.bounds:
+            _number_in("--bounds", v, -MAX_COORD, MAX_COORD, unit=" m")
+        x0, x1, y0, y1 = args.bounds
+        if not (x0 < x1 and y0 < y1):
+            raise ScenarioError(f"--bounds {x0:g} {x1:g} {y0:g} {y1:g} is not allowed; it must be XMIN XMAX YMIN "
+                                "YMAX with XMIN < XMAX and YMIN < YMAX.")
     _saved_run(args.run_dir)
     report = check_run(args.run_dir, near_miss=args.near_miss, max_saturation_s=args.max_saturation,
                        bounds=args.bounds)
@@ -177,6 +199,10 @@ def _cmd_check(args) -> int:
 def _cmd_fly(args) -> int:
     from .uav import fly, quadrotor_params, tilt
 
+    _number_in("--duration", args.duration, 0.01, MAX_FLY_S, unit=" s")
+    for option, point in (("--start", args.start), ("--goal", args.goal)):
+        for v in point:
+            _number_in(option, v, -MAX_COORD, MAX_COORD, unit=" m")
     f = fly(args.start, args.goal, args.duration, quadrotor_params(args.params))
     print(f"final error {f.final_error * 100:.3f} cm, max tilt {np.degrees(tilt(f.x).max()):.2f} deg, "
           f"rotor speeds {np.array2string(f.w[-1], precision=2)} rad/s")

@@ -22,9 +22,23 @@ class ScenarioError(ValueError):
     """A scenario file or dictionary that cannot be used; the message is one sentence for people."""
 
 
-def key(default, doc, *, gt=None, ge=None, le=None, lt=None, choices=None, kind=None):
-    """Declare a scenario key: its default (dataclasses.MISSING for required), meaning and allowed range."""
-    meta = dict(doc=doc, gt=gt, ge=ge, le=le, lt=lt, choices=choices, kind=kind)
+# Bounds on the values that size memory or time, or that no robot could reach (checked with the other keys).
+MAX_COORD = 1e6  # m: positions and lengths
+MAX_ANGLE = 1e3  # rad: start headings
+MAX_SPEED = 1e3  # m/s, rad/s, m/s^2: speed, turn-rate and acceleration limits, the target's velocity
+MAX_DELAY = 3600.0  # s: link delays and jitter size the ring of sent messages
+MAX_TIME = 1e6  # s: way-point and outage times
+MAX_UGV = 100_000  # UGVs in a team
+MAX_OBSTACLES = 1000
+MAX_VERTICES = 1000  # corners of one polygon (checked pairwise for crossings)
+MAX_WAYPOINTS = 10_000  # way-points and outages (looked through at every UAV step)
+MAX_NAME = 128  # characters of a scenario or sweep name: a folder name, with room for a sibling's suffix
+
+
+def key(default, doc, *, gt=None, ge=None, le=None, lt=None, choices=None, kind=None, bound=None):
+    """Declare a scenario key: its default (dataclasses.MISSING for required), meaning and allowed range
+    (bound: (the largest |component| of a vector key, its unit))."""
+    meta = dict(doc=doc, gt=gt, ge=ge, le=le, lt=lt, choices=choices, kind=kind, bound=bound)
     if isinstance(default, (list, tuple)):
         return field(default_factory=lambda: tuple(default), metadata=meta)
     if default is dataclasses.MISSING:
@@ -37,11 +51,12 @@ REQUIRED = dataclasses.MISSING
 
 @dataclass(frozen=True)
 class Target:
-    position: tuple = key(REQUIRED, "target position (x, y) on the ground at t = 0, m", kind="vec2")
+    position: tuple = key(REQUIRED, "target position (x, y) on the ground at t = 0, m", kind="vec2", bound=(MAX_COORD, "m"))
     velocity: tuple | None = key(None, "a target moving at this constant velocity (vx, vy) forever, m/s; the "
-                                 "run then lasts the whole duration", kind="vec2")
+                                 "run then lasts the whole duration", kind="vec2", bound=(MAX_SPEED, "m/s"))
     waypoints: tuple = key((), "a target moving in straight lines through these [t, x, y] (s, m, m; times "
-                           "increasing, the first > 0) and stopping at the last", kind="waypoints")
+                           "increasing, the first > 0, t <= 1e6, x and y within +-1e6; at most 10000) and "
+                           "stopping at the last", kind="waypoints")
 
     @property
     def moves(self) -> bool:
@@ -60,10 +75,11 @@ class Target:
 
 @dataclass(frozen=True)
 class Formation:
-    d_targ: float = key(2.0, "radius of the circle around the target, m", gt=0)
+    d_targ: float = key(2.0, "radius of the circle around the target, m", gt=0, le=MAX_COORD)
     d_relax: float = key(3.0, "inside this distance to the target the second neighbour is ignored (eq 2), m",
-                         gt=0)
-    d_neigh: float | None = key(None, "desired neighbour distance, m; default 2 d_targ sin(pi/n)", gt=0)
+                         gt=0, le=MAX_COORD)
+    d_neigh: float | None = key(None, "desired neighbour distance, m; default 2 d_targ sin(pi/n)", gt=0,
+                                le=MAX_COORD)
     spacing: str = key("even", "spacing law: the paper's eqs 1-3, or exact even spacing on the circle",
                        choices=("paper", "even"))
 
@@ -80,23 +96,24 @@ class Avoidance:
                       "(SPEC 4), the same region taking the smallest free turn, none, reciprocal velocity "
                       "obstacles (ORCA) or control barrier functions (docs/avoidance.md)",
                       choices=("region", "region-nearest", "none", "orca", "cbf"))
-    base_radius: float = key(0.6, "collision prediction region radius at rest, m", ge=0)
+    base_radius: float = key(0.6, "collision prediction region radius at rest, m", ge=0, le=MAX_COORD)
     speed_gain: float = key(1.0, "growth of the region radius with speed, s; also how far ahead a UGV looks for "
-                            "obstacles: it turns along one it would reach within this time", ge=0)
+                            "obstacles: it turns along one it would reach within this time", ge=0, le=1e3)
     half_angle_deg: float = key(45.0, "half-angle of the sector, degrees", gt=0, le=180)
     max_turns: int = key(3, "region: rotations of -90 degrees tried before stopping", ge=0, le=3)
     safety_margin: float = key(0.1, "a UGV never drives closer than 2 radius + this to another, nor closer "
-                               "than radius + this to an obstacle, m", ge=0)
-    time_horizon_s: float = key(2.0, "orca: time horizon tau of the velocity obstacles, s", gt=0)
+                               "than radius + this to an obstacle, m", ge=0, le=MAX_COORD)
+    time_horizon_s: float = key(2.0, "orca: time horizon tau of the velocity obstacles, s", gt=0, le=1e3)
     cbf_gamma: float = key(1.0, "cbf: decay rate gamma of the barriers, dh/dt >= -gamma h, 1/s", gt=0)
 
 
 @dataclass(frozen=True)
 class UGV:
-    poses: tuple = key(REQUIRED, "start pose [x, y, psi] of each UGV (m, m, rad); at least 2", kind="poses")
-    v_max: float = key(1.0, "speed limit |u1|, m/s", gt=0)
-    w_max: float = key(math.pi / 3, "turn-rate limit |u2|, rad/s", gt=0)
-    radius: float = key(0.2, "body radius, m; two UGVs closer than 2 radius have collided", gt=0)
+    poses: tuple = key(REQUIRED, "start pose [x, y, psi] of each UGV (m, m, rad; x and y within +-1e6, psi "
+                          "within +-1000); at least 2, at most 100000", kind="poses")
+    v_max: float = key(1.0, "speed limit |u1|, m/s", gt=0, le=MAX_SPEED)
+    w_max: float = key(math.pi / 3, "turn-rate limit |u2|, rad/s", gt=0, le=MAX_SPEED)
+    radius: float = key(0.2, "body radius, m; two UGVs closer than 2 radius have collided", gt=0, le=MAX_COORD)
 
 
 @dataclass(frozen=True)
@@ -106,7 +123,7 @@ class Tracking:
     k_psi: float = key(3.0, "heading gain of the virtual reference robot, 1/s", gt=0)
     ref_fraction: float = key(0.9, "the reference robot uses this fraction of v_max and w_max", gt=0, le=1)
     approach_radius: float = key(0.05, "even spacing: this close to its slot a UGV turns and drives straight to it "
-                                 "instead of tracking (eq 5 stalls sideways at low speed), m", ge=0)
+                                 "instead of tracking (eq 5 stalls sideways at low speed), m", ge=0, le=MAX_COORD)
 
 
 @dataclass(frozen=True)
@@ -129,11 +146,11 @@ class Parking:
 
 @dataclass(frozen=True)
 class UAV:
-    position: tuple = key(REQUIRED, "start position (x, y, z), hovering, m", kind="vec3")
-    altitude: float = key(3.0, "flight altitude over the target, m", gt=0)
+    position: tuple = key(REQUIRED, "start position (x, y, z), hovering, m", kind="vec3", bound=(MAX_COORD, "m"))
+    altitude: float = key(3.0, "flight altitude over the target, m", gt=0, le=MAX_COORD)
     params: str = key("bresciani", "quadrotor parameter set", choices=("bresciani", "os4"))
-    cruise_speed: float = key(2.0, "peak speed of the reference path, m/s", gt=0)
-    max_accel: float = key(1.0, "peak acceleration of the reference path, m/s^2", gt=0)
+    cruise_speed: float = key(2.0, "peak speed of the reference path, m/s", gt=0, le=MAX_SPEED)
+    max_accel: float = key(1.0, "peak acceleration of the reference path, m/s^2", gt=0, le=MAX_SPEED)
     on_target_tol: float = key(0.05, "on target when |p_xy - T| is below this, m", gt=0)
     on_target_speed: float = key(0.05, "and the speed below this, m/s", gt=0)
 
@@ -168,15 +185,16 @@ class UAVControl:
 @dataclass(frozen=True)
 class Network:
     uav_rate_hz: float = key(1.0, "UAV broadcast rate, Hz", gt=0, le=100)
-    uav_delay_s: float = key(0.5, "UAV -> UGV delivery delay, s", ge=0)
-    ugv_delay_s: float = key(0.1, "UGV -> UGV delivery delay, s", ge=0)
+    uav_delay_s: float = key(0.5, "UAV -> UGV delivery delay, s", ge=0, le=MAX_DELAY)
+    ugv_delay_s: float = key(0.1, "UGV -> UGV delivery delay, s", ge=0, le=MAX_DELAY)
     loss: float = key(0.0, "probability that a message is lost, drawn for every message on every link", ge=0,
                       lt=1)
     jitter_s: float = key(0.0, "every message is delayed by its link's delay plus a uniform draw in [0, this), s",
-                          ge=0)
-    outages: tuple = key((), "[t0, t1] intervals, s, during which every UAV broadcast is lost", kind="intervals")
+                          ge=0, le=MAX_DELAY)
+    outages: tuple = key((), "[t0, t1] intervals, s (<= 1e6), during which every UAV broadcast is "
+                          "lost; at most 10000", kind="intervals")
     ugv_range: float | None = key(None, "UGVs hear only UGVs within this distance, m; unlimited when not set",
-                                  gt=0)
+                                  gt=0, le=MAX_COORD)
     ugv_timeout_s: float = key(1.0, "a UGV counts another as gone (failed, out of range) after hearing nothing "
                                "from it for this long, s; more than ugv_delay_s + jitter_s", gt=0)
 
@@ -197,8 +215,8 @@ class Failure:
 
 @dataclass(frozen=True)
 class Sim:
-    uav_dt: float = key(0.001, "UAV integration step (RK4), s", gt=0, le=0.01)
-    ugv_dt: float = key(0.01, "UGV control and integration step, s; a whole multiple of uav_dt", gt=0, le=0.1)
+    uav_dt: float = key(0.001, "UAV integration step (RK4), s", ge=1e-5, le=0.01)
+    ugv_dt: float = key(0.01, "UGV control and integration step, s; a whole multiple of uav_dt", ge=1e-4, le=0.1)
     neighbour_search: str = key("auto", "how neighbour queries find robots: a grid of cells, a scan of every "
                                 "robot, or auto (the grid from 64 UGVs on); the answers are the same",
                                 choices=("auto", "grid", "scan"))
@@ -229,10 +247,11 @@ class Obstacle:
     avoidance.safety_margin to its boundary. No UGV may start within ugv.radius of it, and it must keep
     clear of the circle where the UGVs park: the annulus d_targ +- (ugv.radius + avoidance.safety_margin)
     around the target."""
-    center: tuple | None = key(None, "circle: centre [x, y], m; a circle needs center and radius", kind="vec2")
-    radius: float | None = key(None, "circle: radius, m", gt=0)
-    vertices: tuple = key((), "polygon: corners [[x, y], ...] in order (either sense), at least 3, sides not "
-                              "crossing, m; a polygon has vertices only", kind="points")
+    center: tuple | None = key(None, "circle: centre [x, y], m; a circle needs center and radius", kind="vec2",
+                               bound=(MAX_COORD, "m"))
+    radius: float | None = key(None, "circle: radius, m", gt=0, le=MAX_COORD)
+    vertices: tuple = key((), "polygon: corners [[x, y], ...] in order (either sense), at least 3 and at "
+                              "most 1000, sides not crossing, m; a polygon has vertices only", kind="points", bound=(MAX_COORD, "m"))
 
     def to_dict(self) -> dict:
         if self.vertices:
@@ -387,28 +406,45 @@ def _number(source, keypath, v, meta, integer=False):
     return int(v) if integer else float(v)
 
 
-def _vector(source, keypath, v, n, what):
+def _vector(source, keypath, v, n, what, limits=()):
+    """A list of n finite numbers; limits: (name, largest |value|, unit) per component, or () for none."""
     if not isinstance(v, (list, tuple)) or len(v) != n or any(
             isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in v):
         _fail(source, keypath, v, f"it must be a list of {n} finite numbers ({what})")
+    for c, (name, limit, unit) in zip(v, limits):
+        if abs(c) > limit:
+            _fail(source, keypath, list(v), f"|{name}| must be at most {limit:g} {unit}")
     return tuple(float(c) for c in v)
+
+
+def _count(source, keypath, v, most, what):
+    if len(v) > most:
+        _fail(source, keypath, f"<a list of {len(v)}>", f"it may hold at most {most} {what}")
+
+
+POSE_LIMITS = (("x", MAX_COORD, "m"), ("y", MAX_COORD, "m"), ("psi", MAX_ANGLE, "rad"))
+XY_LIMITS = (("x", MAX_COORD, "m"), ("y", MAX_COORD, "m"))
 
 
 def _value(source, keypath, v, f):
     meta = f.metadata
     kind = meta["kind"]
+    limit, unit = meta.get("bound") or (math.inf, "")
     if kind == "vec2":
-        return _vector(source, keypath, v, 2, "x, y")
+        return _vector(source, keypath, v, 2, "x, y", tuple((c, limit, unit) for c in "xy"))
     if kind == "vec3":
-        return _vector(source, keypath, v, 3, "x, y, z")
+        return _vector(source, keypath, v, 3, "x, y, z", tuple((c, limit, unit) for c in "xyz"))
     if kind == "poses":
         if not isinstance(v, (list, tuple)) or len(v) < 2:
             _fail(source, keypath, v, "it must be a list of at least 2 poses [x, y, psi]")
-        return tuple(_vector(source, f"{keypath}[{i}]", p, 3, "x, y, psi") for i, p in enumerate(v))
+        _count(source, keypath, v, MAX_UGV, "poses (UGVs)")
+        return tuple(_vector(source, f"{keypath}[{i}]", p, 3, "x, y, psi", POSE_LIMITS) for i, p in enumerate(v))
     if kind == "waypoints":
         if not isinstance(v, (list, tuple)):
             _fail(source, keypath, v, "it must be a list of way-points [t, x, y]")
-        rows = tuple(_vector(source, f"{keypath}[{i}]", w, 3, "t, x, y") for i, w in enumerate(v))
+        _count(source, keypath, v, MAX_WAYPOINTS, "way-points")
+        rows = tuple(_vector(source, f"{keypath}[{i}]", w, 3, "t, x, y", (("t", MAX_TIME, "s"), *XY_LIMITS))
+                     for i, w in enumerate(v))
         for i, w in enumerate(rows):
             if w[0] <= (rows[i - 1][0] if i else 0.0):
                 _fail(source, f"{keypath}[{i}]", list(w), "way-point times must increase, from more than 0")
@@ -416,7 +452,9 @@ def _value(source, keypath, v, f):
     if kind == "intervals":
         if not isinstance(v, (list, tuple)):
             _fail(source, keypath, v, "it must be a list of intervals [t0, t1]")
-        rows = tuple(_vector(source, f"{keypath}[{i}]", w, 2, "t0, t1") for i, w in enumerate(v))
+        _count(source, keypath, v, MAX_WAYPOINTS, "intervals")
+        rows = tuple(_vector(source, f"{keypath}[{i}]", w, 2, "t0, t1", (("t0", MAX_TIME, "s"), ("t1", MAX_TIME, "s")))
+                     for i, w in enumerate(v))
         for i, w in enumerate(rows):
             if not 0 <= w[0] < w[1]:
                 _fail(source, f"{keypath}[{i}]", list(w), "an interval needs 0 <= t0 < t1")
@@ -424,7 +462,8 @@ def _value(source, keypath, v, f):
     if kind == "points":
         if not isinstance(v, (list, tuple)) or len(v) < 3:
             _fail(source, keypath, v, "it must be a list of at least 3 points [x, y]")
-        return tuple(_vector(source, f"{keypath}[{i}]", p, 2, "x, y") for i, p in enumerate(v))
+        _count(source, keypath, v, MAX_VERTICES, "points")
+        return tuple(_vector(source, f"{keypath}[{i}]", p, 2, "x, y", XY_LIMITS) for i, p in enumerate(v))
     if kind == "floats":
         if not isinstance(v, (list, tuple)):
             _fail(source, keypath, v, "it must be a list of numbers")
@@ -465,8 +504,11 @@ def _section(source, name, cls, raw):
 def name_and_description(d: dict, source: str, default_name: str) -> tuple[str, str]:
     """The validated name (a folder name: no slashes) and description of a scenario or sweep file."""
     name = d.get("name", default_name)
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name:
-        _fail(source, "name", name, "it must be a non-empty string without slashes")
+    if (not isinstance(name, str) or not name or any(c in name for c in "/\\") or name.strip() != name
+            or name in (".", "..") or len(name) > MAX_NAME or any(ord(c) < 32 or ord(c) == 127 for c in name)):
+        shown = name if not isinstance(name, str) or len(name) <= 40 else f"{name[:20]}...({len(name)} characters)"
+        _fail(source, "name", shown, f"it names a folder: a string of 1 to {MAX_NAME} characters, not . or .., "
+              "without slashes, control characters or spaces at either end")
     description = d.get("description", "")
     if not isinstance(description, str):
         _fail(source, "description", description, "it must be a string")
@@ -546,6 +588,7 @@ def _obstacles(source, raw) -> tuple:
     what = "center and radius (a circle) or vertices (a polygon)"
     if not isinstance(raw, (list, tuple)):
         _fail(source, "obstacles", raw, f"it must be a list of [[obstacles]] tables, each with {what}")
+    _count(source, "obstacles", raw, MAX_OBSTACLES, "obstacles")
     out = []
     for k, entry in enumerate(raw):
         name = f"obstacles[{k}]"

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import MAX_SEED, Scenario, ScenarioError, load_scenario, name_and_description, read_toml
+from .scenario import MAX_SEED, MAX_UGV, Scenario, ScenarioError, load_scenario, name_and_description, read_toml
 from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
@@ -38,6 +38,8 @@ TOP_LEVEL = {"name": "sweep name, used in the default output folder results/swee
              "seeds": "a count n (seeds 0..n-1) or a list of seeds",
              "set": "table of dotted scenario keys -> one value, applied to the base for every run",
              "axes": "table of dotted scenario keys (or n_ugv) -> list of values"}
+MAX_RUNS = 100_000  # runs in one sweep: every run's scenario is built and validated up front
+MAX_WORKERS = 256  # local worker processes
 MIN_START_SIDE = 2.0  # m, the n_ugv start rectangle is at least this wide and tall
 MIN_START_GAP = 1.0  # m, and UGVs start at least this (and 4 ugv.radius) apart
 # Summary keys that describe a run rather than measure it: in the table, not plotted.
@@ -110,6 +112,11 @@ def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
         raise SweepError(f"{source}: [axes] cannot sweep seed; list the seeds in the top-level key seeds.")
     if N_UGV in axes and "ugv.poses" in axes:
         raise SweepError(f"{source}: [axes] cannot sweep both n_ugv and ugv.poses; n_ugv places the UGVs.")
+    n_runs = math.prod(len(v) for v in axes.values()) * len(seeds)
+    if n_runs > MAX_RUNS:
+        raise SweepError(f"{source}: the sweep has {n_runs} runs ({len(seeds)} seeds x "
+                         f"{' x '.join(str(len(v)) for v in axes.values()) or '1'} combinations); at most {MAX_RUNS} "
+                         "are allowed, split it into several sweeps.")
     return Sweep(name=name, description=description, source=source, base=base, seeds=seeds, axes=axes,
                  tasks=tuple(_tasks(source, base, axes, seeds)))
 
@@ -123,11 +130,14 @@ def _is_int(v) -> bool:
 
 
 def _seeds(source, v) -> tuple:
-    if _is_int(v) and 1 <= v <= MAX_SEED:
+    if _is_int(v) and 1 <= v <= MAX_RUNS:
         return tuple(range(v))
-    if (isinstance(v, list) and v and all(_is_int(s) and 0 <= s <= MAX_SEED for s in v) and len(set(v)) == len(v)):
+    if (isinstance(v, list) and 0 < len(v) <= MAX_RUNS and all(_is_int(s) and 0 <= s <= MAX_SEED for s in v)
+            and len(set(v)) == len(v)):
         return tuple(v)
-    _fail(source, "seeds", v, "it must be a count >= 1 or a non-empty list of distinct integers from 0 to 2^63 - 1")
+    shown = v if not isinstance(v, list) or len(v) <= 10 else f"<a list of {len(v)}>"
+    _fail(source, "seeds", shown, f"it must be a count from 1 to {MAX_RUNS} or a non-empty list of at most "
+          f"{MAX_RUNS} distinct integers from 0 to 2^63 - 1")
 
 
 def _base(source, v, folder) -> Scenario:
@@ -160,8 +170,8 @@ def _axis_values(source, k, v) -> tuple:
         _fail(source, f"axes.{k}", v, "it must be a non-empty list of values")
     if len({json.dumps(x, sort_keys=True) for x in v}) != len(v):
         _fail(source, f"axes.{k}", v, "its values must be distinct")
-    if k == N_UGV and not all(_is_int(n) and n >= 2 for n in v):
-        _fail(source, f"axes.{k}", v, "it must be a list of integers >= 2")
+    if k == N_UGV and not all(_is_int(n) and 2 <= n <= MAX_UGV for n in v):
+        _fail(source, f"axes.{k}", v, f"it must be a list of integers from 2 to {MAX_UGV}")
     return tuple(v)
 
 
@@ -294,8 +304,8 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     to run on that cluster instead of local processes; workers: local processes (default os.cpu_count()).
     Runs found in out_dir/runs.partial.jsonl are not run again. Writes runs.csv and, if plot, sweep.png.
     """
-    if workers is not None and (not _is_int(workers) or workers < 1):
-        raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer >= 1.")
+    if workers is not None and (not _is_int(workers) or not 1 <= workers <= MAX_WORKERS):
+        raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer from 1 to {MAX_WORKERS}.")
     if workers is not None and scheduler is not None:
         raise SweepError(f"workers = {workers} applies to local processes only; a Dask cluster has its own "
                          "workers.")
