@@ -28,3 +28,20 @@ def random_scenario(n: int, seed: int, slow_links: bool = False):
     if slow_links:
         d["network"] = {"uav_rate_hz": 0.5, "uav_delay_s": 1.5, "ugv_delay_s": 0.3}
     return scenario_from_dict(d, f"random scenario n={n} seed={seed}")
+
+
+def wait_for_cpu(pid: int, seconds: float, timeout: float = 300.0) -> None:
+    """Wait until process pid has used this much CPU time (Linux /proc): past its imports and the loading of
+    the compiled kernels, however loaded the machine is."""
+    import os
+    import time
+
+    tick = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        if (int(fields[11]) + int(fields[12])) / tick >= seconds:
+            return
+        time.sleep(0.1)
+    raise TimeoutError(f"process {pid} did not use {seconds} s of CPU within {timeout} s")

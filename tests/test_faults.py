@@ -16,6 +16,8 @@ from airground.mission import PSI
 from airground.sim import engine
 from airground.sim.io import load_result, save_result
 
+from helpers import wait_for_cpu
+
 
 def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch, tmp_path):
     real = engine.new_agents
@@ -35,31 +37,82 @@ def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch
     assert load_result(out).ugv_t[-1] == pytest.approx(0.01)
 
 
-def test_ctrl_c_leaves_a_valid_partial_result(tmp_path):
+def _slow_run(tmp_path, extra=(), **changes):
+    """The CLI on a run of about half a minute of CPU (the UAV at 10 us, a parking test nobody can pass),
+    started once the kernels are cached; returns the process, its out folder and scenario."""
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
-    # A run of about half a minute: the UAV at 10 us, and a parking test nobody can pass.
-    sc = load_scenario("paper-3").replace(**{"sim.uav_dt": 1e-5, "parking.neigh_tol": 1e-9, "name": "slow"})
+    sc = load_scenario(changes.pop("base", "paper-3")).replace(**{
+        "sim.uav_dt": 1e-5, "parking.neigh_tol": 1e-9, "parking.gap_tol": 1e-12, "name": "slow", **changes})
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     simulate(sc.replace(duration=0.01))  # compiled kernels in the cache before the clock starts
-    p = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out)],
+    p = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out), *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(5.0)
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
+    return p, out, sc
+
+
+def _assert_interrupted_run(out, sc, stderr):
     assert "Traceback" not in stderr
-    assert p.returncode == 130
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "interrupted" and 0 < s["t_end"] < sc.duration
     r = load_result(out)
     assert r.status == Status.INTERRUPTED and r.ugv_t[-1] == pytest.approx(s["t_end"])
-    assert not [f for f in os.listdir(out) if f.endswith(".tmp")]
+    assert not [f for f in os.listdir(out) if f.startswith(".")]
+    assert not [f for f in os.listdir(out.parent) if f.startswith(".")]  # no lock, no fresh or old folder
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_sigterm_leaves_a_valid_partial_result(tmp_path, signum):
+    p, out, sc = _slow_run(tmp_path, extra=["--no-figures"] if signum == signal.SIGTERM else [])
+    wait_for_cpu(p.pid, 6.0)  # in the run's loop, past the imports and the kernels
+    p.send_signal(signum)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    _assert_interrupted_run(out, sc, stderr)
+    assert "interrupted at t = " in stderr and "saved, the files are whole" in stderr  # the save shows progress
+
+
+def test_a_second_signal_while_saving_is_ignored_until_the_files_are_whole(tmp_path):
+    # 50 UGVs logged at 100 Hz: a save of a few seconds.
+    p, out, sc = _slow_run(tmp_path, base="even-50", **{"log.ugv_rate_hz": 100.0, "log.uav_rate_hz": 100.0})
+    wait_for_cpu(p.pid, 6.0)
+    p.send_signal(signal.SIGINT)
+    for line in p.stderr:
+        if "interrupted at t = " in line:
+            break
+    p.send_signal(signal.SIGTERM)
+    p.send_signal(signal.SIGINT)
+    stdout, rest = p.communicate(timeout=300)
+    assert p.returncode == 130
+    assert "stopped by a signal while saving" in rest and "saved, the files are whole" in rest
+    _assert_interrupted_run(out, sc, rest)
+    assert not list(out.glob("*.png"))  # the figures were skipped, the run is whole
+    n = sc.n_ugv
+    with open(out / "ugv.csv") as f:
+        assert (sum(1 for _ in f) - 1) % n == 0
+
+
+def test_ctrl_c_before_the_run_starts_writes_nothing(tmp_path):
+    p, out, sc = _slow_run(tmp_path)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / ".run.lock").exists() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130 and "Traceback" not in stderr, stderr
+    assert stderr.strip().count("\n") == 0 or "interrupted at t = " in stderr, stderr
+    if not out.exists():
+        assert "interrupted" in stderr
+    else:  # the kernels loaded faster than the signal came: a valid interrupted run
+        _assert_interrupted_run(out, sc, stderr)
+    assert not [f for f in os.listdir(tmp_path) if f.startswith(".")]
 
 
 def test_existing_results_are_kept_unless_forced(paper3, tmp_path):
     out = save_result(paper3, tmp_path / "run")
-    (out / "notes.txt").write_text("mine")
+    (out / "distances.png").write_bytes(b"an old figure")
     with pytest.raises(FileExistsError, match="--force"):
         save_result(paper3, out)
+    assert (out / "distances.png").read_bytes() == b"an old figure"
     save_result(paper3, out, force=True)
-    assert (out / "notes.txt").read_text() == "mine"
+    assert not (out / "distances.png").exists()  # --force replaces the whole folder

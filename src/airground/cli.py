@@ -6,6 +6,7 @@ Bad input (a scenario file, an argument) gets one sentence on stderr and exit co
 import argparse
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -84,36 +85,151 @@ def _cmd_run(args) -> int:
     from .jit import cache_is_warm
     from .metrics import summary
     from .sim.engine import simulate
-    from .sim.io import ResultsExistError, save_result
+    from .sim.io import ResultsWriter, save_files
 
     sc = load_scenario(args.scenario)
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
-    out = Path(args.out) if args.out else Path("results") / sc.name
-    if (out / "summary.json").exists() and not args.force:
-        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
-                                f"another directory.")
-    if not cache_is_warm():
-        print("airground: compiling the simulator, once after installing or editing it (about half a minute)...",
-              file=sys.stderr)
-    result = simulate(sc, seed=args.seed)
-    save_result(result, out, force=args.force)  # first: the run is kept whatever happens to the printing
-    s = summary(result)
-    tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
-    print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
-    if result.diverged_vehicle:
-        print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
-    print(format_table(s, sc.paper))
-    _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
-                 mcap=args.mcap, rerun=args.rerun)
+    out = Path(args.out) if args.out is not None else Path("results") / sc.name
+    _check_extras(mcap=args.mcap, rerun=args.rerun)
+    # Everything that can refuse the run does so before it: the folder, its lock, the extras.
+    with ResultsWriter(out, force=args.force) as writer:
+        if not cache_is_warm():
+            print("airground: compiling the simulator, once after installing or editing it (about half a "
+                  "minute)...", file=sys.stderr)
+        with _Signals() as signals:
+            try:
+                result = simulate(sc, seed=args.seed)
+            except KeyboardInterrupt:  # before its loop started (inside it, a signal stops the run cleanly)
+                print(f"airground: interrupted before the run started; nothing was written to {out}.",
+                      file=sys.stderr)
+                return 130
+            signals.hold()  # from here on until the files are whole, a signal is noted, not obeyed
+            interrupted = result.status.label == "interrupted"
+            progress = _SaveProgress(out, result) if interrupted or _big(result) else None
+            save_files(result, writer.stage, progress)
+            writer.commit()  # first: the run is kept whatever happens to the printing and the views
+            if progress is not None:
+                progress.done()
+            held = signals.release()
+        s = summary(result)
+        tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
+        print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
+        if result.diverged_vehicle:
+            print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
+        print(format_table(s, sc.paper))
+        if held:
+            print(f"airground: stopped by a signal while saving; the run is whole in {out}/, its figures and "
+                  f"logs were not drawn ('airground figures {out}' draws them).", file=sys.stderr)
+            return 130
+        try:
+            _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
+                         mcap=args.mcap, rerun=args.rerun)
+        except KeyboardInterrupt:
+            print(f"airground: interrupted while drawing; the run is whole in {out}/, some of its figures and logs "
+                  f"were not drawn.", file=sys.stderr)
+            return 130
     print(f"wrote {out}/")
-    if result.status.label == "interrupted":
+    if interrupted:
         return 130
     return 0 if s["status"] == "done" else 1
 
 
+class _Signals:
+    """SIGINT and SIGTERM for one run: before hold() both act as Ctrl-C (KeyboardInterrupt; inside simulate()
+    its own handlers stop the run cleanly); between hold() and release() they are noted and ignored, so that
+    the files being saved come out whole. Outside the main thread nothing changes."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.holding = False
+        self.noted = []
+        self.previous = {}
+
+    def _handler(self, signum, frame):
+        if self.holding:
+            self.noted.append(signum)
+            return
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        try:
+            for signum in self.SIGNALS:
+                self.previous[signum] = signal.signal(signum, self._handler)
+        except ValueError:  # not the main thread
+            pass
+        return self
+
+    def hold(self):
+        self.holding = True
+
+    def release(self) -> list:
+        """Stop holding; the signals noted meanwhile."""
+        self.holding = False
+        return self.noted
+
+    def __exit__(self, *exc):
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+        return False
+
+
+BIG_SAVE_ROWS = 500_000  # CSV rows: a save this large shows its progress
+
+
+def _big(result) -> bool:
+    return len(result.ugv_t) * result.n_ugv + len(result.uav_t) >= BIG_SAVE_ROWS
+
+
+class _SaveProgress:
+    """Progress of a save on stderr: one line per file (redrawn in place on a terminal)."""
+
+    def __init__(self, out, result, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.last = None
+        self.shown = 0.0
+        what = (f"interrupted at t = {result.t_end:.2f} s; saving what has run"
+                if result.status.label == "interrupted" else "saving the run")
+        self.stream.write(f"airground: {what} into {out}/ (further Ctrl-C or SIGTERM is ignored until the files "
+                          f"are whole)\n")
+        self.stream.flush()
+
+    def __call__(self, name: str, fraction: float):
+        import time
+
+        now = time.monotonic()
+        if name != self.last:
+            if self.tty and self.last is not None:
+                self.stream.write("\n")
+            self.last, self.shown = name, -math.inf
+        if self.tty and (now - self.shown >= 0.2 or fraction >= 1.0):
+            self.stream.write(f"\rairground: saving {name} {100 * fraction:3.0f} %")
+            self.shown = now
+        elif not self.tty and fraction >= 1.0:
+            self.stream.write(f"airground: saved {name}\n")
+        self.stream.flush()
+
+    def done(self):
+        if self.tty:
+            self.stream.write("\n")
+        self.stream.write("airground: saved, the files are whole\n")
+        self.stream.flush()
+
+
+def _check_extras(mcap=False, rerun=False):
+    """The optional packages the asked-for logs need, before anything runs (ImportError naming the extra)."""
+    from .report.common import require
+
+    if mcap:
+        require("mcap.writer", "--mcap")
+    if rerun:
+        require("rerun", "--rerun")
+
+
 def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False):
-    """Figures, animation and robotics logs of a run, into its results folder."""
+    """Figures, animation and robotics logs of a run, into its results folder (each file whole or absent)."""
     from . import report
 
     if figures:
@@ -136,29 +252,43 @@ def _saved_run(run_dir):
 
 
 def _cmd_animate(args) -> int:
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif)
+    from .sim.io import results_lock
+
+    with results_lock(args.run_dir):
+        _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif)
     print(f"wrote {Path(args.run_dir) / ('mission.gif' if args.gif else 'mission.mp4')}")
     return 0
 
 
 def _cmd_figures(args) -> int:
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir))
+    from .sim.io import results_lock
+
+    with results_lock(args.run_dir):
+        _write_views(_saved_run(args.run_dir), Path(args.run_dir))
     print(f"wrote the figures into {args.run_dir}/")
     return 0
 
 
 def _cmd_report(args) -> int:
     from .report import write_report
+    from .sim.io import results_lock
 
-    _saved_run(args.run_dir)
-    print(f"wrote {write_report(args.run_dir)}")
+    with results_lock(args.run_dir):
+        _saved_run(args.run_dir)
+        path = write_report(args.run_dir)
+    print(f"wrote {path}")
     return 0
 
 
 def _cmd_export(args) -> int:
     if not (args.mcap or args.rerun):
         raise ScenarioError("export needs --mcap, --rerun or both.")
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, mcap=args.mcap, rerun=args.rerun)
+    from .sim.io import results_lock
+
+    _check_extras(mcap=args.mcap, rerun=args.rerun)
+    with results_lock(args.run_dir):
+        _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, mcap=args.mcap,
+                     rerun=args.rerun)
     print(f"wrote {', '.join(n for n, on in (('mission.mcap', args.mcap), ('mission.rrd', args.rerun)) if on)} "
           f"into {args.run_dir}/")
     return 0
@@ -170,7 +300,7 @@ def _cmd_sweep(args) -> int:
     try:
         out = run_sweep(args.sweep, out_dir=args.out, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.no_progress, plot=not args.no_plot)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # the progress bar said where the finished runs are
         return 130
     print(f"wrote {out / 'runs.csv'}" + ("" if args.no_plot else f" and {out / 'sweep.png'}"))
     return 0
@@ -272,13 +402,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _sigterm_as_ctrl_c(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .sim.io import ResultsExistError
+    from .sim.io import ResultsExistError, ResultsFolderError
 
+    try:  # SIGTERM does what Ctrl-C does, in every command
+        previous = signal.signal(signal.SIGTERM, _sigterm_as_ctrl_c)
+    except ValueError:  # not the main thread
+        previous = None
     try:
         return args.func(args)
-    except (ScenarioError, ResultsExistError) as e:
+    except KeyboardInterrupt:
+        print(f"airground: {args.command} interrupted.", file=sys.stderr)
+        return 130
+    except (ScenarioError, ResultsExistError, ResultsFolderError) as e:
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except ImportError as e:  # an optional extra that is not installed; the message names it
@@ -287,6 +428,9 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader of our output went away (e.g. | head): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

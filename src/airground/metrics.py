@@ -76,16 +76,17 @@ def survivors(result: SimResult) -> list[int]:
     return [i for i in range(sc.n_ugv) if i not in failed]
 
 
-def tracking(result: SimResult) -> np.ndarray:
-    """The formation's errors at every logged UGV time (T, 7), columns TRACKING_COLUMNS: the target, the
-    UAV's horizontal distance to it, and over the UGVs still working: the largest |distance to target -
-    d_targ|, the largest neighbour distance error (%) and the distance of their centroid from the target."""
+def tracking(result: SimResult, rows: slice = slice(None)) -> np.ndarray:
+    """The formation's errors at every logged UGV time (T, 7), or at those of rows, columns TRACKING_COLUMNS:
+    the target, the UAV's horizontal distance to it, and over the UGVs still working: the largest |distance
+    to target - d_targ|, the largest neighbour distance error (%) and the distance of their centroid from the
+    target. Each row depends on its time only, so rows in chunks give the same numbers."""
     sc = result.scenario
-    t = result.ugv_t
+    t = result.ugv_t[rows]
     target = target_position(result, t)
     uav_xy = np.column_stack([np.interp(t, result.uav_t, result.uav_x[:, k]) for k in (0, 1)])
-    pos = result.ugv_pose[:, :, :2]
-    working = result.ugv_phase != FAILED
+    pos = result.ugv_pose[rows, :, :2]
+    working = result.ugv_phase[rows] != FAILED
     rel = pos - target[:, None, :]
     radius_err = np.where(working, np.abs(np.hypot(rel[..., 0], rel[..., 1]) - sc.formation.d_targ), 0.0)
     bearing = np.where(working, np.arctan2(rel[..., 1], rel[..., 0]), np.inf)

@@ -15,6 +15,7 @@ from PIL import Image
 from ..metrics import target_position
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
+from .common import whole_or_absent
 from .figures import index_at, received_broadcast
 from .style import (
     BROADCAST_COLOR,
@@ -169,6 +170,7 @@ class _Scene:
         return self.canvas.buffer_rgba()
 
 
+@whole_or_absent
 def write_animation(result: SimResult, out_path, fps: float | None = None, fmt: str | None = None,
                     speed: float | None = None, max_frames: int = 600, dpi: float | None = None) -> Path:
     """Write the top-view animation to out_path as "mp4" or "gif" (default: from the suffix, else mp4).

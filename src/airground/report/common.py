@@ -1,8 +1,12 @@
 """Small helpers shared by the log writers: optional imports and orientations as quaternions."""
 
+import functools
 import importlib
+from pathlib import Path
 
 import numpy as np
+
+from ..sim.io import atomic_path
 
 
 def require(module: str, feature: str):
@@ -12,6 +16,17 @@ def require(module: str, feature: str):
     except ImportError:
         raise ImportError(f"{feature} needs the optional package {module.split('.')[0]!r}; install it with: "
                           f"pip install 'airground[logs]'") from None
+
+
+def whole_or_absent(write):
+    """Decorator of a writer write(result, path, ...): it writes to a hidden temporary name beside path (same
+    suffix) that is renamed to path at the end, so the file is whole or absent; returns path."""
+    @functools.wraps(write)
+    def wrapper(result, path, *args, **kwargs):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return atomic_path(path, lambda tmp: write(result, tmp, *args, **kwargs))
+    return wrapper
 
 
 def quaternion_zyx(phi, theta, psi) -> np.ndarray:

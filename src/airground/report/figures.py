@@ -11,6 +11,7 @@ from matplotlib.patches import Patch
 
 from ..metrics import angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
 from ..mission import COORD, ORIENT, PARK, PHASE_NAMES
+from ..sim.io import atomic_path
 from ..sim.result import SimResult
 from .style import (
     PHASE_COLORS,
@@ -368,7 +369,7 @@ def write_figures(result: SimResult, out_dir, names=None) -> list[Path]:
     for name in names or FIGURES:
         fig = FIGURES[name](result)
         path = out / f"{name}.png"
-        fig.savefig(path, dpi=DPI)
+        atomic_path(path, lambda tmp: fig.savefig(tmp, dpi=DPI))  # whole or absent
         fig.clear()
         paths.append(path)
     return paths

@@ -7,7 +7,7 @@ from html import escape
 from pathlib import Path
 
 from ..metrics import published_pairs
-from ..sim.io import load_result
+from ..sim.io import atomic_path, load_result
 from .figures import FIGURES, write_figures
 
 ANIMATIONS = (("mission.mp4", "video/mp4"), ("mission.gif", "image/gif"))
@@ -144,6 +144,4 @@ def write_report(run_dir) -> Path:
     page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>airground: {escape(sc.name)}</title><style>{CSS}</style></head><body>\n"
             + "\n".join(parts) + "\n</body></html>\n")
-    out = d / "index.html"
-    out.write_text(page, encoding="utf-8")
-    return out
+    return atomic_path(d / "index.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))

@@ -14,7 +14,7 @@ import tomli_w
 from .. import __version__
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
-from .common import quaternion_zyx, require
+from .common import quaternion_zyx, require, whole_or_absent
 
 FRAME = "world"
 
@@ -118,6 +118,7 @@ def _schema_of(topic: str) -> dict:
     return POSE_IN_FRAME
 
 
+@whole_or_absent
 def write_mcap(result: SimResult, path) -> Path:
     """Write the run as an MCAP file at path (JSON messages, Foxglove schemas); needs the `logs` extra."""
     writer_mod = require("mcap.writer", "write_mcap")

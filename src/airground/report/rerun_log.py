@@ -16,7 +16,7 @@ from matplotlib.colors import to_rgb
 from ..metrics import target_position
 from ..mission import PHASE_NAMES
 from ..sim.result import SimResult
-from .common import require
+from .common import require, whole_or_absent
 from .figures import neighbour_pairs
 from .style import (
     BROADCAST_COLOR,
@@ -41,6 +41,7 @@ def _z0(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1)
 
 
+@whole_or_absent
 def write_rerun(result: SimResult, path) -> Path:
     """Write the run as a Rerun recording at path (.rrd); needs the `logs` extra."""
     rr = require("rerun", "write_rerun")

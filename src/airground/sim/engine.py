@@ -399,18 +399,20 @@ def _network_state(scenario: Scenario, c: np.ndarray, seed: int) -> tuple:
 
 @contextlib.contextmanager
 def _sigint_as_flag():
-    """While running, Ctrl-C (SIGINT) only raises a flag that the chunk loop reads, so that a run stops
-    between two chunks with a consistent state. Outside the main thread the handler cannot be set."""
+    """While running, Ctrl-C (SIGINT) or SIGTERM only raises a flag that the chunk loop reads, so that a run
+    stops between two chunks with a consistent state. Outside the main thread the handlers cannot be set."""
     hit = []
+    previous = {}
     try:
-        previous = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, lambda signum, frame: hit.append(signum))
     except ValueError:
-        previous = None
+        pass
     try:
         yield lambda: bool(hit)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _log_every(rate_hz: float, dt: float) -> int:

@@ -1,12 +1,17 @@
 """Writing a SimResult to a results directory: summary.json, ugv.csv, uav.csv, broadcasts.csv, tracking.csv and the
-resolved scenario.toml. Every file is written to a temporary name and renamed, so a file is whole or
-absent; an existing results directory is only replaced when asked."""
+resolved scenario.toml. One writer per folder (a lock beside it); a run is written into a fresh folder beside
+the target, which then replaces it as a whole, and every file is written to a temporary name and renamed, so
+a file is whole or absent; an existing results directory is only replaced when asked, and a folder holding
+anything airground does not write never is."""
 
+import contextlib
 import csv
-import io
 import json
 import math
 import os
+import re
+import secrets
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -26,18 +31,226 @@ class ResultsExistError(FileExistsError):
     """The results directory already holds a run and overwriting was not asked for."""
 
 
+class ResultsFolderError(ValueError):
+    """A results folder that cannot be written: not a folder, not writable, not an airground run, or busy with
+    another writer; the message is one sentence for people."""
+
+
+# What airground writes into a results folder: the run, then its views (report/figures.py's FIGURES as
+# <name>.png). Temporary files are hidden: ".<name>.<random>.tmp" and ".<stem>.<random>.part.<suffix>".
+RUN_FILES = ("summary.json", "ugv.csv", "uav.csv", "broadcasts.csv", "tracking.csv", "scenario.toml")
+VIEW_FILES = ("index.html", "mission.mp4", "mission.gif", "mission.mcap", "mission.rrd")
+_TEMPORARY = re.compile(r"\..+\.(tmp|part\.[A-Za-z0-9]+)\Z")
+MAX_FOLDER_NAME = 200  # bytes: a results folder's name, leaving room for its hidden siblings' suffixes
+
+
+def _airground_names() -> set:
+    from ..report.figures import FIGURES
+
+    return {*RUN_FILES, *VIEW_FILES, *(f"{name}.png" for name in FIGURES)}
+
+
+def foreign_entries(folder: Path) -> list[str]:
+    """The entries of an existing folder that airground does not write (sorted), so that replacing the folder
+    would lose them."""
+    known = _airground_names()
+    return sorted(e.name for e in os.scandir(folder)
+                  if not (e.name in known and e.is_file(follow_symlinks=False)) and not _TEMPORARY.match(e.name))
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
 
 
+def _check_out_path(out: Path) -> Path:
+    """The real path of a results folder to write, after checking that one can be made there (not a file, not
+    under a file, in a writable folder, not the current folder or one that holds it); raises
+    ResultsFolderError."""
+    text = str(out)
+    if "\0" in text:
+        raise ResultsFolderError(f"{text!r}: a folder name cannot hold a NUL byte; choose another --out.")
+    real = Path(os.path.realpath(out))
+    here = Path(os.path.realpath(os.getcwd()))
+    if real == here or real in here.parents:
+        raise ResultsFolderError(f"{out} is the current folder or holds it; a run replaces its whole results "
+                                 f"folder, so give a folder of its own with --out.")
+    if len(real.name.encode()) > MAX_FOLDER_NAME:
+        raise ResultsFolderError(f"{out}: the folder name is {len(real.name.encode())} bytes long; at most "
+                                 f"{MAX_FOLDER_NAME} are allowed, choose another --out.")
+    if real.exists() and not real.is_dir():
+        raise ResultsFolderError(f"{out} is a file, not a folder; choose another --out.")
+    parent = real.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ResultsFolderError(f"{out} cannot be made: {parent} is a file, not a folder; choose another --out.")
+    if not os.access(parent, os.W_OK | os.X_OK) or (real.exists() and not os.access(real, os.R_OK | os.X_OK)):
+        raise ResultsFolderError(f"{out} cannot be written: {parent if not real.exists() else real} is not "
+                                 f"writable by this user; choose another --out.")
+    return real
+
+
+def _check_replaceable(out: Path, real: Path, force: bool) -> None:
+    """An existing folder is replaced only when it holds nothing but what airground writes, and then only with
+    force; an empty folder is simply used."""
+    if not real.is_dir():
+        return
+    try:
+        foreign = foreign_entries(real)
+        empty = not any(os.scandir(real))
+    except OSError as e:
+        raise ResultsFolderError(f"{out} cannot be read ({e.strerror}); choose another --out.") from None
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise ResultsFolderError(f"{out} holds files airground does not write ({shown}), so it is not a results "
+                                 f"folder and is never replaced; choose another --out.")
+    if not empty and not force:
+        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
+                                f"another directory.")
+
+
+class _Lock:
+    """An exclusive lock on a results folder: the file .<name>.lock beside it, held with flock (released by the
+    system if the process dies) and removed on release."""
+
+    def __init__(self, real: Path, shown):
+        self.path = real.parent / f".{real.name}.lock"
+        self.shown = shown
+        self.fd = None
+
+    def acquire(self):
+        import fcntl
+
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise ResultsFolderError(f"{self.shown} is being written by another airground process (lock "
+                                         f"{self.path}); wait for it to finish or choose another --out.") from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:  # not a lock file that its holder removed while we waited
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                self.fd = fd
+                return self
+            os.close(fd)
+
+    def release(self):
+        if self.fd is not None:
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+            os.close(self.fd)
+            self.fd = None
+
+
+class ResultsWriter:
+    """One writer of one results folder, from before the run to its last file:
+
+        with ResultsWriter(out, force) as w:   # checks the folder and takes its lock, or raises
+            ... simulate ...
+            save_files(result, w.stage)          # into a fresh hidden folder beside out
+            w.commit()                           # the fresh folder replaces out as a whole
+            ... views into w.out ...
+
+    A folder is refused (ResultsFolderError) when it is a file, lies under a file, is not writable, is the
+    current folder, holds files airground does not write, or is locked by another writer; one that holds a
+    run is replaced only with force (else ResultsExistError). Without commit, the fresh folder is removed and
+    out is left as it was."""
+
+    def __init__(self, out, force: bool = False):
+        self.out = Path(out)
+        self.force = force
+        self.real = _check_out_path(self.out)
+        self.stage = None
+        self.committed = False
+        self._lock = _Lock(self.real, self.out)
+
+    def __enter__(self):
+        try:
+            self.real.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ResultsFolderError(f"{self.out} cannot be made ({e.strerror}); choose another --out.") from None
+        self._lock.acquire()
+        try:
+            _check_replaceable(self.out, self.real, self.force)
+            self.stage = Path(tempfile.mkdtemp(dir=self.real.parent, prefix=f".{self.real.name}.", suffix=".new"))
+            os.chmod(self.stage, 0o777 & ~_umask())
+        except BaseException:
+            self._lock.release()
+            raise
+        return self
+
+    def commit(self) -> Path:
+        """Put the fresh folder in place of out (the old one, if any, is removed); returns out."""
+        real = self.real
+        if real.is_dir():
+            foreign = foreign_entries(real)
+            if foreign:  # someone put files there during the run: keep them, and the new run beside them
+                kept = real.parent / f"{real.name}.new-{os.getpid()}"
+                os.rename(self.stage, kept)
+                self.committed = True
+                raise ResultsFolderError(f"{self.out} gained files airground does not write during the run "
+                                         f"({', '.join(foreign[:3])}); it was left alone and the new run is in "
+                                         f"{kept}.")
+            old = Path(tempfile.mkdtemp(dir=real.parent, prefix=f".{real.name}.", suffix=".old"))
+            os.rename(real, old / "run")
+            os.rename(self.stage, real)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(self.stage, real)
+        self.committed = True
+        return self.out
+
+    def __exit__(self, *exc):
+        try:
+            if not self.committed and self.stage is not None:
+                shutil.rmtree(self.stage, ignore_errors=True)
+        finally:
+            self._lock.release()
+        return False
+
+
+@contextlib.contextmanager
+def results_lock(run_dir):
+    """Hold the lock of an existing results folder while writing into it (figures, animation, report, logs):
+    ResultsFolderError if a run or another command is writing there."""
+    if not Path(run_dir).is_dir():  # nothing to lock; the reader says what is missing
+        yield
+        return
+    lock = _Lock(Path(os.path.realpath(run_dir)), run_dir)
+    try:
+        lock.acquire()
+    except PermissionError as e:
+        raise ResultsFolderError(f"{run_dir} cannot be written: its lock {lock.path} cannot be made "
+                                 f"({e.strerror}).") from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
 def _atomic_write(path: Path, text: str) -> None:
     """Write text to path through a temporary file in the same folder and a rename."""
+    with _atomic_file(path) as f:
+        f.write(text)
+
+
+@contextlib.contextmanager
+def _atomic_file(path: Path):
+    """A text file open for writing that appears at path, whole, when the block ends without an error."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
+            yield f
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
@@ -45,12 +258,31 @@ def _atomic_write(path: Path, text: str) -> None:
         raise
 
 
-def _csv(header, rows) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
+def atomic_path(path: Path, write) -> Path:
+    """Call write(tmp) to make a file at a hidden temporary name beside path with the same suffix (writers
+    choose the format from it), then rename it to path: the file is whole or absent."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(6)}.part{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if tmp.exists():
+            tmp.unlink()
+        raise
+    return path
+
+
+def _write_csv(path: Path, header, rows, progress=None) -> None:
+    """A CSV file from an iterable of row chunks (lists of rows), written as it goes; progress(fraction) after
+    each chunk when given."""
+    with _atomic_file(path) as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        for done, chunk in rows:
+            w.writerows(chunk)
+            if progress is not None:
+                progress(done)
 
 
 def _finite(v):
@@ -68,29 +300,61 @@ def _f(v) -> str:
     return repr(float(v))
 
 
-def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
-    """Write the result files into out_dir (created if needed). Raises ResultsExistError if out_dir
-    already holds a summary.json and force is false."""
-    out = Path(out_dir)
-    if (out / "summary.json").exists() and not force:
-        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
-                                f"another directory.")
-    out.mkdir(parents=True, exist_ok=True)
+CHUNK_ROWS = 20_000  # CSV rows built at a time: the save's memory does not grow with the run
+
+
+def _chunks(n: int, per: int):
+    step = max(1, CHUNK_ROWS // max(per, 1))
+    for k0 in range(0, n, step):
+        yield k0, min(k0 + step, n)
+
+
+def save_files(result: SimResult, out: Path, progress=None) -> Path:
+    """Write the run's files into the existing folder out, each whole or absent, summary.json last.
+    progress(file name, fraction of it written), if given, is called as the files are written."""
     names = result.scenario.ugv_names
-    ugv_rows = [[_f(t), names[i], *map(_f, result.ugv_pose[k, i]), *map(_f, result.ugv_u[k, i]),
-                 PHASE_NAMES[result.ugv_phase[k, i]]]
-                for k, t in enumerate(result.ugv_t) for i in range(result.n_ugv)]
-    uav_rows = [[_f(t), *map(_f, result.uav_x[k]), *map(_f, result.uav_w[k]), *map(_f, result.uav_ref[k])]
-                for k, t in enumerate(result.uav_t)]
+    n = result.n_ugv
+    report = (lambda name: None) if progress is None else (lambda name: lambda f: progress(name, f))
+
+    def ugv_rows():
+        t_all = result.ugv_t
+        for k0, k1 in _chunks(len(t_all), n):
+            yield k1 / max(len(t_all), 1), [
+                [_f(t_all[k]), names[i], *map(_f, result.ugv_pose[k, i]), *map(_f, result.ugv_u[k, i]),
+                 PHASE_NAMES[result.ugv_phase[k, i]]] for k in range(k0, k1) for i in range(n)]
+
+    def uav_rows():
+        t_all = result.uav_t
+        for k0, k1 in _chunks(len(t_all), 1):
+            yield k1 / max(len(t_all), 1), [
+                [_f(t_all[k]), *map(_f, result.uav_x[k]), *map(_f, result.uav_w[k]), *map(_f, result.uav_ref[k])]
+                for k in range(k0, k1)]
+
+    def tracking_rows():
+        t_all = result.ugv_t
+        for k0, k1 in _chunks(len(t_all), n):
+            yield k1 / max(len(t_all), 1), [list(map(_f, row)) for row in tracking(result, slice(k0, k1))]
+
     b_rows = [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4])] for r in result.broadcasts]
-    _atomic_write(out / "ugv.csv", _csv(UGV_COLUMNS, ugv_rows))
-    _atomic_write(out / "uav.csv", _csv(UAV_COLUMNS, uav_rows))
-    _atomic_write(out / "broadcasts.csv", _csv(BROADCAST_COLUMNS, b_rows))
-    _atomic_write(out / "tracking.csv", _csv(TRACKING_COLUMNS, [list(map(_f, row)) for row in tracking(result)]))
+    _write_csv(out / "ugv.csv", UGV_COLUMNS, ugv_rows(), report("ugv.csv"))
+    _write_csv(out / "uav.csv", UAV_COLUMNS, uav_rows(), report("uav.csv"))
+    _write_csv(out / "broadcasts.csv", BROADCAST_COLUMNS, [(1.0, b_rows)], report("broadcasts.csv"))
+    _write_csv(out / "tracking.csv", TRACKING_COLUMNS, tracking_rows(), report("tracking.csv"))
     _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
     # summary.json last: its presence marks a complete run.
     _atomic_write(out / "summary.json", json.dumps(_finite(summary(result)), indent=2, allow_nan=False) + "\n")
+    if progress is not None:
+        progress("summary.json", 1.0)
     return out
+
+
+def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
+    """Write the result files into out_dir: into a fresh folder beside it, which then replaces out_dir as a
+    whole (so nothing of an older run survives). Raises ResultsExistError if out_dir already holds a run and
+    force is false, ResultsFolderError if out_dir cannot be used (see ResultsWriter)."""
+    with ResultsWriter(out_dir, force) as w:
+        save_files(result, w.stage)
+        return w.commit()
 
 
 def load_result(run_dir) -> SimResult:

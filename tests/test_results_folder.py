@@ -1,0 +1,202 @@
+"""One writer per results folder: a lock taken before the run, a fresh folder swapped in at the end (so --force
+replaces the whole folder), nothing but airground's own files ever deleted, and --out and the scenario name
+checked before anything is simulated."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+import tomli_w
+
+from airground import load_scenario
+from airground.cli import main
+from airground.sim import engine
+from airground.sim.io import ResultsExistError, ResultsFolderError, ResultsWriter, save_result
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """simulate() fails the test: what is checked must be checked before the run."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("simulated although the run should have been refused first")
+
+    monkeypatch.setattr(engine, "simulate", refuse)
+
+
+def one_sentence(capsys, *words):
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("airground: ") and "Traceback" not in err, err
+    for w in words:
+        assert w in err, err
+    return err
+
+
+def hidden(folder):
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+def test_a_second_writer_of_the_same_folder_refuses_before_running(tmp_path, capsys, no_simulation):
+    out = tmp_path / "run"
+    with ResultsWriter(out):  # another run holds the folder
+        assert main(["run", "paper-3", "--out", str(out), "--no-figures"]) == 2
+        one_sentence(capsys, str(out), "another airground process", "choose another --out")
+        assert main(["run", "paper-3", "--out", str(out), "--no-figures", "--force"]) == 2
+        capsys.readouterr()
+    assert hidden(tmp_path) == []  # the lock went with its holder, nothing was written
+    assert not out.exists()
+
+
+def test_the_lock_is_held_from_before_the_run_to_the_last_file(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    seen = []
+    real = engine.simulate
+
+    def simulate_and_try_a_second_writer(*args, **kwargs):
+        with pytest.raises(ResultsFolderError, match="another airground process"):
+            ResultsWriter(out).__enter__()
+        seen.append(True)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(engine, "simulate", simulate_and_try_a_second_writer)
+    assert main(["run", "paper-3", "--out", str(out), "--no-figures"]) == 0
+    assert seen and (out / "summary.json").is_file()
+    assert hidden(tmp_path) == []  # no lock, fresh or old folder left beside the run
+
+
+def test_two_concurrent_runs_one_wins_the_other_refuses(tmp_path):
+    out = tmp_path / "run"
+    slow = tmp_path / "slow.toml"
+    sc = load_scenario("paper-3").replace(**{"sim.uav_dt": 1e-5, "parking.neigh_tol": 1e-9, "name": "slow",
+                                              "duration": 20.0})
+    slow.write_text(tomli_w.dumps(sc.to_dict()))
+    first = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out),
+                              "--no-figures"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / ".run.lock").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        second = subprocess.run([sys.executable, "-m", "airground.cli", "run", "paper-3", "--out", str(out),
+                                 "--no-figures", "--force"], capture_output=True, text=True, timeout=120)
+        assert second.returncode == 2 and "another airground process" in second.stderr
+        assert second.stderr.count("\n") == 1 and "wrote" not in second.stdout
+    finally:
+        first.terminate()
+        first.communicate(timeout=120)
+
+
+def test_force_replaces_the_whole_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "paper-3", "--out", str(out), "--no-figures"]) == 0
+    (out / "distances.png").write_bytes(b"an old figure")
+    (out / "mission.mp4").write_bytes(b"an old video")
+    (out / "index.html").write_text("an old report")
+    (tmp_path / "mine.txt").write_text("beside the run")
+    capsys.readouterr()
+    assert main(["run", "paper-3", "--out", str(out), "--no-figures", "--force", "--seed", "1"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["summary.json", "ugv.csv", "uav.csv", "broadcasts.csv", "tracking.csv", "scenario.toml"])
+    assert json.loads((out / "summary.json").read_text())["seed"] == 1
+    assert (tmp_path / "mine.txt").read_text() == "beside the run"
+    assert hidden(tmp_path) == []
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_a_folder_that_is_not_a_run_is_never_replaced(tmp_path, capsys, no_simulation, force):
+    out = tmp_path / "papers"
+    out.mkdir()
+    (out / "thesis.tex").write_text("years of work")
+    assert main(["run", "paper-3", "--out", str(out)] + (["--force"] if force else [])) == 2
+    one_sentence(capsys, str(out), "thesis.tex", "not a results folder")
+    assert (out / "thesis.tex").read_text() == "years of work" and len(list(out.iterdir())) == 1
+    assert hidden(tmp_path) == []
+
+
+def test_a_run_with_a_file_of_the_users_is_not_forced_over(paper3, tmp_path):
+    out = save_result(paper3, tmp_path / "run")
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(ResultsFolderError, match="notes.txt"):
+        save_result(paper3, out, force=True)
+    assert (out / "notes.txt").read_text() == "mine" and (out / "summary.json").is_file()
+    (out / "notes.txt").unlink()
+    with pytest.raises(ResultsExistError, match="--force"):
+        save_result(paper3, out)
+    save_result(paper3, out, force=True)
+
+
+def test_an_empty_folder_is_used_without_force(paper3, tmp_path):
+    out = tmp_path / "empty"
+    out.mkdir()
+    save_result(paper3, out)
+    assert (out / "summary.json").is_file()
+
+
+def test_a_failed_run_leaves_the_old_run_and_nothing_else(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "paper-3", "--out", str(out), "--no-figures"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the engine broke")
+
+    monkeypatch.setattr(engine, "simulate", broken)
+    with pytest.raises(RuntimeError):
+        main(["run", "paper-3", "--out", str(out), "--no-figures", "--force"])
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert hidden(tmp_path) == []
+
+
+def test_out_is_checked_before_the_run(tmp_path, capsys, monkeypatch, no_simulation):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    cases = [
+        ([str(a_file)], [str(a_file), "is a file, not a folder"]),
+        ([str(a_file / "under")], ["a-file is a file, not a folder", "cannot be made"]),
+        (["a\x00b"], ["NUL byte"]),
+        ([str(tmp_path / ("x" * 230))], ["230 bytes long", "at most 200"]),
+        (["."], ["current folder"]),
+        ([""], ["current folder"]),
+        ([str(tmp_path.parent)], ["current folder or holds it"]),
+    ]
+    monkeypatch.chdir(tmp_path)
+    for out, words in cases:
+        assert main(["run", "paper-3", "--out", *out]) == 2, out
+        one_sentence(capsys, *words)
+    monkeypatch.setattr(os, "access", lambda *a, **k: False)
+    assert main(["run", "paper-3", "--out", str(tmp_path / "new")]) == 2
+    one_sentence(capsys, "cannot be written", "not writable")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+@pytest.mark.parametrize("name, words", [
+    (".", ["name = '.'"]), ("..", ["name = '..'"]), ("x" * 300, ["(300 characters)"]),
+    ("a\x00b", ["control characters"]), ("a/b", ["slashes"]),
+])
+def test_the_scenario_name_is_checked_before_the_run(tmp_path, capsys, monkeypatch, no_simulation, name, words):
+    d = load_scenario("paper-3").to_dict()
+    d["name"] = name
+    path = tmp_path / "odd.toml"
+    path.write_text(tomli_w.dumps(d))
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(path)]) == 2
+    one_sentence(capsys, str(path), *words)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.toml"]  # no results/ written, nothing above
+
+
+def test_a_missing_extra_is_refused_before_the_run(tmp_path, capsys, monkeypatch, no_simulation):
+    monkeypatch.setitem(sys.modules, "mcap.writer", None)
+    assert main(["run", "paper-3", "--out", str(tmp_path / "run"), "--mcap"]) == 2
+    one_sentence(capsys, "pip install 'airground[logs]'")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_views_of_a_folder_a_run_is_writing_are_refused(paper3, tmp_path, capsys):
+    out = save_result(paper3, tmp_path / "run")
+    with ResultsWriter(out, force=True):
+        for argv in (["report", str(out)], ["figures", str(out)], ["animate", str(out)]):
+            assert main(argv) == 2, argv
+            one_sentence(capsys, "another airground process")
+    assert main(["figures", str(out)]) == 0
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # every figure was renamed into place
