@@ -264,3 +264,73 @@ def test_a_moving_target_gives_its_tracking_errors_as_columns():
     assert row["tracking_final_max_radius_error"] == want["final"]["max_radius_error"]
     assert row["tracking_max_centroid_error"] == want["max_in_formation"]["centroid_error"]
     assert "tracking" not in row and row["status"] == "done"
+
+
+# --- the workers end with their parent -------------------------------------------------------------
+
+SLOW_SWEEP = """
+base = "paper-3"
+seeds = 4
+[set]
+"sim.uav_dt" = 1e-5
+"parking.neigh_tol" = 1e-9
+"""
+
+
+def _workers_of(pid: int) -> list[int]:
+    """The pool's worker processes of pid (its children started by multiprocessing's spawn)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (entry / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and b"spawn_main" in cmd:
+            out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
+def test_the_workers_of_a_sweep_end_with_their_parent(tmp_path, how):
+    import signal
+    import subprocess
+    import time
+
+    from helpers import wait_for_cpu
+
+    path = write(tmp_path, SLOW_SWEEP)
+    p = subprocess.Popen([sys.executable, "-m", "airground.cli", "sweep", str(path), "--out", str(tmp_path / "o"),
+                          "--workers", "2", "--no-progress", "--no-plot"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        workers = []
+        while len(workers) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+            workers = _workers_of(p.pid)
+        assert len(workers) == 2
+        for w in workers:
+            wait_for_cpu(w, 3.0)  # both are in a run of half a minute
+        p.send_signal(getattr(signal, how))
+        _, err = p.communicate(timeout=60)
+        if how == "SIGTERM":
+            assert p.returncode == 130 and "Traceback" not in err, err
+        deadline = time.monotonic() + 20
+        while any(map(_alive, workers)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(map(_alive, workers))
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()

@@ -268,8 +268,15 @@ def _engine(scheduler, workers, n_tasks):
     """A concurrent.futures Executor: local processes (spawn), or a Dask cluster at the scheduler address."""
     if scheduler is None:
         n = min(workers or os.cpu_count() or 1, n_tasks)
-        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as ex:
+        ex = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_worker_start, initargs=(os.getpid(),))
+        try:
             yield ex
+        except BaseException:  # interrupted or failed: the runs in flight are not waited for
+            _kill_workers(ex)
+            raise
+        finally:
+            ex.shutdown(wait=True, cancel_futures=True)
         return
     try:
         from dask.distributed import Client
@@ -282,6 +289,41 @@ def _engine(scheduler, workers, n_tasks):
         raise SweepError(f"cannot connect to the Dask scheduler at {scheduler} ({e}).") from None
     with client, client.get_executor(pure=False) as ex:
         yield ex
+
+
+def _worker_start(parent: int):
+    """In each local worker process: end with the parent, however it ends (Linux: the kernel kills the worker
+    when its parent dies; elsewhere, and as a fallback, a thread checks the parent every second), and leave
+    Ctrl-C to the parent, which stops the workers itself (a run in progress still stops cleanly on it)."""
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    if os.getppid() != parent:  # the parent died before the kernel was told
+        os._exit(1)
+    threading.Thread(target=watch, name="airground-parent-watch", daemon=True).start()
+
+
+def _kill_workers(ex):
+    """Stop the worker processes of a ProcessPoolExecutor now, runs in progress and all."""
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        try:
+            p.kill()
+        except (OSError, ValueError):
+            pass
 
 
 def read_partial(path: Path) -> dict:
