@@ -242,20 +242,28 @@ def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap
         report.write_rerun(result, out / "mission.rrd")
 
 
-def _saved_run(run_dir):
-    from .sim.io import load_result
+def _saved_run(run_dir, to_draw: bool = False):
+    """The run saved in run_dir (DamagedRunError, one sentence, if it cannot be read); to_draw: the part of it
+    that can be drawn (a diverged run up to its last finite state, said on stderr)."""
+    from .sim.io import drawable, load_result
 
-    if not (Path(run_dir) / "summary.json").is_file():
-        raise ScenarioError(f"{run_dir}: no saved run here (no summary.json); give a folder written by "
-                            f"'airground run'.")
-    return load_result(run_dir)
+    result = load_result(run_dir)
+    if not to_draw:
+        return result
+    part = drawable(result, run_dir)
+    if part is not result:
+        what = "diverged" if result.status.label == "diverged" else "has states that are not finite"
+        print(f"airground: {run_dir}: the run {what} at t = {result.t_end:g} s; drawn up to t = {part.t_end:g} s, "
+              "its last finite state.", file=sys.stderr)
+    return part
 
 
 def _cmd_animate(args) -> int:
     from .sim.io import results_lock
 
     with results_lock(args.run_dir):
-        _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif)
+        _write_views(_saved_run(args.run_dir, to_draw=True), Path(args.run_dir), figures=False, animate=True,
+                     gif=args.gif)
     print(f"wrote {Path(args.run_dir) / ('mission.gif' if args.gif else 'mission.mp4')}")
     return 0
 
@@ -264,7 +272,7 @@ def _cmd_figures(args) -> int:
     from .sim.io import results_lock
 
     with results_lock(args.run_dir):
-        _write_views(_saved_run(args.run_dir), Path(args.run_dir))
+        _write_views(_saved_run(args.run_dir, to_draw=True), Path(args.run_dir))
     print(f"wrote the figures into {args.run_dir}/")
     return 0
 
@@ -274,7 +282,7 @@ def _cmd_report(args) -> int:
     from .sim.io import results_lock
 
     with results_lock(args.run_dir):
-        _saved_run(args.run_dir)
+        _saved_run(args.run_dir, to_draw=True)  # says so if it is drawn in part
         path = write_report(args.run_dir)
     print(f"wrote {path}")
     return 0
@@ -287,7 +295,7 @@ def _cmd_export(args) -> int:
 
     _check_extras(mcap=args.mcap, rerun=args.rerun)
     with results_lock(args.run_dir):
-        _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, mcap=args.mcap,
+        _write_views(_saved_run(args.run_dir, to_draw=True), Path(args.run_dir), figures=False, mcap=args.mcap,
                      rerun=args.rerun)
     print(f"wrote {', '.join(n for n, on in (('mission.mcap', args.mcap), ('mission.rrd', args.rerun)) if on)} "
           f"into {args.run_dir}/")
@@ -319,7 +327,6 @@ def _cmd_check(args) -> int:
         if not (x0 < x1 and y0 < y1):
             raise ScenarioError(f"--bounds {x0:g} {x1:g} {y0:g} {y1:g} is not allowed; it must be XMIN XMAX YMIN "
                                 "YMAX with XMIN < XMAX and YMIN < YMAX.")
-    _saved_run(args.run_dir)
     report = check_run(args.run_dir, near_miss=args.near_miss, max_saturation_s=args.max_saturation,
                        bounds=args.bounds)
     print(report.format())
@@ -408,7 +415,7 @@ def _sigterm_as_ctrl_c(signum, frame):
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .sim.io import ResultsExistError, ResultsFolderError
+    from .sim.io import DamagedRunError, ResultsExistError, ResultsFolderError
 
     try:  # SIGTERM does what Ctrl-C does, in every command
         previous = signal.signal(signal.SIGTERM, _sigterm_as_ctrl_c)
@@ -419,7 +426,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"airground: {args.command} interrupted.", file=sys.stderr)
         return 130
-    except (ScenarioError, ResultsExistError, ResultsFolderError) as e:
+    except (ScenarioError, ResultsExistError, ResultsFolderError, DamagedRunError) as e:
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except ImportError as e:  # an optional extra that is not installed; the message names it

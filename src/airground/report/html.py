@@ -2,12 +2,11 @@
 the animation (everything embedded as base64 data URIs)."""
 
 import base64
-import json
 from html import escape
 from pathlib import Path
 
-from ..metrics import published_pairs
-from ..sim.io import atomic_path, load_result
+from ..metrics import published_pairs, summary
+from ..sim.io import atomic_path, drawable, json_safe, load_result, read_summary
 from .figures import FIGURES, write_figures
 
 ANIMATIONS = (("mission.mp4", "video/mp4"), ("mission.gif", "image/gif"))
@@ -19,6 +18,7 @@ th { background: #f3f3f3; } td.name, th.name { text-align: left; }
 figure { margin: 1.5em 0; } figure img, video, img.anim { max-width: 100%; border: 1px solid #ddd; }
 figcaption { color: #555; font-size: 0.95em; }
 .tables { display: flex; flex-wrap: wrap; gap: 2em; }
+.note { background: #fff4d6; border-left: 4px solid #e0a800; padding: 0.4em 0.8em; }
 """
 
 
@@ -117,14 +117,28 @@ def _errors(sc, s: dict) -> str:
 
 def write_report(run_dir) -> Path:
     """Write run_dir/index.html from the results directory (making missing figures); returns its path."""
+    from ..check import disagreements
+
     d = Path(run_dir)
-    result = load_result(d)
-    s = json.loads((d / "summary.json").read_text())
+    full = load_result(d)
+    # The numbers are recomputed from the logs (they equal summary.json's for a run that is not edited); a
+    # diverged run is drawn up to its last finite state.
+    s = json_safe(summary(full))
+    wrong = disagreements(full, read_summary(d))
+    result = drawable(full, d)
     sc = result.scenario
     missing = [name for name in FIGURES if not (d / f"{name}.png").is_file()]
     if missing:
         write_figures(result, d, missing)
+    notes = []
+    if result is not full:
+        notes.append(f"The run {escape(full.status.label)} at t = {full.t_end:g} s; the figures show it up to t = "
+                     f"{result.t_end:g} s, its last finite state.")
+    if wrong:
+        notes.append("summary.json disagrees with the logs (the tables here are the logs'): "
+                     + escape("; ".join(wrong)) + ".")
     parts = [f"<h1>airground run: {escape(sc.name)}</h1>", f"<p>{escape(sc.description)}</p>",
+             *(f'<p class="note">{n}</p>' for n in notes),
              '<div class="tables"><div><h2>Parameters</h2>', _parameters(sc, s), "</div><div><h2>Outcome</h2>",
              _outcome(s), "</div></div>", "<h2>Final errors</h2>", _errors(sc, s)]
     for name, mime in ANIMATIONS:

@@ -6,6 +6,7 @@ anything airground does not write never is."""
 
 import contextlib
 import csv
+import io
 import json
 import math
 import os
@@ -19,7 +20,7 @@ import tomli_w
 
 from ..metrics import TRACKING_COLUMNS, summary, tracking
 from ..mission import PHASE_NAMES
-from .result import SimResult
+from .result import SimResult, Status
 
 UGV_COLUMNS = ["t", "ugv", "x", "y", "psi", "u1", "u2", "phase"]
 UAV_COLUMNS = ["t", "x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot",
@@ -285,12 +286,12 @@ def _write_csv(path: Path, header, rows, progress=None) -> None:
                 progress(done)
 
 
-def _finite(v):
+def json_safe(v):
     """The summary with NaN and infinities as null, so that it stays valid JSON (a diverged run has them)."""
     if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
+        return {k: json_safe(x) for k, x in v.items()}
     if isinstance(v, list):
-        return [_finite(x) for x in v]
+        return [json_safe(x) for x in v]
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
@@ -342,7 +343,7 @@ def save_files(result: SimResult, out: Path, progress=None) -> Path:
     _write_csv(out / "tracking.csv", TRACKING_COLUMNS, tracking_rows(), report("tracking.csv"))
     _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
     # summary.json last: its presence marks a complete run.
-    _atomic_write(out / "summary.json", json.dumps(_finite(summary(result)), indent=2, allow_nan=False) + "\n")
+    _atomic_write(out / "summary.json", json.dumps(json_safe(summary(result)), indent=2, allow_nan=False) + "\n")
     if progress is not None:
         progress("summary.json", 1.0)
     return out
@@ -357,36 +358,234 @@ def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
         return w.commit()
 
 
+class DamagedRunError(ValueError):
+    """A results folder that cannot be read back: missing, foreign, cut short or edited; the message is one
+    sentence naming the file and what is wrong."""
+
+
+DRAWABLE = 1e12  # m, rad, m/s: a logged value beyond this (or not finite) is where a diverged run left the world
+
+# summary.json keys that load_result reads: key -> (allowed types, may be null, what is allowed)
+_NUMBER = (int, float)
+_SUMMARY_KEYS = {
+    "seed": ((int,), False, "an integer from 0 to 2^63 - 1"),
+    "status": ((str,), False, "one of " + ", ".join(s.label for s in Status if s != Status.RUNNING)),
+    "t_end": (_NUMBER, False, "a number of seconds >= 0"),
+    "t_formation": (_NUMBER, True, "a number of seconds or null"),
+    "min_separation": (_NUMBER, True, "a number of metres or null"),
+    "collisions": ((int,), False, "an integer >= 0"),
+    "uav_saturated_time": (_NUMBER, False, "a number of seconds >= 0"),
+    "diverged_vehicle": ((str,), True, "a vehicle name (UAV, R1, ...) or null"),
+    "target": ((list,), False, "a list of two numbers [x, y]"),
+}
+_OPTIONAL_KEYS = {
+    "t_uav_on_target": (_NUMBER, True, "a number of seconds or null"),
+    "min_obstacle_clearance": (_NUMBER, True, "a number of metres or null"),
+}
+
+
+def _damaged(path, what: str):
+    raise DamagedRunError(f"{path}: {what}.")
+
+
+def _read_text(path: Path, what: str = "") -> str:
+    """A file of the run as text; one sentence if it is missing, unreadable or not UTF-8."""
+    if not path.exists():
+        _damaged(path, f"the file is missing, so this is not a whole airground run{what}")
+    if not path.is_file():
+        _damaged(path, "it is not a file")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except OSError as e:
+        _damaged(path, f"it cannot be read ({e.strerror})")
+    except UnicodeDecodeError as e:
+        _damaged(path, f"byte {e.start} is not UTF-8 text; the file is damaged or is not airground's")
+
+
+def read_summary(run_dir) -> dict:
+    """summary.json of a results folder, checked for the keys load_result reads; DamagedRunError otherwise."""
+    path = Path(run_dir) / "summary.json"
+    text = _read_text(path)
+    try:
+        s = json.loads(text)
+    except ValueError as e:
+        _damaged(path, f"not valid JSON ({str(e).rstrip('.')})")
+    if not isinstance(s, dict):
+        _damaged(path, f"it must hold a JSON object of the run's metrics, not {type(s).__name__}")
+    for keys, required in ((_SUMMARY_KEYS, True), (_OPTIONAL_KEYS, False)):
+        for k, (types, nullable, allowed) in keys.items():
+            if k not in s:
+                if required:
+                    _damaged(path, f"the key {k} is missing ({allowed})")
+                continue
+            v = s[k]
+            ok = (v is None and nullable) or (isinstance(v, types) and not isinstance(v, bool))
+            if ok and isinstance(v, float):
+                ok = math.isfinite(v)
+            if ok and k in ("seed", "collisions", "t_end", "uav_saturated_time"):
+                ok = 0 <= v <= (2**63 - 1 if k == "seed" else math.inf)
+            if ok and k == "status":
+                ok = v in {st.label for st in Status if st != Status.RUNNING}
+            if ok and k == "target":
+                ok = len(v) == 2 and all(isinstance(c, _NUMBER) and not isinstance(c, bool) and math.isfinite(c)
+                                         for c in v)
+            if not ok:
+                shown = repr(v) if len(repr(v)) <= 60 else repr(v)[:57] + "..."
+                _damaged(path, f"{k} = {shown} is not allowed; it must be {allowed}")
+    return s
+
+
+def _read_csv(path: Path, columns: list, text_columns: tuple = (), min_rows: int = 1):
+    """The rows of a CSV file of the run as an array of strings (R, len(columns)) and the numeric columns as
+    floats; one sentence for a missing file, a wrong header, a line with the wrong number of fields or a
+    value that is not a number."""
+    import numpy as np
+
+    text = _read_text(path)
+    rows = list(csv.reader(io.StringIO(text, newline="")))
+    if not rows or rows[0] != columns:
+        _damaged(path, f"the first line must be the header {','.join(columns)}")
+    rows = rows[1:]
+    if len(rows) < min_rows:
+        _damaged(path, f"it holds {len(rows)} rows after the header; a run logs at least {min_rows}")
+    bad = next((k for k, r in enumerate(rows) if len(r) != len(columns)), None)
+    if bad is not None:
+        _damaged(path, f"line {bad + 2} has {len(rows[bad])} fields; every line has the {len(columns)} columns "
+                       f"{', '.join(columns)} (the file is cut short or edited)")
+    table = np.array(rows, dtype=str).reshape(len(rows), len(columns))
+    numeric = [k for k, c in enumerate(columns) if c not in text_columns]
+    try:
+        values = table[:, numeric].astype(np.float64)
+    except ValueError:
+        for k, r in enumerate(rows):
+            for j in numeric:
+                try:
+                    float(r[j])
+                except ValueError:
+                    shown = r[j] if len(r[j]) <= 30 else r[j][:27] + "..."
+                    _damaged(path, f"line {k + 2}: {columns[j]} = {shown!r} is not a number")
+        raise
+    return table, values
+
+
 def load_result(run_dir) -> SimResult:
-    """Read a results directory written by save_result back into a SimResult."""
+    """Read a results directory written by save_result back into a SimResult. A folder that is missing, not
+    a run, cut short or edited so that it cannot be read raises DamagedRunError, one sentence naming the file
+    and what is wrong (what it can read but disagrees with itself, airground check reports)."""
     import tomllib
 
     import numpy as np
 
-    from ..scenario import scenario_from_dict
-    from .result import Status
+    from ..scenario import ScenarioError, scenario_from_dict
 
     d = Path(run_dir)
-    if not (d / "summary.json").is_file():
-        raise FileNotFoundError(f"{d} holds no run (no summary.json).")
-    s = json.loads((d / "summary.json").read_text())
-    sc = scenario_from_dict(tomllib.loads((d / "scenario.toml").read_text()), str(d / "scenario.toml"))
+    if not d.exists():
+        _damaged(d, "no such folder, so no saved run here; give a results folder written by 'airground run'")
+    if not d.is_dir():
+        _damaged(d, "it is a file, not a results folder written by 'airground run'")
+    if not (d / "summary.json").exists():
+        _damaged(d, "no saved run here (no summary.json); give a folder written by 'airground run'")
+    s = read_summary(d)
+    toml_path = d / "scenario.toml"
+    try:
+        raw = tomllib.loads(_read_text(toml_path))
+    except tomllib.TOMLDecodeError as e:
+        _damaged(toml_path, f"not valid TOML ({e})")
+    try:
+        sc = scenario_from_dict(raw, str(toml_path))
+    except ScenarioError as e:
+        raise DamagedRunError(str(e)) from None
     n = sc.n_ugv
-    with open(d / "ugv.csv", newline="") as f:
-        rows = list(csv.reader(f))[1:]
+    ugv_path = d / "ugv.csv"
+    table, values = _read_csv(ugv_path, UGV_COLUMNS, ("ugv", "phase"))
+    if len(table) % n:
+        _damaged(ugv_path, f"it holds {len(table)} rows, not a whole number of logged times of the {n} UGVs of "
+                           "scenario.toml (a file is cut short or edited)")
+    t_count = len(table) // n
+    names = np.array(sc.ugv_names)
+    wrong = np.flatnonzero(table[:, 1] != np.tile(names, t_count))
+    if len(wrong):
+        k = int(wrong[0])
+        _damaged(ugv_path, f"line {k + 2} is for {str(table[k, 1])!r} where {names[k % n]} is expected; each logged time "
+                           f"has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
     phase_code = {name: k for k, name in enumerate(PHASE_NAMES)}
-    t_count = len(rows) // n
-    ugv = np.array([[float(v) for v in (r[0], *r[2:7])] for r in rows]).reshape(t_count, n, 6)
-    phases = np.array([phase_code[r[7]] for r in rows], dtype=np.int8).reshape(t_count, n)
-    uav = np.loadtxt(d / "uav.csv", delimiter=",", skiprows=1, ndmin=2)
-    b = np.loadtxt(d / "broadcasts.csv", delimiter=",", skiprows=1, ndmin=2)
+    known = np.isin(table[:, 7], PHASE_NAMES)
+    if not known.all():
+        k = int(np.argmin(known))
+        _damaged(ugv_path, f"line {k + 2}: phase = {str(table[k, 7])!r} is not one of {', '.join(PHASE_NAMES)}")
+    ugv = values.reshape(t_count, n, 6)
+    t = ugv[:, :, 0]
+    if not (t == t[:, :1]).all():
+        k = int(np.argmax(~(t == t[:, :1]).all(axis=1)))
+        _damaged(ugv_path, f"the rows of logged time {k + 1} (lines {k * n + 2} to {k * n + n + 1}) have "
+                           "different times t")
+    ugv_t = t[:, 0]
+    _check_times(ugv_path, ugv_t, lambda k: k * n + 2)
+    phases = np.array([phase_code[p] for p in table[:, 7]], dtype=np.int8).reshape(t_count, n)
+    uav_path = d / "uav.csv"
+    _, uav = _read_csv(uav_path, UAV_COLUMNS)
+    _check_times(uav_path, uav[:, 0], lambda k: k + 2)
+    if uav[-1, 0] != ugv_t[-1]:
+        _damaged(uav_path, f"it ends at t = {uav[-1, 0]!r} s and ugv.csv at t = {ugv_t[-1]!r} s; both log the "
+                           "final time of the same run (a file is cut short or from another run)")
+    b_path = d / "broadcasts.csv"
+    _, b = _read_csv(b_path, BROADCAST_COLUMNS, min_rows=0)
+    if len(b) and not np.isfinite(b).all():
+        _damaged(b_path, "a value is not a finite number")
+    null = lambda v: math.nan if v is None else v  # noqa: E731 - summary.json writes NaN and infinities as null
     return SimResult(
-        scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=s["t_end"],
+        scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=float(s["t_end"]),
         t_formation=s["t_formation"], t_on_target=s.get("t_uav_on_target"),
-        ugv_t=ugv[:, 0, 0], ugv_pose=ugv[:, :, 1:4], ugv_u=ugv[:, :, 4:6], ugv_phase=phases,
+        ugv_t=ugv_t, ugv_pose=ugv[:, :, 1:4], ugv_u=ugv[:, :, 4:6], ugv_phase=phases,
         uav_t=uav[:, 0], uav_x=uav[:, 1:13], uav_w=uav[:, 13:17], uav_ref=uav[:, 17:23],
-        broadcasts=b.reshape(-1, 5), min_separation=s["min_separation"], collisions=s["collisions"],
-        saturated_time=s["uav_saturated_time"], diverged_vehicle=s["diverged_vehicle"],
+        broadcasts=b.reshape(-1, 5), min_separation=null(s["min_separation"]), collisions=s["collisions"],
+        saturated_time=float(s["uav_saturated_time"]), diverged_vehicle=s["diverged_vehicle"],
         uav_goal=np.array([s["target"][0], s["target"][1], sc.uav.altitude]),
         min_obstacle_clearance=s.get("min_obstacle_clearance"),
     )
+
+
+def _check_times(path: Path, t, line_of) -> None:
+    """Logged times: finite, from 0 on, increasing."""
+    import numpy as np
+
+    bad = np.flatnonzero(~np.isfinite(t) | (t < 0))
+    if len(bad):
+        k = int(bad[0])
+        _damaged(path, f"line {line_of(k)}: t = {t[k]!r} is not allowed; logged times are finite and >= 0")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        k = int(back[0]) + 1
+        _damaged(path, f"line {line_of(k)}: t = {t[k]!r} s does not come after {t[k - 1]!r} s; logged times "
+                       "increase (the file is edited or mixed from two runs)")
+
+
+def drawable(result: SimResult, run_dir=None) -> SimResult:
+    """The part of a run that can be drawn: its logs up to the last time at which every UGV pose and the UAV's
+    state are finite and within DRAWABLE (a diverged run ends in NaN or infinities), with t_end there. The
+    run itself when all of it can be; DamagedRunError when nothing can."""
+    import dataclasses
+
+    import numpy as np
+
+    ok_ugv = np.all(np.isfinite(result.ugv_pose) & (np.abs(result.ugv_pose) <= DRAWABLE), axis=(1, 2))
+    ok_uav = np.all(np.isfinite(result.uav_x) & (np.abs(result.uav_x) <= DRAWABLE), axis=1)
+    if ok_ugv.all() and ok_uav.all():
+        return result
+    k_ugv = len(ok_ugv) if ok_ugv.all() else int(np.argmin(ok_ugv))
+    k_uav = len(ok_uav) if ok_uav.all() else int(np.argmin(ok_uav))
+    where = Path(run_dir) / ("ugv.csv" if k_ugv < len(ok_ugv) else "uav.csv") if run_dir is not None else "the run"
+    t_bad = result.ugv_t[k_ugv] if k_ugv < len(ok_ugv) else result.uav_t[k_uav]
+    if k_ugv == 0 or k_uav == 0:
+        _damaged(where, f"a state is not finite (or beyond {DRAWABLE:g}) from the first logged time on, t = "
+                        f"{t_bad:g} s (the run {'diverged' if result.status == Status.DIVERGED else 'is damaged'}); "
+                        "there is nothing to draw")
+    t_last = min(result.ugv_t[k_ugv - 1], result.uav_t[k_uav - 1])
+    ku = int(np.searchsorted(result.ugv_t, t_last, side="right"))
+    ka = int(np.searchsorted(result.uav_t, t_last, side="right"))
+    if ku == 0 or ka == 0:
+        _damaged(where, f"no logged time before t = {t_bad:g} s has every state finite; there is nothing to draw")
+    return dataclasses.replace(
+        result, t_end=float(t_last), ugv_t=result.ugv_t[:ku], ugv_pose=result.ugv_pose[:ku], ugv_u=result.ugv_u[:ku],
+        ugv_phase=result.ugv_phase[:ku], uav_t=result.uav_t[:ka], uav_x=result.uav_x[:ka], uav_w=result.uav_w[:ka],
+        uav_ref=result.uav_ref[:ka], broadcasts=result.broadcasts[result.broadcasts[:, 0] <= t_last])

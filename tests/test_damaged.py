@@ -1,0 +1,231 @@
+"""Damaged or foreign results folders: check, report, animate, export and figures give one sentence naming the
+file and what is wrong, exit 2, never a traceback; exit 1 stays "a rule is broken", and check recomputes
+from the logs what summary.json says."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from airground import load_scenario, simulate
+from airground.cli import main
+from airground.mission import X
+from airground.sim import engine
+from airground.sim.io import save_result
+
+READERS = [["check"], ["report"], ["animate", "--gif"], ["export", "--mcap"], ["figures"]]
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """A short paper-3 run (it times out at 6 s) with an obstacle and a failure, saved once."""
+    sc = load_scenario("paper-3").replace(**{
+        "duration": 6.0, "failures": [{"ugv": "R3", "at": 3.0}],
+        "obstacles": [{"center": [0.0, -7.0], "radius": 0.5}], "avoidance.safety_margin": 0.1})
+    return save_result(simulate(sc), tmp_path_factory.mktemp("base") / "run")
+
+
+@pytest.fixture
+def run(base, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(base, d)
+    return d
+
+
+def run_cli(argv, capsys):
+    code = main(argv)
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    return code, captured
+
+
+def refused(capsys, argv, *words):
+    code, captured = run_cli(argv, capsys)
+    err = captured.err
+    assert code == 2, (argv, code, err, captured.out)
+    assert err.count("\n") == 1 and err.startswith("airground: ") and err.rstrip().endswith("."), err
+    for w in words:
+        assert w in err, err
+
+
+def cut(path, fraction=0.5, lines=None):
+    data = path.read_bytes()
+    if lines is not None:
+        data = b"".join(data.splitlines(keepends=True)[:lines])
+    else:
+        data = data[:int(len(data) * fraction)]
+    path.write_bytes(data)
+
+
+def edit_line(path, k, change):
+    lines = path.read_text().splitlines(keepends=True)
+    lines[k] = change(lines[k])
+    path.write_text("".join(lines))
+
+
+def edit_summary(path, **changes):
+    s = json.loads(path.read_text())
+    for k, v in changes.items():
+        if v is KeyError:
+            del s[k]
+        else:
+            s[k] = v
+    path.write_text(json.dumps(s))
+
+
+def edit_scenario(path):
+    import tomllib
+
+    import tomli_w
+
+    d = tomllib.loads(path.read_text())
+    d["ugv"]["poses"] = d["ugv"]["poses"][:2]
+    d["failures"] = []
+    path.write_text(tomli_w.dumps(d))
+
+
+DAMAGES = {
+    "ugv.csv cut in the middle of a line": (lambda d: cut(d / "ugv.csv", 0.5), ["ugv.csv"]),
+    "ugv.csv cut between two logged times' rows": (lambda d: cut(d / "ugv.csv", lines=6),
+                                                    ["ugv.csv", "whole number of logged times of the 3 UGVs"]),
+    "ugv.csv with a word for a number": (
+        lambda d: edit_line(d / "ugv.csv", 5, lambda s: s.replace(",", ",x", 3).replace(",x", ",", 2)),
+        ["ugv.csv", "line 6", "not a number"]),
+    "ugv.csv with a line deleted": (lambda d: edit_line(d / "ugv.csv", 4, lambda s: ""), ["ugv.csv"]),
+    "ugv.csv with an unknown phase": (lambda d: edit_line(d / "ugv.csv", 2, lambda s: s.replace("COORD", "FLY")),
+                                      ["ugv.csv", "line 3", "phase = 'FLY'"]),
+    "ugv.csv with times that go back": (
+        lambda d: edit_line(d / "ugv.csv", 4, lambda s: "9" + s), ["ugv.csv", "different times"]),
+    "ugv.csv with a wrong header": (lambda d: edit_line(d / "ugv.csv", 0, lambda s: "time" + s[1:]),
+                                    ["ugv.csv", "header"]),
+    "ugv.csv of garbage bytes": (lambda d: (d / "ugv.csv").write_bytes(b"\xff\xfe\x00garbage" * 100),
+                                 ["ugv.csv", "not UTF-8"]),
+    "ugv.csv empty": (lambda d: (d / "ugv.csv").write_bytes(b""), ["ugv.csv", "header"]),
+    "ugv.csv a folder": (lambda d: ((d / "ugv.csv").unlink(), (d / "ugv.csv").mkdir()), ["ugv.csv", "not a file"]),
+    "ugv.csv missing": (lambda d: (d / "ugv.csv").unlink(), ["ugv.csv", "missing"]),
+    "uav.csv missing": (lambda d: (d / "uav.csv").unlink(), ["uav.csv", "missing"]),
+    "uav.csv cut at a line end": (lambda d: cut(d / "uav.csv", lines=40), ["uav.csv", "ends at t"]),
+    "broadcasts.csv missing": (lambda d: (d / "broadcasts.csv").unlink(), ["broadcasts.csv", "missing"]),
+    "scenario.toml missing": (lambda d: (d / "scenario.toml").unlink(), ["scenario.toml", "missing"]),
+    "scenario.toml not TOML": (lambda d: cut(d / "scenario.toml", 0.37), ["scenario.toml"]),
+    "scenario.toml with a bad value": (
+        lambda d: (d / "scenario.toml").write_text((d / "scenario.toml").read_text().replace(
+            "d_targ = 2.0", "d_targ = -2.0")), ["scenario.toml", "formation.d_targ = -2.0"]),
+    "scenario.toml with a UGV fewer": (lambda d: edit_scenario(d / "scenario.toml"),
+                                       ["ugv.csv", "2 UGVs of scenario.toml"]),
+    "summary.json not JSON": (lambda d: cut(d / "summary.json", 0.5), ["summary.json", "not valid JSON"]),
+    "summary.json a list": (lambda d: (d / "summary.json").write_text("[1, 2]"), ["summary.json", "JSON object"]),
+    "summary.json with an unknown status": (lambda d: edit_summary(d / "summary.json", status="finished"),
+                                            ["summary.json", "status = 'finished'"]),
+    "summary.json without t_end": (lambda d: edit_summary(d / "summary.json", t_end=KeyError),
+                                   ["summary.json", "t_end is missing"]),
+    "summary.json with a text seed": (lambda d: edit_summary(d / "summary.json", seed="0"), ["summary.json", "seed"]),
+    "summary.json missing": (lambda d: (d / "summary.json").unlink(), ["no saved run here"]),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGES))
+def test_a_damaged_folder_is_one_sentence_naming_the_file(run, capsys, damage):
+    change, words = DAMAGES[damage]
+    change(run)
+    for argv in READERS:
+        refused(capsys, [argv[0], str(run), *argv[1:]], *words)
+
+
+@pytest.mark.parametrize("what", ["empty", "foreign", "file", "nowhere"])
+def test_a_folder_that_is_not_a_run(tmp_path, capsys, what):
+    d = tmp_path / "x"
+    if what == "empty":
+        d.mkdir()
+    elif what == "foreign":
+        d.mkdir()
+        (d / "holiday.jpg").write_bytes(b"\xff\xd8")
+    elif what == "file":
+        d.write_text("x")
+    words = {"file": ["is a file"], "nowhere": ["no such folder"]}.get(what, ["no saved run here"])
+    for argv in READERS:
+        refused(capsys, [argv[0], str(d), *argv[1:]], str(d), *words)
+
+
+def test_a_timeout_edited_to_done_fails_the_check(run, capsys):
+    edit_summary(run / "summary.json", status="done", t_formation=5.0)
+    code, captured = run_cli(["check", str(run)], capsys)
+    assert code == 1
+    line = next(s for s in captured.out.splitlines() if "summary" in s.split()[1])
+    assert line.startswith("FAIL") and "status done but R1, R2 did not end DONE" in line
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"t_end": 99.0}, ["t_end 99 s but the logs end at t = 6 s"]),
+    ({"min_separation": 50.0}, ["min_separation 50 m but the logs come as close as"]),
+    ({"max_neighbour_error_pct": 0.01}, ["max_neighbour_error_pct 0.01 but the final logged poses give"]),
+    ({"uav_final_error": 0.0}, ["uav_final_error 0.0 but"]),
+    ({"survivors": ["R1", "R2", "R3"]}, ["survivors"]),
+    ({"status": "collision"}, ["status collision but no two UGVs"]),
+    ({"status": "diverged"}, ["status diverged but the final logged state is finite"]),
+    ({"status": "interrupted"}, ["status interrupted but the logs reach duration"]),
+])
+def test_check_recomputes_the_summary_from_the_logs(run, capsys, changes, words):
+    assert run_cli(["check", str(run)], capsys)[1].out.count("PASS  summary") == 1  # the honest run agrees
+    edit_summary(run / "summary.json", **changes)
+    code, captured = run_cli(["check", str(run)], capsys)
+    assert code == 1
+    line = next(s for s in captured.out.splitlines() if s.split()[1] == "summary")
+    assert line.startswith("FAIL") and all(w in line for w in words), line
+    # The report shows the logs' numbers and says that summary.json disagrees.
+    assert run_cli(["report", str(run)], capsys)[0] == 0
+    assert "summary.json disagrees with the logs" in (run / "index.html").read_text()
+
+
+def test_contact_in_the_logs_fails_the_check(run, capsys):
+    # R2's last logged position moved onto R1's.
+    lines = (run / "ugv.csv").read_text().splitlines(keepends=True)
+    r1 = lines[-3].split(",")
+    r2 = lines[-2].split(",")
+    r2[2:4] = r1[2:4]
+    lines[-2] = ",".join(r2)
+    (run / "ugv.csv").write_text("".join(lines))
+    code, captured = run_cli(["check", str(run)], capsys)
+    assert code == 1
+    assert "FAIL  collisions" in captured.out and "collisions 0 but two UGVs are 0.000 m apart" in captured.out
+
+
+@pytest.fixture
+def diverged(tmp_path, monkeypatch):
+    """A run that airground itself ended diverged: R2's x is NaN from the start."""
+    real = engine.new_agents
+
+    def poisoned(poses):
+        a = real(poses)
+        a[1, X] = np.nan
+        return a
+
+    monkeypatch.setattr(engine, "new_agents", poisoned)
+    r = simulate(load_scenario("paper-3"))
+    monkeypatch.undo()
+    assert r.status.label == "diverged"
+    return save_result(r, tmp_path / "diverged")
+
+
+def test_a_diverged_run_breaks_a_rule_and_has_nothing_to_draw(diverged, capsys):
+    code, captured = run_cli(["check", str(diverged)], capsys)
+    assert code == 1
+    assert "FAIL  completed" in captured.out and "FAIL  finite states" in captured.out
+    assert "R2 not finite from t = 0 s" in captured.out and "PASS  summary" in captured.out
+    for argv in READERS[1:]:
+        refused(capsys, [argv[0], str(diverged), *argv[1:]], "ugv.csv", "diverged", "nothing to draw")
+
+
+def test_a_run_that_diverged_late_is_drawn_up_to_its_last_finite_state(run, capsys):
+    # The last logged time of R1 (and the UAV) become NaN, as a run that diverged there ends.
+    edit_summary(run / "summary.json", status="diverged", diverged_vehicle="R1")
+    edit_line(run / "ugv.csv", -3, lambda s: ",".join(v if k not in (2, 3) else "nan"
+                                                      for k, v in enumerate(s.split(","))))
+    code, captured = run_cli(["check", str(run)], capsys)
+    assert code == 1 and "FAIL  finite states" in captured.out and "PASS  summary" in captured.out
+    for argv in READERS[1:]:
+        code, captured = run_cli([argv[0], str(run), *argv[1:]], capsys)
+        assert code == 0, captured.err
+        assert "diverged at t = 6 s; drawn up to t = 5.95 s" in captured.err
+    assert "the figures show it up to t = 5.95 s" in (run / "index.html").read_text()
