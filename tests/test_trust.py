@@ -200,3 +200,83 @@ def test_huge_options_are_one_sentence(capsys, argv, words):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and all(w in err for w in words), err
+
+
+# ---- memory and output size, before the run -----------------------------------------------------------------
+
+def test_the_estimate_bounds_what_a_run_takes(tmp_path):
+    import subprocess
+    import sys
+
+    from airground.cli import estimate_run
+
+    sc = load_scenario("escort").replace(duration=600.0, name="escort-600")
+    path = tmp_path / "escort-600.toml"
+    import tomli_w
+
+    path.write_text(tomli_w.dumps(sc.to_dict()))
+    # The run in a process of its own, whose peak memory a wrapper reports.
+    wrapper = ("import resource, subprocess, sys; p = subprocess.run(sys.argv[1:]); "
+               "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    p = subprocess.run([sys.executable, "-c", wrapper, sys.executable, "-m", "airground.cli", "run", str(path),
+                        "--out", str(tmp_path / "o"), "--no-figures"], capture_output=True, text=True)
+    code, peak_kb = map(int, p.stdout.split()[-2:])
+    assert code == 0, p.stderr
+    peak = peak_kb * 1024
+    written = sum(f.stat().st_size for f in (tmp_path / "o").iterdir())
+    est = estimate_run(sc, figures=False)
+    assert peak <= est["memory"] <= 3 * peak
+    assert written <= est["output"] <= 1.5 * written
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"ugv.poses": circle(100_000, 0.35 * 100_000 / math.pi).tolist(), "formation.d_targ": 0.35 * 100_000 / math.pi,
+      "formation.spacing": "even"}, ["UGV logs (duration x log.ugv_rate_hz x team size)"]),
+    ({"ugv.poses": circle(2000, 0.35 * 2000 / math.pi).tolist(), "formation.d_targ": 0.35 * 2000 / math.pi,
+      "network.jitter_s": 3000.0, "network.ugv_timeout_s": 3001.0}, ["the ring of UGV messages"]),
+])
+def test_a_run_too_big_for_the_machine_is_refused_before_it_starts(capsys, monkeypatch, tmp_path, change, words):
+    import tomli_w
+
+    from airground.cli import main
+    from airground.sim import engine
+
+    monkeypatch.setattr(engine, "simulate", lambda *a, **k: pytest.fail("simulated"))
+    path = tmp_path / "big.toml"
+    path.write_text(tomli_w.dumps(load_scenario("paper-3").replace(**change).to_dict()))
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and "of memory" in err and "--max-memory" in err, err
+    assert all(w in err for w in words), err
+    assert not (tmp_path / "o").exists()
+
+
+def test_max_memory_lowers_or_raises_the_limit(capsys, monkeypatch, tmp_path):
+    from airground import cli
+
+    assert cli.main(["run", "paper-3", "--out", str(tmp_path / "a"), "--max-memory", "100M"]) == 2
+    err = capsys.readouterr().err
+    assert "built-in scenario paper-3: the run would need about" in err and "--max-memory 100 MB is allowed" in err
+    monkeypatch.setattr(cli, "machine_memory", lambda: 400e6)  # a small machine: half of it is too little
+    assert cli.main(["run", "paper-3", "--out", str(tmp_path / "b"), "--no-figures"]) == 2
+    assert "half of this machine's 400 MB" in capsys.readouterr().err
+    assert cli.main(["run", "paper-3", "--out", str(tmp_path / "b"), "--no-figures", "--max-memory", "2G"]) == 0
+    for bad in ("lots", "-3G", "0"):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["run", "paper-3", f"--max-memory={bad}"])
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--max-memory" in err and "16G" in err
+
+
+def test_a_run_larger_than_the_free_space_is_refused(capsys, monkeypatch, tmp_path):
+    import shutil
+    from collections import namedtuple
+
+    from airground import cli
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**6, 10**6 - 1000, 1000))
+    assert cli.main(["run", "paper-3", "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "the run would write about" in err and "free" in err and err.count("\n") == 1

@@ -81,6 +81,114 @@ def format_table(s: dict, paper) -> str:
     return "\n".join(lines)
 
 
+# ---- what a run will take, before it runs -------------------------------------------------------------------
+
+BASE_MEMORY = 300e6  # bytes: Python, numpy, numba and the compiled kernels
+# Bytes per logged row, measured on airground's own files and arrays (a 1-hour escort and swarm-1000):
+UGV_ROW_MEMORY = 2 * (6 * 8 + 1)  # pose and commands as float64, the phase as int8; kept in chunks, then joined
+UAV_ROW_MEMORY = 2 * 23 * 8
+TRACKING_MEMORY = 128  # per UGV and logged time, the temporaries of metrics.tracking (a moving target)
+FIGURE_MEMORY = 64  # per UGV and logged time, matplotlib's copies of the lines it draws
+MCAP_MEMORY = 2000  # per message: MCAP messages are built and sorted in memory
+UGV_ROW_BYTES, UAV_ROW_BYTES, TRACKING_ROW_BYTES, BROADCAST_ROW_BYTES = 125, 420, 125, 95
+MCAP_BYTES, RERUN_BYTES = 400, 60
+
+
+def _log_rows(duration: float, dt: float, rate_hz: float) -> int:
+    """Rows a log at rate_hz takes over duration (the engine logs every floor(1 / (rate dt)) control steps,
+    and the final state)."""
+    every = max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
+    return int(round(duration / dt)) // every + 2
+
+
+def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = False, rerun: bool = False) -> dict:
+    """What a run of scenario sc will take at most (it may end before its duration): {"memory": bytes,
+    "output": bytes, "parts": {what: memory bytes}}, from the duration, the log rates, the team size and the
+    network's ring of messages and per-link inboxes (N x N when loss, jitter or range make links differ)."""
+    from .network.links import N_BCAST_COLUMNS
+    from .scenario import delay_steps
+
+    n = sc.n_ugv
+    dt = sc.sim.ugv_dt
+    t_ugv = _log_rows(sc.duration, dt, sc.log.ugv_rate_hz)
+    t_uav = _log_rows(sc.duration, dt, sc.log.uav_rate_hz)
+    n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
+    ring = delay_steps(sc.network.ugv_delay_s + sc.network.jitter_s, dt) + 1
+    parts = {
+        "UGV logs (duration x log.ugv_rate_hz x team size)": t_ugv * n * UGV_ROW_MEMORY,
+        "UAV logs (duration x log.uav_rate_hz)": t_uav * UAV_ROW_MEMORY,
+        "the ring of UGV messages ((network.ugv_delay_s + network.jitter_s) / sim.ugv_dt x team size)":
+            ring * n * 5 * 8,
+        "the UAV broadcasts (duration x network.uav_rate_hz)": n_bcast * N_BCAST_COLUMNS * 8 * 2,
+    }
+    if sc.network.per_link:
+        parts["per-link inboxes (team size squared, as network.loss, jitter_s or ugv_range is set)"] = n * n * 6 * 8
+    if sc.target.moves:
+        parts["the tracking errors of a moving target (duration x log.ugv_rate_hz x team size)"] = (
+            t_ugv * n * TRACKING_MEMORY)
+    if figures or animate:
+        parts["the figures (duration x log.ugv_rate_hz x team size)"] = t_ugv * n * FIGURE_MEMORY
+    messages = t_ugv * (n + 2) + t_uav + n_bcast
+    if mcap:
+        parts["MCAP messages (--mcap)"] = messages * MCAP_MEMORY
+    output = (t_ugv * n * UGV_ROW_BYTES + t_uav * UAV_ROW_BYTES + t_ugv * TRACKING_ROW_BYTES
+              + n_bcast * BROADCAST_ROW_BYTES + 400 * n + 10_000)
+    output += (2e6 if figures else 0) + (2e7 if animate else 0) + (messages * MCAP_BYTES if mcap else 0) + (
+        messages * RERUN_BYTES if rerun else 0)
+    return {"memory": BASE_MEMORY + sum(parts.values()), "output": output, "parts": parts}
+
+
+def machine_memory() -> float:
+    """Physical memory of this machine, bytes (inf if unknown)."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def _size(text: str) -> float:
+    """--max-memory: a size such as 16G, 800M or 2T (decimal units; a bare number is in GB)."""
+    import re
+
+    m = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([kKmMgGtT]?)[bB]?\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a size; give one like 16G, 800M or 2T")
+    value = float(m.group(1)) * {"": 1e9, "k": 1e3, "m": 1e6, "g": 1e9, "t": 1e12}[m.group(2).lower()]
+    if not 0 < value <= 1e15:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; give a size like 16G, from 1 byte to 1000T")
+    return value
+
+
+def _gb(v: float) -> str:
+    return f"{v / 1e9:.3g} GB" if v >= 1e9 else f"{v / 1e6:.3g} MB"
+
+
+def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
+    """Refuse, in one sentence, a run that would need more memory than allowed (half the machine's, or
+    --max-memory) or write more than the free space where it goes."""
+    import shutil
+
+    est = estimate_run(sc, **views)
+    limit = max_memory if max_memory is not None else machine_memory() / 2
+    if est["memory"] > limit:
+        what = max(est["parts"], key=est["parts"].get)
+        allowed = (f"--max-memory {_gb(limit)}" if max_memory is not None else
+                   f"half of this machine's {_gb(machine_memory())}")
+        raise ScenarioError(f"{sc.source}: the run would need about {_gb(est['memory'])} of memory (the largest part, "
+                            f"{_gb(est['parts'][what])}, for {what}), and {allowed} is allowed; shorten it, log less "
+                            f"often, or raise the limit with --max-memory.")
+    parent = Path(os.path.abspath(out))
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    try:
+        free = shutil.disk_usage(parent).free
+    except OSError:
+        return
+    if est["output"] > free:
+        raise ScenarioError(f"{sc.source}: the run would write about {_gb(est['output'])} into {out}, and {parent} "
+                            f"has {_gb(free)} free; shorten it, log less often or choose another --out.")
+
+
 def _cmd_run(args) -> int:
     from .jit import cache_is_warm
     from .metrics import summary
@@ -92,7 +200,9 @@ def _cmd_run(args) -> int:
         raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
     out = Path(args.out) if args.out is not None else Path("results") / sc.name
     _check_extras(mcap=args.mcap, rerun=args.rerun)
-    # Everything that can refuse the run does so before it: the folder, its lock, the extras.
+    _check_budget(sc, out, args.max_memory, figures=not args.no_figures, animate=args.animate, mcap=args.mcap,
+                  rerun=args.rerun)
+    # Everything that can refuse the run does so before it: the folder, its lock, the extras, the memory.
     with ResultsWriter(out, force=args.force) as writer:
         if not cache_is_warm():
             print("airground: compiling the simulator, once after installing or editing it (about half a "
@@ -367,6 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gif", action="store_true", help="with --animate: a GIF instead of an MP4")
     p.add_argument("--mcap", action="store_true", help="also write mission.mcap (Foxglove); extra 'logs'")
     p.add_argument("--rerun", action="store_true", help="also write mission.rrd (Rerun); extra 'logs'")
+    p.add_argument("--max-memory", type=_size, metavar="SIZE",
+                   help="the memory a run may need, e.g. 32G (default: half of this machine's); larger runs are "
+                        "refused before they start")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("animate", help="write the animation of a saved run")
     p.add_argument("run_dir")
