@@ -229,3 +229,19 @@ def test_a_run_that_diverged_late_is_drawn_up_to_its_last_finite_state(run, caps
         assert code == 0, captured.err
         assert "diverged at t = 6 s; drawn up to t = 5.95 s" in captured.err
     assert "the figures show it up to t = 5.95 s" in (run / "index.html").read_text()
+
+
+def test_a_run_that_diverges_at_once_is_saved_without_figures(tmp_path, monkeypatch, capsys):
+    real = engine.new_agents
+
+    def poisoned(poses):
+        a = real(poses)
+        a[1, X] = np.nan
+        return a
+
+    monkeypatch.setattr(engine, "new_agents", poisoned)
+    out = tmp_path / "run"
+    code, captured = run_cli(["run", "paper-3", "--out", str(out), "--animate", "--gif"], capsys)
+    assert code == 1 and "diverged: R2" in captured.out and "nothing to draw" in captured.err
+    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
+    assert not list(out.glob("*.png")) and not list(out.glob("mission.*"))

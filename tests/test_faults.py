@@ -15,7 +15,6 @@ from airground import Status, load_scenario, simulate
 from airground.mission import PSI
 from airground.sim import engine
 from airground.sim.io import load_result, save_result
-
 from helpers import wait_for_cpu
 
 

@@ -200,3 +200,12 @@ def test_views_of_a_folder_a_run_is_writing_are_refused(paper3, tmp_path, capsys
             one_sentence(capsys, "another airground process")
     assert main(["figures", str(out)]) == 0
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # every figure was renamed into place
+
+
+def test_what_a_killed_writer_left_beside_the_folder_is_cleared_by_the_next(paper3, tmp_path):
+    (tmp_path / ".run.abc123.new").mkdir()  # a fresh folder of a run that was killed before its swap
+    (tmp_path / ".run.abc123.new" / "ugv.csv").write_text("half")
+    (tmp_path / ".run.lock").write_text("4242\n")  # and its lock file (the lock itself went with it)
+    (tmp_path / ".other.lock").write_text("not ours")
+    save_result(paper3, tmp_path / "run")
+    assert hidden(tmp_path) == [".other.lock"]

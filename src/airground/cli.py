@@ -193,7 +193,7 @@ def _cmd_run(args) -> int:
     from .jit import cache_is_warm
     from .metrics import summary
     from .sim.engine import simulate
-    from .sim.io import ResultsWriter, save_files
+    from .sim.io import DamagedRunError, ResultsWriter, drawable, save_files
 
     sc = load_scenario(args.scenario)
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
@@ -233,8 +233,17 @@ def _cmd_run(args) -> int:
                   f"logs were not drawn ('airground figures {out}' draws them).", file=sys.stderr)
             return 130
         try:
-            _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
-                         mcap=args.mcap, rerun=args.rerun)
+            part = drawable(result, out)
+        except DamagedRunError as e:  # a run that diverged at once: saved, with nothing to draw
+            print(f"airground: {e}", file=sys.stderr)
+            part = None
+        if part is not None and part is not result:
+            print(f"airground: the run diverged at t = {result.t_end:g} s; its figures and logs show it up to t = "
+                  f"{part.t_end:g} s, its last finite state.", file=sys.stderr)
+        try:
+            if part is not None:
+                _write_views(part, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
+                             mcap=args.mcap, rerun=args.rerun)
         except KeyboardInterrupt:
             print(f"airground: interrupted while drawing; the run is whole in {out}/, some of its figures and logs "
                   f"were not drawn.", file=sys.stderr)

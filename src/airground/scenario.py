@@ -51,7 +51,8 @@ REQUIRED = dataclasses.MISSING
 
 @dataclass(frozen=True)
 class Target:
-    position: tuple = key(REQUIRED, "target position (x, y) on the ground at t = 0, m", kind="vec2", bound=(MAX_COORD, "m"))
+    position: tuple = key(REQUIRED, "target position (x, y) on the ground at t = 0, m", kind="vec2",
+                          bound=(MAX_COORD, "m"))
     velocity: tuple | None = key(None, "a target moving at this constant velocity (vx, vy) forever, m/s; the "
                                  "run then lasts the whole duration", kind="vec2", bound=(MAX_SPEED, "m/s"))
     waypoints: tuple = key((), "a target moving in straight lines through these [t, x, y] (s, m, m; times "
@@ -251,7 +252,8 @@ class Obstacle:
                                bound=(MAX_COORD, "m"))
     radius: float | None = key(None, "circle: radius, m", gt=0, le=MAX_COORD)
     vertices: tuple = key((), "polygon: corners [[x, y], ...] in order (either sense), at least 3 and at "
-                              "most 1000, sides not crossing, m; a polygon has vertices only", kind="points", bound=(MAX_COORD, "m"))
+                              "most 1000, sides not crossing, m; a polygon has vertices only", kind="points",
+                          bound=(MAX_COORD, "m"))
 
     def to_dict(self) -> dict:
         if self.vertices:

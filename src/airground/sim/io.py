@@ -6,6 +6,7 @@ anything airground does not write never is."""
 
 import contextlib
 import csv
+import glob
 import io
 import json
 import math
@@ -182,6 +183,10 @@ class ResultsWriter:
             raise ResultsFolderError(f"{self.out} cannot be made ({e.strerror}); choose another --out.") from None
         self._lock.acquire()
         try:
+            # Fresh and old folders that a writer killed on the way left behind: only a lock holder makes them.
+            name = glob.escape(self.real.name)
+            for left in [*self.real.parent.glob(f".{name}.*.new"), *self.real.parent.glob(f".{name}.*.old")]:
+                shutil.rmtree(left, ignore_errors=True)
             _check_replaceable(self.out, self.real, self.force)
             self.stage = Path(tempfile.mkdtemp(dir=self.real.parent, prefix=f".{self.real.name}.", suffix=".new"))
             os.chmod(self.stage, 0o777 & ~_umask())
@@ -506,8 +511,8 @@ def load_result(run_dir) -> SimResult:
     wrong = np.flatnonzero(table[:, 1] != np.tile(names, t_count))
     if len(wrong):
         k = int(wrong[0])
-        _damaged(ugv_path, f"line {k + 2} is for {str(table[k, 1])!r} where {names[k % n]} is expected; each logged time "
-                           f"has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
+        _damaged(ugv_path, f"line {k + 2} is for {str(table[k, 1])!r} where {names[k % n]} is expected; each logged "
+                           f"time has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
     phase_code = {name: k for k, name in enumerate(PHASE_NAMES)}
     known = np.isin(table[:, 7], PHASE_NAMES)
     if not known.all():
