@@ -245,3 +245,10 @@ def test_a_run_that_diverges_at_once_is_saved_without_figures(tmp_path, monkeypa
     assert code == 1 and "diverged: R2" in captured.out and "nothing to draw" in captured.err
     assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
     assert not list(out.glob("*.png")) and not list(out.glob("mission.*"))
+
+
+def test_a_view_that_cannot_be_written_is_one_sentence(run, capsys):
+    (run / "distances.png").mkdir()  # a folder where a figure goes
+    (run / "mission.gif").mkdir()
+    for argv in (["figures", str(run)], ["report", str(run)], ["animate", str(run), "--gif"]):
+        refused(capsys, argv, "cannot be written")

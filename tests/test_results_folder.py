@@ -209,3 +209,13 @@ def test_what_a_killed_writer_left_beside_the_folder_is_cleared_by_the_next(pape
     (tmp_path / ".other.lock").write_text("not ours")
     save_result(paper3, tmp_path / "run")
     assert hidden(tmp_path) == [".other.lock"]
+
+
+def test_an_old_run_moved_aside_by_a_killed_writer_comes_back(paper3, tmp_path):
+    save_result(paper3, tmp_path / "x")
+    aside = tmp_path / ".run.abc123.old"
+    aside.mkdir()
+    (tmp_path / "x").rename(aside / "run")  # killed between moving the old run aside and the swap
+    with ResultsWriter(tmp_path / "run", force=True):
+        assert (tmp_path / "run" / "summary.json").is_file()  # back before anything else happens
+    assert hidden(tmp_path) == []

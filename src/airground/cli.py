@@ -348,17 +348,22 @@ def _check_extras(mcap=False, rerun=False):
 
 
 def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False):
-    """Figures, animation and robotics logs of a run, into its results folder (each file whole or absent)."""
+    """Figures, animation and robotics logs of a run, into its results folder (each file whole or absent); a
+    file that cannot be written is one sentence (ResultsFolderError)."""
     from . import report
+    from .sim.io import ResultsFolderError
 
-    if figures:
-        report.write_figures(result, out)
-    if animate:
-        report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"))
-    if mcap:
-        report.write_mcap(result, out / "mission.mcap")
-    if rerun:
-        report.write_rerun(result, out / "mission.rrd")
+    try:
+        if figures:
+            report.write_figures(result, out)
+        if animate:
+            report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"))
+        if mcap:
+            report.write_mcap(result, out / "mission.mcap")
+        if rerun:
+            report.write_rerun(result, out / "mission.rrd")
+    except OSError as e:
+        raise ResultsFolderError(f"{e.filename or out}: cannot be written ({e.strerror or e}).") from None
 
 
 def _saved_run(run_dir, to_draw: bool = False):
@@ -398,11 +403,14 @@ def _cmd_figures(args) -> int:
 
 def _cmd_report(args) -> int:
     from .report import write_report
-    from .sim.io import results_lock
+    from .sim.io import ResultsFolderError, results_lock
 
     with results_lock(args.run_dir):
         _saved_run(args.run_dir, to_draw=True)  # says so if it is drawn in part
-        path = write_report(args.run_dir)
+        try:
+            path = write_report(args.run_dir)
+        except OSError as e:
+            raise ResultsFolderError(f"{e.filename or args.run_dir}: cannot be written ({e.strerror or e}).") from None
     print(f"wrote {path}")
     return 0
 

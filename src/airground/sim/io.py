@@ -183,9 +183,14 @@ class ResultsWriter:
             raise ResultsFolderError(f"{self.out} cannot be made ({e.strerror}); choose another --out.") from None
         self._lock.acquire()
         try:
-            # Fresh and old folders that a writer killed on the way left behind: only a lock holder makes them.
+            # What a writer killed on the way left beside the folder (only a lock holder makes these): a fresh
+            # folder goes; an old run moved aside for the swap comes back if nothing took its place.
             name = glob.escape(self.real.name)
-            for left in [*self.real.parent.glob(f".{name}.*.new"), *self.real.parent.glob(f".{name}.*.old")]:
+            for left in self.real.parent.glob(f".{name}.*.old"):
+                if (left / "run").is_dir() and not self.real.exists():
+                    os.rename(left / "run", self.real)
+                shutil.rmtree(left, ignore_errors=True)
+            for left in self.real.parent.glob(f".{name}.*.new"):
                 shutil.rmtree(left, ignore_errors=True)
             _check_replaceable(self.out, self.real, self.force)
             self.stage = Path(tempfile.mkdtemp(dir=self.real.parent, prefix=f".{self.real.name}.", suffix=".new"))
@@ -209,7 +214,11 @@ class ResultsWriter:
                                          f"{kept}.")
             old = Path(tempfile.mkdtemp(dir=real.parent, prefix=f".{real.name}.", suffix=".old"))
             os.rename(real, old / "run")
-            os.rename(self.stage, real)
+            try:
+                os.rename(self.stage, real)
+            except BaseException:
+                os.rename(old / "run", real)
+                raise
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.rename(self.stage, real)
