@@ -450,36 +450,39 @@ def read_summary(run_dir) -> dict:
 
 
 def _read_csv(path: Path, columns: list, text_columns: tuple = (), min_rows: int = 1):
-    """The rows of a CSV file of the run as an array of strings (R, len(columns)) and the numeric columns as
-    floats; one sentence for a missing file, a wrong header, a line with the wrong number of fields or a
-    value that is not a number."""
+    """A CSV file of the run: ({text column: tuple of its strings}, the other columns as floats (R, K)); one
+    sentence for a missing file, a wrong header, a line with the wrong number of fields or a value that is
+    not a number."""
     import numpy as np
 
-    text = _read_text(path)
-    rows = list(csv.reader(io.StringIO(text, newline="")))
+    rows = list(csv.reader(io.StringIO(_read_text(path), newline="")))
     if not rows or rows[0] != columns:
         _damaged(path, f"the first line must be the header {','.join(columns)}")
-    rows = rows[1:]
+    del rows[0]
     if len(rows) < min_rows:
         _damaged(path, f"it holds {len(rows)} rows after the header; a run logs at least {min_rows}")
-    bad = next((k for k, r in enumerate(rows) if len(r) != len(columns)), None)
-    if bad is not None:
-        _damaged(path, f"line {bad + 2} has {len(rows[bad])} fields; every line has the {len(columns)} columns "
+    width = len(columns)
+    if any(len(r) != width for r in rows):
+        k = next(k for k, r in enumerate(rows) if len(r) != width)
+        _damaged(path, f"line {k + 2} has {len(rows[k])} fields; every line has the {width} columns "
                        f"{', '.join(columns)} (the file is cut short or edited)")
-    table = np.array(rows, dtype=str).reshape(len(rows), len(columns))
-    numeric = [k for k, c in enumerate(columns) if c not in text_columns]
-    try:
-        values = table[:, numeric].astype(np.float64)
-    except ValueError:
-        for k, r in enumerate(rows):
-            for j in numeric:
+    cols = list(zip(*rows)) if rows else [()] * width
+    del rows
+    text = {c: cols[j] for j, c in enumerate(columns) if c in text_columns}
+    numeric = [j for j, c in enumerate(columns) if c not in text_columns]
+    values = np.empty((len(cols[0]), len(numeric)))
+    for m, j in enumerate(numeric):
+        try:
+            values[:, m] = np.fromiter(map(float, cols[j]), np.float64, len(cols[j]))
+        except ValueError:
+            for k, v in enumerate(cols[j]):
                 try:
-                    float(r[j])
+                    float(v)
                 except ValueError:
-                    shown = r[j] if len(r[j]) <= 30 else r[j][:27] + "..."
+                    shown = v if len(v) <= 30 else v[:27] + "..."
                     _damaged(path, f"line {k + 2}: {columns[j]} = {shown!r} is not a number")
-        raise
-    return table, values
+            raise
+    return text, values
 
 
 def load_result(run_dir) -> SimResult:
@@ -511,22 +514,23 @@ def load_result(run_dir) -> SimResult:
         raise DamagedRunError(str(e)) from None
     n = sc.n_ugv
     ugv_path = d / "ugv.csv"
-    table, values = _read_csv(ugv_path, UGV_COLUMNS, ("ugv", "phase"))
-    if len(table) % n:
-        _damaged(ugv_path, f"it holds {len(table)} rows, not a whole number of logged times of the {n} UGVs of "
+    text, values = _read_csv(ugv_path, UGV_COLUMNS, ("ugv", "phase"))
+    rows = len(values)
+    if rows % n:
+        _damaged(ugv_path, f"it holds {rows} rows, not a whole number of logged times of the {n} UGVs of "
                            "scenario.toml (a file is cut short or edited)")
-    t_count = len(table) // n
-    names = np.array(sc.ugv_names)
-    wrong = np.flatnonzero(table[:, 1] != np.tile(names, t_count))
-    if len(wrong):
-        k = int(wrong[0])
-        _damaged(ugv_path, f"line {k + 2} is for {str(table[k, 1])!r} where {names[k % n]} is expected; each logged "
+    t_count = rows // n
+    names = sc.ugv_names
+    if text["ugv"] != tuple(names) * t_count:
+        k = next(k for k, v in enumerate(text["ugv"]) if v != names[k % n])
+        _damaged(ugv_path, f"line {k + 2} is for {text['ugv'][k]!r} where {names[k % n]} is expected; each logged "
                            f"time has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
     phase_code = {name: k for k, name in enumerate(PHASE_NAMES)}
-    known = np.isin(table[:, 7], PHASE_NAMES)
-    if not known.all():
-        k = int(np.argmin(known))
-        _damaged(ugv_path, f"line {k + 2}: phase = {str(table[k, 7])!r} is not one of {', '.join(PHASE_NAMES)}")
+    phases = np.fromiter((phase_code.get(p, -1) for p in text["phase"]), np.int8, rows)
+    if (phases < 0).any():
+        k = int(np.argmax(phases < 0))
+        _damaged(ugv_path, f"line {k + 2}: phase = {text['phase'][k]!r} is not one of {', '.join(PHASE_NAMES)}")
+    phases = phases.reshape(t_count, n)
     ugv = values.reshape(t_count, n, 6)
     t = ugv[:, :, 0]
     if not (t == t[:, :1]).all():
@@ -535,7 +539,6 @@ def load_result(run_dir) -> SimResult:
                            "different times t")
     ugv_t = t[:, 0]
     _check_times(ugv_path, ugv_t, lambda k: k * n + 2)
-    phases = np.array([phase_code[p] for p in table[:, 7]], dtype=np.int8).reshape(t_count, n)
     uav_path = d / "uav.csv"
     _, uav = _read_csv(uav_path, UAV_COLUMNS)
     _check_times(uav_path, uav[:, 0], lambda k: k + 2)
