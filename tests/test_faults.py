@@ -71,6 +71,7 @@ def test_ctrl_c_or_sigterm_leaves_a_valid_partial_result(tmp_path, signum):
     assert "interrupted at t = " in stderr and "saved, the files are whole" in stderr  # the save shows progress
 
 
+@pytest.mark.slow
 def test_a_second_signal_while_saving_is_ignored_until_the_files_are_whole(tmp_path):
     # 50 UGVs logged at 100 Hz: a save of a few seconds.
     p, out, sc = _slow_run(tmp_path, base="even-50", **{"log.ugv_rate_hz": 100.0, "log.uav_rate_hz": 100.0})
