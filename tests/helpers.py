@@ -65,3 +65,20 @@ def paper_sweep_team(n: int, seed: int, spacing: str = "paper", duration: float 
         "uav": {"position": [-12.0, -9.0, 3.0]},
         "log": {"ugv_rate_hz": 1.0, "uav_rate_hz": 1.0},
     }, f"paper sweep team n={n} seed={seed}")
+
+
+def wait_for_cpu(pid: int, seconds: float, timeout: float = 300.0) -> None:
+    """Wait until process pid has used this much CPU time (Linux /proc): past its imports and the loading of
+    the compiled kernels, however loaded the machine is."""
+    import os
+    import time
+
+    tick = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        if (int(fields[11]) + int(fields[12])) / tick >= seconds:
+            return
+        time.sleep(0.1)
+    raise TimeoutError(f"process {pid} did not use {seconds} s of CPU within {timeout} s")

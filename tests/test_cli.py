@@ -326,4 +326,4 @@ def test_schema_command_and_the_key_table(tmp_path, capsys, validator):
             assert props[name]["properties"][f.name]["description"].startswith(f.metadata["doc"])
     assert props["formation"]["properties"]["d_targ"] == {
         "description": "radius of the circle around the target, m", "type": "number", "exclusiveMinimum": 0,
-        "default": 2.0}
+        "maximum": 1e6, "default": 2.0}

@@ -66,7 +66,7 @@ def without_wall_time(rows):
     ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = 0.5\n', "must be a non-empty list"),
     ('base = "paper-3"\nseeds = 2\n[axes]\n"network.uav_delay_s" = []\n', "must be a non-empty list"),
     ('base = "paper-3"\nseeds = 2\n[axes]\n"coordination.k_lin" = [0.3, 0.3]\n', "must be distinct"),
-    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [1, 3]\n', "integers >= 2"),
+    ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [1, 3]\n', "integers from 2 to 100000"),
     ('base = "paper-3"\nseeds = 2\n[axes]\nseed = [1, 2]\n', "cannot sweep seed"),
     ('base = "paper-3"\nseeds = 2\n[axes]\nn_ugv = [3]\n"ugv.poses" = [[[0, 0, 0], [1, 1, 0]]]\n',
      "cannot sweep both n_ugv and ugv.poses"),
@@ -265,7 +265,7 @@ def test_progress_bar_of_runs_on_a_terminal_and_a_line_when_resuming(tmp_path, m
 
 def test_bad_engine_options_are_one_sentence(tmp_path):
     path = write(tmp_path, SMALL)
-    with pytest.raises(SweepError, match=r"workers = 0 is not allowed; it must be an integer >= 1\.$"):
+    with pytest.raises(SweepError, match=r"workers = 0 is not allowed; it must be an integer from 1 to 256\.$"):
         run_sweep(path, out_dir=tmp_path / "out", workers=0)
     with pytest.raises(SweepError, match="applies to local processes only"):
         run_sweep(path, out_dir=tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")
@@ -330,3 +330,74 @@ def test_the_numbers_of_docs_sweep_md_are_current():
         sys.path.remove(str(tools))
     page = sweep_doc.PAGE.read_text()
     assert sweep_doc.render(page, sweep_doc.rows()) == page, "run: python tools/sweep_doc.py"
+
+
+# --- the workers end with their parent -------------------------------------------------------------
+
+SLOW_SWEEP = """
+base = "paper-3"
+seeds = 4
+[set]
+"sim.uav_dt" = 1e-5
+"parking.paper_rule" = "neighbours"
+"parking.neigh_tol" = 1e-9
+"""
+
+
+def _workers_of(pid: int) -> list[int]:
+    """The pool's worker processes of pid (its children started by multiprocessing's spawn)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (entry / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and b"spawn_main" in cmd:
+            out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
+def test_the_workers_of_a_sweep_end_with_their_parent(tmp_path, how):
+    import signal
+    import subprocess
+    import time
+
+    from helpers import wait_for_cpu
+
+    path = write(tmp_path, SLOW_SWEEP)
+    p = subprocess.Popen([sys.executable, "-m", "airground.cli", "sweep", str(path), "--out", str(tmp_path / "o"),
+                          "--workers", "2", "--no-progress", "--no-plot"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        workers = []
+        while len(workers) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+            workers = _workers_of(p.pid)
+        assert len(workers) == 2
+        for w in workers:
+            wait_for_cpu(w, 3.0)  # both are in a run of half a minute
+        p.send_signal(getattr(signal, how))
+        _, err = p.communicate(timeout=60)
+        if how == "SIGTERM":
+            assert p.returncode == 130 and "Traceback" not in err, err
+        deadline = time.monotonic() + 20
+        while any(map(_alive, workers)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(map(_alive, workers))
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()

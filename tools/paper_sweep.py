@@ -34,8 +34,8 @@ def team(n: int, seed: int, spacing: str = "paper", duration: float = 600.0, ove
 def run_one(args) -> dict:
     n, seed, spacing, duration, overrides = args
     from airground import simulate
-    from airground.metrics import summary
     from airground.brain.records import PHASE_NAMES
+    from airground.metrics import summary
 
     start = time.perf_counter()
     r = simulate(team(n, seed, spacing, duration, overrides))

@@ -4,16 +4,29 @@ Bad input (a scenario file, an argument) gets one sentence on stderr and exit co
 """
 
 import argparse
+import math
 import os
+import signal
 import sys
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-from .scenario import MAX_SEED, ScenarioError, load_scenario
+from .scenario import MAX_COORD, MAX_SEED, ScenarioError, load_scenario
 
 EXIT_BAD_INPUT = 2
+MAX_FLY_S = 600.0  # s: fly logs every 1 ms step, about 0.2 MB per simulated second
+MAX_NEAR_MISS = 100.0  # m: check --near-miss
+
+
+def _number_in(option: str, v: float, lo: float, hi: float, lo_open: bool = False, unit: str = "") -> float:
+    """An option's number, finite and in [lo, hi] ((lo, hi] with lo_open); else one sentence (ScenarioError)."""
+    ok = math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+    if not ok:
+        rng = f"more than {lo:g} and at most {hi:g}{unit}" if lo_open else f"from {lo:g} to {hi:g}{unit}"
+        raise ScenarioError(f"{option} {v:g} is not allowed; it must be a number {rng}.")
+    return v
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,38 +48,53 @@ def _rows(rows: list) -> tuple[list, str]:
 
 
 def format_table(s: dict, paper) -> str:
-    """The paper's Table I/II layout: desired, actual and error per distance, the paper's numbers beside.
-    A big team shows the rows with the largest errors (summary.json has them all)."""
+    """The paper's Table I/II layout: desired, actual and error per distance, the paper's numbers beside ours
+    matched by UGV and by pair label (metrics.published_pairs); pairs the paper lists that are not neighbours
+    in our final formation follow as "paper only" rows. A big team shows the rows with the largest errors
+    (summary.json has them all)."""
+    from .metrics import error_pct, published_pairs
+
     has_paper = bool(paper.neighbour_actual)
     head = f"{'distance':<14}{'desired':>9}{'actual':>9}{'error %':>9}"
     if has_paper:
         head += f"   {'paper':<8}{'actual':>8}{'error %':>9}"
     lines = [head, "-" * len(head)]
     rows, left_out = _rows(s["distance_to_target"])
-    for k, r in rows:
+    for _, r in rows:
         line = f"{r['ugv'] + ' to T':<14}{r['desired']:9.3f}{r['actual']:9.3f}{r['error_pct']:9.2f}"
+        k = int(r["ugv"][1:]) - 1
         if has_paper and k < len(paper.distance_actual):
-            line += f"   {'':<8}{paper.distance_actual[k]:8.2f}{0.0:9.2f}"
+            pa = paper.distance_actual[k]
+            line += f"   {'':<8}{pa:8.2f}{error_pct(pa, r['desired']):9.2f}"
         lines.append(line)
     if left_out:
         lines.append(left_out)
+    published = published_pairs(paper)
     rows, left_out = _rows(s["neighbour_distance"])
-    for k, r in rows:
+    for _, r in rows:
         a, b = r["pair"]
         line = f"{a + ' to ' + b:<14}{r['desired']:9.3f}{r['actual']:9.3f}{r['error_pct']:9.2f}"
-        if has_paper and k < len(paper.neighbour_actual):
-            line += (f"   {paper.neighbour_pairs[k] if k < len(paper.neighbour_pairs) else '':<8}"
-                     f"{paper.neighbour_actual[k]:8.2f}{paper.neighbour_error_pct[k]:9.2f}")
+        if has_paper and frozenset((a, b)) in published:
+            label, pa, pe = published.pop(frozenset((a, b)))
+            line += f"   {label:<8}{pa:8.2f}{pe:9.2f}"
         lines.append(line)
     if left_out:
         lines.append(left_out)
+    if has_paper:
+        for label, pa, pe in published.values():
+            lines.append(f"{'(paper only)':<14}{'':>9}{'':>9}{'':>9}   {label:<8}{pa:8.2f}{pe:9.2f}")
     lines.append("-" * len(head))
-    ours = f"neighbour error max {s['max_neighbour_error_pct']:.2f} %, mean {s['mean_neighbour_error_pct']:.2f} %"
+    if s["neighbour_distance"]:
+        ours = (f"neighbour error max {s['max_neighbour_error_pct']:.2f} %, mean "
+                f"{s['mean_neighbour_error_pct']:.2f} %")
+    else:
+        ours = f"no neighbour pairs: {len(s['survivors'])} UGV left"
     if has_paper and paper.neighbour_error_pct:
         pe = paper.neighbour_error_pct
         ours += f"   (paper: max {max(pe):.2f} %, mean {sum(pe) / len(pe):.2f} %)"
     lines.append(ours)
-    lines.append(f"heading error max {s['max_heading_error_deg']:.2f} deg, min separation "
+    against = " (against the target's motion)" if s.get("heading_reference") == "motion" else ""
+    lines.append(f"heading error max {s['max_heading_error_deg']:.2f} deg{against}, min separation "
                  f"{s['min_separation']:.3f} m, collisions {s['collisions']}, UAV final error "
                  f"{s['uav_final_error'] * 100:.2f} cm")
     if s["min_obstacle_clearance"] is not None:
@@ -108,86 +136,350 @@ def _compile_notice(quiet: bool):
         event.unregister("numba:compile", listener)
 
 
+# ---- what a run will take, before it runs -------------------------------------------------------------------
+
+BASE_MEMORY = 300e6  # bytes: Python, numpy, numba and the compiled kernels
+# Bytes per logged row, measured on airground's own files and arrays (a 1-hour escort and swarm-1000):
+UGV_ROW_MEMORY = 2 * (6 * 8 + 1)  # pose and commands as float64, the phase as int8; kept in chunks, then joined
+UAV_ROW_MEMORY = 2 * 23 * 8
+TRACKING_MEMORY = 128  # per UGV and logged time, the temporaries of metrics.tracking (a moving target)
+FIGURE_MEMORY = 64  # per UGV and logged time, matplotlib's copies of the lines it draws
+MCAP_MEMORY = 2000  # per message: MCAP messages are built and sorted in memory
+UGV_ROW_BYTES, UAV_ROW_BYTES, TRACKING_ROW_BYTES, BROADCAST_ROW_BYTES = 125, 420, 125, 95
+MCAP_BYTES, RERUN_BYTES = 400, 60
+
+
+def _log_rows(duration: float, dt: float, rate_hz: float) -> int:
+    """Rows a log at rate_hz takes over duration (the engine logs every floor(1 / (rate dt)) control steps,
+    and the final state)."""
+    every = max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
+    return int(round(duration / dt)) // every + 2
+
+
+def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = False, rerun: bool = False) -> dict:
+    """What a run of scenario sc will take at most (it may end before its duration): {"memory": bytes,
+    "output": bytes, "parts": {what: memory bytes}}, from the duration, the log rates, the team size and the
+    network's ring of messages and per-link inboxes (N x N when loss, jitter or range make links differ)."""
+    from .brain.records import BROADCAST
+    from .scenario import delay_steps
+
+    n = sc.n_ugv
+    dt = sc.sim.ugv_dt
+    t_ugv = _log_rows(sc.duration, dt, sc.log.ugv_rate_hz)
+    t_uav = _log_rows(sc.duration, dt, sc.log.uav_rate_hz)
+    n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
+    ring = delay_steps(sc.network.ugv_delay_s + sc.network.jitter_s, dt) + 1
+    parts = {
+        "UGV logs (duration x log.ugv_rate_hz x team size)": t_ugv * n * UGV_ROW_MEMORY,
+        "UAV logs (duration x log.uav_rate_hz)": t_uav * UAV_ROW_MEMORY,
+        "the ring of UGV messages ((network.ugv_delay_s + network.jitter_s) / sim.ugv_dt x team size)":
+            ring * n * 5 * 8,
+        "the UAV broadcasts (duration x network.uav_rate_hz)": n_bcast * BROADCAST.itemsize * 2,
+    }
+    if sc.network.per_link:
+        parts["per-link inboxes (team size squared, as network.loss, jitter_s or ugv_range is set)"] = n * n * 6 * 8
+    if sc.target.moves:
+        parts["the tracking errors of a moving target (duration x log.ugv_rate_hz x team size)"] = (
+            t_ugv * n * TRACKING_MEMORY)
+    if figures or animate:
+        parts["the figures (duration x log.ugv_rate_hz x team size)"] = t_ugv * n * FIGURE_MEMORY
+    messages = t_ugv * (n + 2) + t_uav + n_bcast
+    if mcap:
+        parts["MCAP messages (--mcap)"] = messages * MCAP_MEMORY
+    output = (t_ugv * n * UGV_ROW_BYTES + t_uav * UAV_ROW_BYTES + t_ugv * TRACKING_ROW_BYTES
+              + n_bcast * BROADCAST_ROW_BYTES + 400 * n + 10_000)
+    output += (2e6 if figures else 0) + (2e7 if animate else 0) + (messages * MCAP_BYTES if mcap else 0) + (
+        messages * RERUN_BYTES if rerun else 0)
+    return {"memory": BASE_MEMORY + sum(parts.values()), "output": output, "parts": parts}
+
+
+def machine_memory() -> float:
+    """Physical memory of this machine, bytes (inf if unknown)."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def _size(text: str) -> float:
+    """--max-memory: a size such as 16G, 800M or 2T (decimal units; a bare number is in GB)."""
+    import re
+
+    m = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([kKmMgGtT]?)[bB]?\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a size; give one like 16G, 800M or 2T")
+    value = float(m.group(1)) * {"": 1e9, "k": 1e3, "m": 1e6, "g": 1e9, "t": 1e12}[m.group(2).lower()]
+    if not 0 < value <= 1e15:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; give a size like 16G, from 1 byte to 1000T")
+    return value
+
+
+def _gb(v: float) -> str:
+    return f"{v / 1e9:.3g} GB" if v >= 1e9 else f"{v / 1e6:.3g} MB"
+
+
+def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
+    """Refuse, in one sentence, a run that would need more memory than allowed (half the machine's, or
+    --max-memory) or write more than the free space where it goes."""
+    import shutil
+
+    est = estimate_run(sc, **views)
+    limit = max_memory if max_memory is not None else machine_memory() / 2
+    if est["memory"] > limit:
+        what = max(est["parts"], key=est["parts"].get)
+        allowed = (f"--max-memory {_gb(limit)}" if max_memory is not None else
+                   f"half of this machine's {_gb(machine_memory())}")
+        raise ScenarioError(f"{sc.source}: the run would need about {_gb(est['memory'])} of memory (the largest part, "
+                            f"{_gb(est['parts'][what])}, for {what}), and {allowed} is allowed; shorten it, log less "
+                            f"often, or raise the limit with --max-memory.")
+    parent = Path(os.path.abspath(out))
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    try:
+        free = shutil.disk_usage(parent).free
+    except OSError:
+        return
+    if est["output"] > free:
+        raise ScenarioError(f"{sc.source}: the run would write about {_gb(est['output'])} into {out}, and {parent} "
+                            f"has {_gb(free)} free; shorten it, log less often or choose another --out.")
+
+
 def _cmd_run(args) -> int:
     from .metrics import summary
     from .report.progress import RunProgress
     from .sim.engine import simulate
-    from .sim.io import ResultsExistError, save_result
+    from .sim.io import DamagedRunError, ResultsWriter, drawable, save_files
 
     sc = load_scenario(args.scenario)
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
-    out = Path(args.out) if args.out else Path("results") / sc.name
-    if (out / "summary.json").exists() and not args.force:
-        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
-                                f"another directory.")
-    with RunProgress(sc.duration, sc.name, quiet=args.quiet) as progress:
-        result = simulate(sc, seed=args.seed, progress=progress)
-    save_result(result, out, force=args.force)  # first: the run is kept whatever happens to the printing
-    s = summary(result)
-    tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
-    print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
-    if result.diverged_vehicle:
-        print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
-    if result.stall:
-        print(f"stalled: {result.stall}")
-    print(format_table(s, sc.paper))
-    _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
-                 mcap=args.mcap, rerun=args.rerun, quiet=args.quiet)
+    out = Path(args.out) if args.out is not None else Path("results") / sc.name
+    _check_extras(mcap=args.mcap, rerun=args.rerun)
+    _check_budget(sc, out, args.max_memory, figures=not args.no_figures, animate=args.animate, mcap=args.mcap,
+                  rerun=args.rerun)
+    # Everything that can refuse the run does so before it: the folder, its lock, the extras, the memory.
+    with ResultsWriter(out, force=args.force) as writer:
+        with _Signals() as signals:
+            try:
+                with RunProgress(sc.duration, sc.name, quiet=args.quiet) as progress:
+                    result = simulate(sc, seed=args.seed, progress=progress)
+            except KeyboardInterrupt:  # before its loop started (inside it, a signal stops the run cleanly)
+                print(f"airground: interrupted before the run started; nothing was written to {out}.",
+                      file=sys.stderr)
+                return 130
+            signals.hold()  # from here on until the files are whole, a signal is noted, not obeyed
+            interrupted = result.status.label == "interrupted"
+            saving = _SaveProgress(out, result) if interrupted or _big(result) else None
+            save_files(result, writer.stage, saving)
+            writer.commit()  # first: the run is kept whatever happens to the printing and the views
+            if saving is not None:
+                saving.done()
+            held = signals.release()
+        s = summary(result)
+        tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
+        print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
+        if result.diverged_vehicle:
+            print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
+        if result.stall:
+            print(f"stalled: {result.stall}")
+        print(format_table(s, sc.paper))
+        if held:
+            print(f"airground: stopped by a signal while saving; the run is whole in {out}/, its figures and "
+                  f"logs were not drawn ('airground figures {out}' draws them).", file=sys.stderr)
+            return 130
+        try:
+            part = drawable(result, out)
+        except DamagedRunError as e:  # a run that diverged at once: saved, with nothing to draw
+            print(f"airground: {e}", file=sys.stderr)
+            part = None
+        if part is not None and part is not result:
+            print(f"airground: the run diverged at t = {result.t_end:g} s; its figures and logs show it up to t = "
+                  f"{part.t_end:g} s, its last finite state.", file=sys.stderr)
+        try:
+            if part is not None:
+                _write_views(part, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
+                             mcap=args.mcap, rerun=args.rerun)
+        except KeyboardInterrupt:
+            print(f"airground: interrupted while drawing; the run is whole in {out}/, some of its figures and logs "
+                  f"were not drawn.", file=sys.stderr)
+            return 130
     print(f"wrote {out}/")
-    if result.status.label == "interrupted":
+    if interrupted:
         return 130
     return 0 if s["status"] == "done" else 1
 
 
-def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False, quiet=False):
-    """Figures, animation and robotics logs of a run, into its results folder (progress bars unless quiet)."""
-    from . import report
+class _Signals:
+    """SIGINT and SIGTERM for one run: before hold() both act as Ctrl-C (KeyboardInterrupt; inside simulate()
+    its own handlers stop the run cleanly); between hold() and release() they are noted and ignored, so that
+    the files being saved come out whole. Outside the main thread nothing changes."""
 
-    if figures:
-        report.write_figures(result, out, progress=not quiet)
-    if animate:
-        report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"), progress=not quiet)
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.holding = False
+        self.noted = []
+        self.previous = {}
+
+    def _handler(self, signum, frame):
+        if self.holding:
+            self.noted.append(signum)
+            return
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        try:
+            for signum in self.SIGNALS:
+                self.previous[signum] = signal.signal(signum, self._handler)
+        except ValueError:  # not the main thread
+            pass
+        return self
+
+    def hold(self):
+        self.holding = True
+
+    def release(self) -> list:
+        """Stop holding; the signals noted meanwhile."""
+        self.holding = False
+        return self.noted
+
+    def __exit__(self, *exc):
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+        return False
+
+
+BIG_SAVE_ROWS = 500_000  # CSV rows: a save this large shows its progress
+
+
+def _big(result) -> bool:
+    return len(result.ugv_t) * result.n_ugv + len(result.uav_t) >= BIG_SAVE_ROWS
+
+
+class _SaveProgress:
+    """Progress of a save on stderr: one line per file (redrawn in place on a terminal)."""
+
+    def __init__(self, out, result, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self.last = None
+        self.shown = 0.0
+        what = (f"interrupted at t = {result.t_end:.2f} s; saving what has run"
+                if result.status.label == "interrupted" else "saving the run")
+        self.stream.write(f"airground: {what} into {out}/ (further Ctrl-C or SIGTERM is ignored until the files "
+                          f"are whole)\n")
+        self.stream.flush()
+
+    def __call__(self, name: str, fraction: float):
+        import time
+
+        now = time.monotonic()
+        if name != self.last:
+            if self.tty and self.last is not None:
+                self.stream.write("\n")
+            self.last, self.shown = name, -math.inf
+        if self.tty and (now - self.shown >= 0.2 or fraction >= 1.0):
+            self.stream.write(f"\rairground: saving {name} {100 * fraction:3.0f} %")
+            self.shown = now
+        elif not self.tty and fraction >= 1.0:
+            self.stream.write(f"airground: saved {name}\n")
+        self.stream.flush()
+
+    def done(self):
+        if self.tty:
+            self.stream.write("\n")
+        self.stream.write("airground: saved, the files are whole\n")
+        self.stream.flush()
+
+
+def _check_extras(mcap=False, rerun=False):
+    """The optional packages the asked-for logs need, before anything runs (ImportError naming the extra)."""
+    from .report.common import require
+
     if mcap:
-        report.write_mcap(result, out / "mission.mcap")
+        require("mcap.writer", "--mcap")
     if rerun:
-        report.write_rerun(result, out / "mission.rrd")
+        require("rerun", "--rerun")
 
 
-def _saved_run(run_dir):
-    from .sim.io import load_result
+def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False, quiet=False):
+    """Figures, animation and robotics logs of a run, into its results folder (each file whole or absent;
+    progress bars unless quiet); a file that cannot be written is one sentence (ResultsFolderError)."""
+    from . import report
+    from .sim.io import ResultsFolderError
 
-    if not (Path(run_dir) / "summary.json").is_file():
-        raise ScenarioError(f"{run_dir}: no saved run here (no summary.json); give a folder written by "
-                            f"'airground run'.")
-    return load_result(run_dir)
+    try:
+        if figures:
+            report.write_figures(result, out, progress=not quiet)
+        if animate:
+            report.write_animation(result, out / ("mission.gif" if gif else "mission.mp4"), progress=not quiet)
+        if mcap:
+            report.write_mcap(result, out / "mission.mcap")
+        if rerun:
+            report.write_rerun(result, out / "mission.rrd")
+    except OSError as e:
+        raise ResultsFolderError(f"{e.filename or out}: cannot be written ({e.strerror or e}).") from None
+
+
+def _saved_run(run_dir, to_draw: bool = False):
+    """The run saved in run_dir (DamagedRunError, one sentence, if it cannot be read); to_draw: the part of it
+    that can be drawn (a diverged run up to its last finite state, said on stderr)."""
+    from .sim.io import drawable, load_result
+
+    result = load_result(run_dir)
+    if not to_draw:
+        return result
+    part = drawable(result, run_dir)
+    if part is not result:
+        what = "diverged" if result.status.label == "diverged" else "has states that are not finite"
+        print(f"airground: {run_dir}: the run {what} at t = {result.t_end:g} s; drawn up to t = {part.t_end:g} s, "
+              "its last finite state.", file=sys.stderr)
+    return part
 
 
 def _cmd_animate(args) -> int:
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, animate=True, gif=args.gif,
-                 quiet=args.quiet)
+    from .sim.io import results_lock
+
+    with results_lock(args.run_dir):
+        _write_views(_saved_run(args.run_dir, to_draw=True), Path(args.run_dir), figures=False, animate=True,
+                     gif=args.gif,
+                     quiet=args.quiet)
     print(f"wrote {Path(args.run_dir) / ('mission.gif' if args.gif else 'mission.mp4')}")
     return 0
 
 
 def _cmd_figures(args) -> int:
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir), quiet=args.quiet)
+    from .sim.io import results_lock
+
+    with results_lock(args.run_dir):
+        _write_views(_saved_run(args.run_dir, to_draw=True), Path(args.run_dir), quiet=args.quiet)
     print(f"wrote the figures into {args.run_dir}/")
     return 0
 
 
 def _cmd_report(args) -> int:
     from .report import write_report
+    from .sim.io import ResultsFolderError, results_lock
 
-    _saved_run(args.run_dir)
-    print(f"wrote {write_report(args.run_dir)}")
+    with results_lock(args.run_dir):
+        _saved_run(args.run_dir, to_draw=True)  # says so if it is drawn in part
+        try:
+            path = write_report(args.run_dir)
+        except OSError as e:
+            raise ResultsFolderError(f"{e.filename or args.run_dir}: cannot be written ({e.strerror or e}).") from None
+    print(f"wrote {path}")
     return 0
 
 
 def _cmd_export(args) -> int:
     if not (args.mcap or args.rerun):
         raise ScenarioError("export needs --mcap, --rerun or both.")
-    _write_views(_saved_run(args.run_dir), Path(args.run_dir), figures=False, mcap=args.mcap, rerun=args.rerun)
+    from .sim.io import results_lock
+
+    _check_extras(mcap=args.mcap, rerun=args.rerun)
+    with results_lock(args.run_dir):
+        _write_views(_saved_run(args.run_dir, to_draw=True), Path(args.run_dir), figures=False, mcap=args.mcap,
+                     rerun=args.rerun)
     print(f"wrote {', '.join(n for n, on in (('mission.mcap', args.mcap), ('mission.rrd', args.rerun)) if on)} "
           f"into {args.run_dir}/")
     return 0
@@ -203,7 +495,7 @@ def _cmd_sweep(args) -> int:
     try:
         out = run_sweep(sw, out_dir=args.out, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.quiet, plot=not args.no_plot)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # the progress bar said where the finished runs are
         return 130
     print(f"wrote {out / 'runs.csv'}" + ("" if args.no_plot else f" and {out / 'sweep.png'}"))
     return 0
@@ -212,7 +504,16 @@ def _cmd_sweep(args) -> int:
 def _cmd_check(args) -> int:
     from .check import check_run
 
-    _saved_run(args.run_dir)
+    if args.near_miss is not None:
+        _number_in("--near-miss", args.near_miss, 0.0, MAX_NEAR_MISS, lo_open=True, unit=" m")
+    _number_in("--max-saturation", args.max_saturation, 0.0, 1e9, unit=" s")
+    if args.bounds is not None:
+        for v in args.bounds:
+            _number_in("--bounds", v, -MAX_COORD, MAX_COORD, unit=" m")
+        x0, x1, y0, y1 = args.bounds
+        if not (x0 < x1 and y0 < y1):
+            raise ScenarioError(f"--bounds {x0:g} {x1:g} {y0:g} {y1:g} is not allowed; it must be XMIN XMAX YMIN "
+                                "YMAX with XMIN < XMAX and YMIN < YMAX.")
     report = check_run(args.run_dir, near_miss=args.near_miss, max_saturation_s=args.max_saturation,
                        bounds=args.bounds)
     print(report.format())
@@ -222,6 +523,10 @@ def _cmd_check(args) -> int:
 def _cmd_fly(args) -> int:
     from .uav import fly, quadrotor_params, tilt
 
+    _number_in("--duration", args.duration, 0.01, MAX_FLY_S, unit=" s")
+    for option, point in (("--start", args.start), ("--goal", args.goal)):
+        for v in point:
+            _number_in(option, v, -MAX_COORD, MAX_COORD, unit=" m")
     f = fly(args.start, args.goal, args.duration, quadrotor_params(args.params))
     print(f"final error {f.final_error * 100:.3f} cm, max tilt {np.degrees(tilt(f.x).max()):.2f} deg, "
           f"rotor speeds {np.array2string(f.w[-1], precision=2)} rad/s")
@@ -340,6 +645,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gif", action="store_true", help="with --animate: mission.gif instead of mission.mp4")
     p.add_argument("--mcap", action="store_true", help="also write mission.mcap, for Foxglove (extra 'logs')")
     p.add_argument("--rerun", action="store_true", help="also write mission.rrd, for Rerun (extra 'logs')")
+    p.add_argument("--max-memory", type=_size, metavar="SIZE",
+                   help="the memory a run may need, e.g. 32G (default: half of this machine's); larger runs are "
+                        "refused before they start")
     _quiet(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("new", help="write a commented starter scenario file to edit",
@@ -418,14 +726,25 @@ def _builtin_sweeps() -> list[str]:
     return builtin_sweeps()
 
 
+def _sigterm_as_ctrl_c(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .sim.io import ResultsExistError
+    from .sim.io import DamagedRunError, ResultsExistError, ResultsFolderError
 
+    try:  # SIGTERM does what Ctrl-C does, in every command
+        previous = signal.signal(signal.SIGTERM, _sigterm_as_ctrl_c)
+    except ValueError:  # not the main thread
+        previous = None
     try:
         with _compile_notice(getattr(args, "quiet", False) or not getattr(args, "compiles", True)):
             return args.func(args)
-    except (ScenarioError, ResultsExistError) as e:
+    except KeyboardInterrupt:
+        print(f"airground: {args.command} interrupted.", file=sys.stderr)
+        return 130
+    except (ScenarioError, ResultsExistError, ResultsFolderError, DamagedRunError) as e:
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except ImportError as e:  # an optional extra that is not installed; the message names it
@@ -434,6 +753,9 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader of our output went away (e.g. | head): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import MAX_SEED, Scenario, ScenarioError, key_unit, load_scenario, name_and_description, read_toml
+from .scenario import (
+    MAX_SEED,
+    MAX_UGV,
+    Scenario,
+    ScenarioError,
+    key_unit,
+    load_scenario,
+    name_and_description,
+    read_toml,
+)
 from .swarm import random_poses
 
 BUILTIN_PACKAGE = "airground.sweeps"
@@ -38,6 +47,8 @@ TOP_LEVEL = {"name": "sweep name, used in the default output folder results/swee
              "seeds": "a count n (seeds 0..n-1) or a list of seeds",
              "set": "table of dotted scenario keys -> one value, applied to the base for every run",
              "axes": "table of dotted scenario keys (or n_ugv) -> list of values"}
+MAX_RUNS = 100_000  # runs in one sweep: every run's scenario is built and validated up front
+MAX_WORKERS = 256  # local worker processes
 MIN_START_SIDE = 2.0  # m, the n_ugv start rectangle is at least this wide and tall
 MIN_START_GAP = 1.0  # m, and UGVs start at least this (and 4 ugv.radius) apart
 # Summary keys that describe a run rather than measure it: in the table, not plotted.
@@ -152,6 +163,11 @@ def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
         raise SweepError(f"{source}: [axes] cannot sweep seed; list the seeds in the top-level key seeds.")
     if N_UGV in axes and "ugv.poses" in axes:
         raise SweepError(f"{source}: [axes] cannot sweep both n_ugv and ugv.poses; n_ugv places the UGVs.")
+    n_runs = math.prod(len(v) for v in axes.values()) * len(seeds)
+    if n_runs > MAX_RUNS:
+        raise SweepError(f"{source}: the sweep has {n_runs} runs ({len(seeds)} seeds x "
+                         f"{' x '.join(str(len(v)) for v in axes.values()) or '1'} combinations); at most {MAX_RUNS} "
+                         "are allowed, split it into several sweeps.")
     return Sweep(name=name, description=description, source=source, base=base, seeds=seeds, axes=axes,
                  tasks=tuple(_tasks(source, base, axes, seeds)))
 
@@ -165,11 +181,14 @@ def _is_int(v) -> bool:
 
 
 def _seeds(source, v) -> tuple:
-    if _is_int(v) and 1 <= v <= MAX_SEED:
+    if _is_int(v) and 1 <= v <= MAX_RUNS:
         return tuple(range(v))
-    if (isinstance(v, list) and v and all(_is_int(s) and 0 <= s <= MAX_SEED for s in v) and len(set(v)) == len(v)):
+    if (isinstance(v, list) and 0 < len(v) <= MAX_RUNS and all(_is_int(s) and 0 <= s <= MAX_SEED for s in v)
+            and len(set(v)) == len(v)):
         return tuple(v)
-    _fail(source, "seeds", v, "it must be a count >= 1 or a non-empty list of distinct integers from 0 to 2^63 - 1")
+    shown = v if not isinstance(v, list) or len(v) <= 10 else f"<a list of {len(v)}>"
+    _fail(source, "seeds", shown, f"it must be a count from 1 to {MAX_RUNS} or a non-empty list of at most "
+          f"{MAX_RUNS} distinct integers from 0 to 2^63 - 1")
 
 
 def _base(source, v, folder) -> Scenario:
@@ -202,8 +221,8 @@ def _axis_values(source, k, v) -> tuple:
         _fail(source, f"axes.{k}", v, "it must be a non-empty list of values")
     if len({json.dumps(x, sort_keys=True) for x in v}) != len(v):
         _fail(source, f"axes.{k}", v, "its values must be distinct")
-    if k == N_UGV and not all(_is_int(n) and n >= 2 for n in v):
-        _fail(source, f"axes.{k}", v, "it must be a list of integers >= 2")
+    if k == N_UGV and not all(_is_int(n) and 2 <= n <= MAX_UGV for n in v):
+        _fail(source, f"axes.{k}", v, f"it must be a list of integers from 2 to {MAX_UGV}")
     return tuple(v)
 
 
@@ -300,8 +319,15 @@ def _engine(scheduler, workers, n_tasks):
     """A concurrent.futures Executor: local processes (spawn), or a Dask cluster at the scheduler address."""
     if scheduler is None:
         n = min(workers or os.cpu_count() or 1, n_tasks)
-        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as ex:
+        ex = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_worker_start, initargs=(os.getpid(),))
+        try:
             yield ex
+        except BaseException:  # interrupted or failed: the runs in flight are not waited for
+            _kill_workers(ex)
+            raise
+        finally:
+            ex.shutdown(wait=True, cancel_futures=True)
         return
     try:
         from dask.distributed import Client
@@ -314,6 +340,41 @@ def _engine(scheduler, workers, n_tasks):
         raise SweepError(f"cannot connect to the Dask scheduler at {scheduler} ({e}).") from None
     with client, client.get_executor(pure=False) as ex:
         yield ex
+
+
+def _worker_start(parent: int):
+    """In each local worker process: end with the parent, however it ends (Linux: the kernel kills the worker
+    when its parent dies; elsewhere, and as a fallback, a thread checks the parent every second), and leave
+    Ctrl-C to the parent, which stops the workers itself (a run in progress still stops cleanly on it)."""
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    if os.getppid() != parent:  # the parent died before the kernel was told
+        os._exit(1)
+    threading.Thread(target=watch, name="airground-parent-watch", daemon=True).start()
+
+
+def _kill_workers(ex):
+    """Stop the worker processes of a ProcessPoolExecutor now, runs in progress and all."""
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        try:
+            p.kill()
+        except (OSError, ValueError):
+            pass
 
 
 def read_partial(path: Path) -> dict:
@@ -338,8 +399,8 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     progress: a bar of runs done on stderr when it is a terminal (report.progress), and a line when
     resuming or interrupted; False for neither.
     """
-    if workers is not None and (not _is_int(workers) or workers < 1):
-        raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer >= 1.")
+    if workers is not None and (not _is_int(workers) or not 1 <= workers <= MAX_WORKERS):
+        raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer from 1 to {MAX_WORKERS}.")
     if workers is not None and scheduler is not None:
         raise SweepError(f"workers = {workers} applies to local processes only; a Dask cluster has its own "
                          "workers.")

@@ -15,7 +15,9 @@ from PIL import Image
 
 from ..brain.records import PHASE_NAMES
 from ..metrics import target_position
+from ..sim.io import final_name
 from ..sim.result import SimResult
+from .common import whole_or_absent
 from .figures import index_at, received_broadcast
 from .progress import progress_bar
 from .style import (
@@ -198,6 +200,7 @@ class _Scene:
         return self.canvas.buffer_rgba()
 
 
+@whole_or_absent
 def write_animation(result: SimResult, out_path, fps: float | None = None, fmt: str | None = None,
                     speed: float | None = None, max_frames: int = 600, dpi: float | None = None,
                     progress: bool = False) -> Path:
@@ -218,7 +221,7 @@ def write_animation(result: SimResult, out_path, fps: float | None = None, fmt: 
     scene = _Scene(result, dpi)
     w, h = scene.size
     out.parent.mkdir(parents=True, exist_ok=True)
-    bar = progress_bar(len(times), out.name, "frame", quiet=not progress, leave=False)
+    bar = progress_bar(len(times), final_name(out), "frame", quiet=not progress, leave=False)
     if fmt == "mp4":
         # superfast: encoding keeps pace with drawing on two cores; faststart: playable while loading.
         writer = imageio_ffmpeg.write_frames(str(out), (w, h), fps=fps, codec="libx264", pix_fmt_in="rgba",

@@ -13,6 +13,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from ..brain.records import COORD, ORIENT, PARK, PHASE_NAMES
 from ..metrics import angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
+from ..sim.io import atomic_path
 from ..sim.result import SimResult
 from .style import (
     PHASE_COLORS,
@@ -514,7 +515,7 @@ def write_figures(result: SimResult, out_dir, names=None, progress: bool = False
             bar.set_postfix_str(name)
             fig = FIGURES[name](result)
             path = out / f"{name}.png"
-            fig.savefig(path, dpi=DPI)
+            atomic_path(path, lambda tmp: fig.savefig(tmp, dpi=DPI))  # whole or absent
             fig.clear()
             paths.append(path)
             bar.update()

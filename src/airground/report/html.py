@@ -2,11 +2,11 @@
 the animation (everything embedded as base64 data URIs)."""
 
 import base64
-import json
 from html import escape
 from pathlib import Path
 
-from ..sim.io import load_result
+from ..metrics import published_pairs, summary
+from ..sim.io import atomic_path, drawable, json_safe, load_result, read_summary
 from .figures import FIGURES, write_figures
 from .style import many
 
@@ -19,6 +19,7 @@ th { background: #f3f3f3; } td.name, th.name { text-align: left; }
 figure { margin: 1.5em 0; } figure img, video, img.anim { max-width: 100%; border: 1px solid #ddd; }
 figcaption { color: #555; font-size: 0.95em; }
 .tables { display: flex; flex-wrap: wrap; gap: 2em; }
+.note { background: #fff4d6; border-left: 4px solid #e0a800; padding: 0.4em 0.8em; }
 """
 
 
@@ -78,38 +79,36 @@ def _outcome(s: dict) -> str:
     return _table(["outcome", "value"], rows)
 
 
-def _pair_label(a: str, b: str) -> frozenset:
-    return frozenset((a.strip(), b.strip()))
-
-
 def _errors(sc, s: dict) -> str:
-    """Tables of final distance errors (ours from summary.json, the paper's from the scenario file)."""
+    """Tables of final distance errors (ours from summary.json, the paper's from the scenario file, matched by
+    UGV name and by pair label)."""
     paper = sc.paper
     rows = []
     for k, d in enumerate(s["distance_to_target"]):
-        pa = paper.distance_actual[k] if k < len(paper.distance_actual) else None
+        i = int(d["ugv"][1:]) - 1
+        pa = paper.distance_actual[i] if i < len(paper.distance_actual) else None
         key = f"distance_to_target.{k}"
         rows.append([_name(d["ugv"]), _num(d["desired"], 3, key + ".desired"), _num(d["actual"], 3, key + ".actual"),
                      _num(d["error_pct"], 2, key + ".error_pct"), _num(pa, 3)])
     distance = _table(["UGV", "desired (m)", "actual (m)", "error (%)", "paper actual (m)"], rows)
-    published = {_pair_label(*p.split("-", 1)): (a, e) for p, a, e in
-                 zip(paper.neighbour_pairs, paper.neighbour_actual, paper.neighbour_error_pct) if "-" in p}
+    published = published_pairs(paper)
     rows = []
     for k, n in enumerate(s["neighbour_distance"]):
-        pa, pe = published.pop(_pair_label(*n["pair"]), (None, None))
+        _, pa, pe = published.pop(frozenset(n["pair"]), (None, None, None))
         key = f"neighbour_distance.{k}"
         rows.append([_name("-".join(n["pair"])), _num(n["desired"], 3, key + ".desired"),
                      _num(n["actual"], 3, key + ".actual"), _num(n["error_pct"], 2, key + ".error_pct"),
                      _num(pa, 2), _num(pe, 2)])
     # Pairs the paper lists that are not angular neighbours of our final formation.
-    for pair, (pa, pe) in published.items():
-        rows.append([_name("-".join(sorted(pair)) + " (paper only)"), _num(None, 3), _num(None, 3), _num(None, 2),
+    for label, pa, pe in published.values():
+        rows.append([_name(f"{label} (paper only)"), _num(None, 3), _num(None, 3), _num(None, 2),
                      _num(pa, 2), _num(pe, 2)])
     neighbours = _table(["pair", "desired (m)", "actual (m)", "error (%)", "paper actual (m)", "paper error (%)"],
                         rows)
     rows = [[_name(h["ugv"]), _num(h["value"], 2, f"heading_error_deg.{k}.value")]
             for k, h in enumerate(s["heading_error_deg"])]
     headings = _table(["UGV", "heading error (deg)"], rows)
+    facing = "against the target's motion" if s.get("heading_reference") == "motion" else "facing the target"
     source = f"<p>Paper's numbers: {escape(paper.source)}.</p>" if paper.source else (
         "<p>This scenario has no published numbers.</p>")
     if many(sc.n_ugv):  # a row per UGV: folded, under a line with the worst of them
@@ -120,7 +119,7 @@ def _errors(sc, s: dict) -> str:
         neighbours = _folded(neighbours, f"{len(s['neighbour_distance'])} pairs, largest error "
                              f"{s['max_neighbour_error_pct']:.2f} %, mean {s['mean_neighbour_error_pct']:.2f} %")
     return (f'<div class="tables"><div><h3>Distance to the target</h3>{distance}</div>'
-            f"<div><h3>Heading error (facing the target)</h3>{headings}</div></div>"
+            f"<div><h3>Heading error ({facing})</h3>{headings}</div></div>"
             f"<h3>Distance between angular neighbours</h3>{neighbours}{source}")
 
 
@@ -130,14 +129,28 @@ def _folded(table: str, summary: str) -> str:
 
 def write_report(run_dir) -> Path:
     """Write run_dir/index.html from the results directory (making missing figures); returns its path."""
+    from ..check import disagreements
+
     d = Path(run_dir)
-    result = load_result(d)
-    s = json.loads((d / "summary.json").read_text())
+    full = load_result(d)
+    # The numbers are recomputed from the logs (they equal summary.json's for a run that is not edited); a
+    # diverged run is drawn up to its last finite state.
+    s = json_safe(summary(full))
+    wrong = disagreements(full, read_summary(d))
+    result = drawable(full, d)
     sc = result.scenario
     missing = [name for name in FIGURES if not (d / f"{name}.png").is_file()]
     if missing:
         write_figures(result, d, missing)
+    notes = []
+    if result is not full:
+        notes.append(f"The run {escape(full.status.label)} at t = {full.t_end:g} s; the figures show it up to t = "
+                     f"{result.t_end:g} s, its last finite state.")
+    if wrong:
+        notes.append("summary.json disagrees with the logs (the tables here are the logs'): "
+                     + escape("; ".join(wrong)) + ".")
     parts = [f"<h1>airground run: {escape(sc.name)}</h1>", f"<p>{escape(sc.description)}</p>",
+             *(f'<p class="note">{n}</p>' for n in notes),
              '<div class="tables"><div><h2>Parameters</h2>', _parameters(sc, s), "</div><div><h2>Outcome</h2>",
              _outcome(s), "</div></div>", "<h2>Final errors</h2>", _errors(sc, s)]
     for name, mime in ANIMATIONS:
@@ -157,6 +170,4 @@ def write_report(run_dir) -> Path:
     page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>airground: {escape(sc.name)}</title><style>{CSS}</style></head><body>\n"
             + "\n".join(parts) + "\n</body></html>\n")
-    out = d / "index.html"
-    out.write_text(page, encoding="utf-8")
-    return out
+    return atomic_path(d / "index.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))

@@ -1,12 +1,19 @@
 """Writing a SimResult to a results directory: summary.json, ugv.csv, uav.csv, broadcasts.csv, tracking.csv and the
-resolved scenario.toml. Every file is written to a temporary name and renamed, so a file is whole or
-absent; an existing results directory is only replaced when asked."""
+resolved scenario.toml. One writer per folder (a lock beside it); a run is written into a fresh folder beside
+the target, which then replaces it as a whole, and every file is written to a temporary name and renamed, so
+a file is whole or absent; an existing results directory is only replaced when asked, and a folder holding
+anything airground does not write never is."""
 
+import contextlib
 import csv
+import glob
 import io
 import json
 import math
 import os
+import re
+import secrets
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -14,7 +21,7 @@ import tomli_w
 
 from ..brain.records import PHASE_NAMES
 from ..metrics import TRACKING_COLUMNS, summary, tracking
-from .result import SimResult
+from .result import SimResult, Status
 
 UGV_COLUMNS = ["t", "ugv", "x", "y", "psi", "u1", "u2", "phase"]
 UAV_COLUMNS = ["t", "x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot",
@@ -26,18 +33,239 @@ class ResultsExistError(FileExistsError):
     """The results directory already holds a run and overwriting was not asked for."""
 
 
+class ResultsFolderError(ValueError):
+    """A results folder that cannot be written: not a folder, not writable, not an airground run, or busy with
+    another writer; the message is one sentence for people."""
+
+
+# What airground writes into a results folder: the run, then its views (report/figures.py's FIGURES as
+# <name>.png). Temporary files are hidden: ".<name>.<random>.tmp" and ".<stem>.<random>.part.<suffix>".
+RUN_FILES = ("summary.json", "ugv.csv", "uav.csv", "broadcasts.csv", "tracking.csv", "scenario.toml")
+VIEW_FILES = ("index.html", "mission.mp4", "mission.gif", "mission.mcap", "mission.rrd")
+_TEMPORARY = re.compile(r"\..+\.(tmp|part\.[A-Za-z0-9]+)\Z")
+MAX_FOLDER_NAME = 200  # bytes: a results folder's name, leaving room for its hidden siblings' suffixes
+
+
+def _airground_names() -> set:
+    from ..report.figures import FIGURES
+
+    return {*RUN_FILES, *VIEW_FILES, *(f"{name}.png" for name in FIGURES)}
+
+
+def foreign_entries(folder: Path) -> list[str]:
+    """The entries of an existing folder that airground does not write (sorted), so that replacing the folder
+    would lose them."""
+    known = _airground_names()
+    return sorted(e.name for e in os.scandir(folder)
+                  if not (e.name in known and e.is_file(follow_symlinks=False)) and not _TEMPORARY.match(e.name))
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
 
 
+def _check_out_path(out: Path) -> Path:
+    """The real path of a results folder to write, after checking that one can be made there (not a file, not
+    under a file, in a writable folder, not the current folder or one that holds it); raises
+    ResultsFolderError."""
+    text = str(out)
+    if "\0" in text:
+        raise ResultsFolderError(f"{text!r}: a folder name cannot hold a NUL byte; choose another --out.")
+    real = Path(os.path.realpath(out))
+    here = Path(os.path.realpath(os.getcwd()))
+    if real == here or real in here.parents:
+        raise ResultsFolderError(f"{out} is the current folder or holds it; a run replaces its whole results "
+                                 f"folder, so give a folder of its own with --out.")
+    if len(real.name.encode()) > MAX_FOLDER_NAME:
+        raise ResultsFolderError(f"{out}: the folder name is {len(real.name.encode())} bytes long; at most "
+                                 f"{MAX_FOLDER_NAME} are allowed, choose another --out.")
+    if real.exists() and not real.is_dir():
+        raise ResultsFolderError(f"{out} is a file, not a folder; choose another --out.")
+    parent = real.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ResultsFolderError(f"{out} cannot be made: {parent} is a file, not a folder; choose another --out.")
+    if not os.access(parent, os.W_OK | os.X_OK) or (real.exists() and not os.access(real, os.R_OK | os.X_OK)):
+        raise ResultsFolderError(f"{out} cannot be written: {parent if not real.exists() else real} is not "
+                                 f"writable by this user; choose another --out.")
+    return real
+
+
+def _check_replaceable(out: Path, real: Path, force: bool) -> None:
+    """An existing folder is replaced only when it holds nothing but what airground writes, and then only with
+    force; an empty folder is simply used."""
+    if not real.is_dir():
+        return
+    try:
+        foreign = foreign_entries(real)
+        empty = not any(os.scandir(real))
+    except OSError as e:
+        raise ResultsFolderError(f"{out} cannot be read ({e.strerror}); choose another --out.") from None
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise ResultsFolderError(f"{out} holds files airground does not write ({shown}), so it is not a results "
+                                 f"folder and is never replaced; choose another --out.")
+    if not empty and not force:
+        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
+                                f"another directory.")
+
+
+class _Lock:
+    """An exclusive lock on a results folder: the file .<name>.lock beside it, held with flock (released by the
+    system if the process dies) and removed on release."""
+
+    def __init__(self, real: Path, shown):
+        self.path = real.parent / f".{real.name}.lock"
+        self.shown = shown
+        self.fd = None
+
+    def acquire(self):
+        import fcntl
+
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise ResultsFolderError(f"{self.shown} is being written by another airground process (lock "
+                                         f"{self.path}); wait for it to finish or choose another --out.") from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:  # not a lock file that its holder removed while we waited
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                self.fd = fd
+                return self
+            os.close(fd)
+
+    def release(self):
+        if self.fd is not None:
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+            os.close(self.fd)
+            self.fd = None
+
+
+class ResultsWriter:
+    """One writer of one results folder, from before the run to its last file:
+
+        with ResultsWriter(out, force) as w:   # checks the folder and takes its lock, or raises
+            ... simulate ...
+            save_files(result, w.stage)          # into a fresh hidden folder beside out
+            w.commit()                           # the fresh folder replaces out as a whole
+            ... views into w.out ...
+
+    A folder is refused (ResultsFolderError) when it is a file, lies under a file, is not writable, is the
+    current folder, holds files airground does not write, or is locked by another writer; one that holds a
+    run is replaced only with force (else ResultsExistError). Without commit, the fresh folder is removed and
+    out is left as it was."""
+
+    def __init__(self, out, force: bool = False):
+        self.out = Path(out)
+        self.force = force
+        self.real = _check_out_path(self.out)
+        self.stage = None
+        self.committed = False
+        self._lock = _Lock(self.real, self.out)
+
+    def __enter__(self):
+        try:
+            self.real.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ResultsFolderError(f"{self.out} cannot be made ({e.strerror}); choose another --out.") from None
+        self._lock.acquire()
+        try:
+            # What a writer killed on the way left beside the folder (only a lock holder makes these): a fresh
+            # folder goes; an old run moved aside for the swap comes back if nothing took its place.
+            name = glob.escape(self.real.name)
+            for left in self.real.parent.glob(f".{name}.*.old"):
+                if (left / "run").is_dir() and not self.real.exists():
+                    os.rename(left / "run", self.real)
+                shutil.rmtree(left, ignore_errors=True)
+            for left in self.real.parent.glob(f".{name}.*.new"):
+                shutil.rmtree(left, ignore_errors=True)
+            _check_replaceable(self.out, self.real, self.force)
+            self.stage = Path(tempfile.mkdtemp(dir=self.real.parent, prefix=f".{self.real.name}.", suffix=".new"))
+            os.chmod(self.stage, 0o777 & ~_umask())
+        except BaseException:
+            self._lock.release()
+            raise
+        return self
+
+    def commit(self) -> Path:
+        """Put the fresh folder in place of out (the old one, if any, is removed); returns out."""
+        real = self.real
+        if real.is_dir():
+            foreign = foreign_entries(real)
+            if foreign:  # someone put files there during the run: keep them, and the new run beside them
+                kept = real.parent / f"{real.name}.new-{os.getpid()}"
+                os.rename(self.stage, kept)
+                self.committed = True
+                raise ResultsFolderError(f"{self.out} gained files airground does not write during the run "
+                                         f"({', '.join(foreign[:3])}); it was left alone and the new run is in "
+                                         f"{kept}.")
+            old = Path(tempfile.mkdtemp(dir=real.parent, prefix=f".{real.name}.", suffix=".old"))
+            os.rename(real, old / "run")
+            try:
+                os.rename(self.stage, real)
+            except BaseException:
+                os.rename(old / "run", real)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(self.stage, real)
+        self.committed = True
+        return self.out
+
+    def __exit__(self, *exc):
+        try:
+            if not self.committed and self.stage is not None:
+                shutil.rmtree(self.stage, ignore_errors=True)
+        finally:
+            self._lock.release()
+        return False
+
+
+@contextlib.contextmanager
+def results_lock(run_dir):
+    """Hold the lock of an existing results folder while writing into it (figures, animation, report, logs):
+    ResultsFolderError if a run or another command is writing there."""
+    if not Path(run_dir).is_dir():  # nothing to lock; the reader says what is missing
+        yield
+        return
+    lock = _Lock(Path(os.path.realpath(run_dir)), run_dir)
+    try:
+        lock.acquire()
+    except PermissionError as e:
+        raise ResultsFolderError(f"{run_dir} cannot be written: its lock {lock.path} cannot be made "
+                                 f"({e.strerror}).") from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
 def _atomic_write(path: Path, text: str) -> None:
     """Write text to path through a temporary file in the same folder and a rename."""
+    with _atomic_file(path) as f:
+        f.write(text)
+
+
+@contextlib.contextmanager
+def _atomic_file(path: Path):
+    """A text file open for writing that appears at path, whole, when the block ends without an error."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
+            yield f
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
@@ -45,20 +273,46 @@ def _atomic_write(path: Path, text: str) -> None:
         raise
 
 
-def _csv(header, rows) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
+def atomic_path(path: Path, write) -> Path:
+    """Call write(tmp) to make a file at a hidden temporary name beside path with the same suffix (writers
+    choose the format from it), then rename it to path: the file is whole or absent."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(6)}.part{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if tmp.exists():
+            tmp.unlink()
+        raise
+    return path
 
 
-def _finite(v):
+def final_name(path: Path) -> str:
+    """The name a file being written by atomic_path will have: path's own name when it is not such a
+    temporary name."""
+    m = re.fullmatch(r"\.(.+)\.[0-9a-f]{12}\.part(\.[^.]*)?", Path(path).name)
+    return m.group(1) + (m.group(2) or "") if m else Path(path).name
+
+
+def _write_csv(path: Path, header, rows, progress=None) -> None:
+    """A CSV file from an iterable of row chunks (lists of rows), written as it goes; progress(fraction) after
+    each chunk when given."""
+    with _atomic_file(path) as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        for done, chunk in rows:
+            w.writerows(chunk)
+            if progress is not None:
+                progress(done)
+
+
+def json_safe(v):
     """The summary with NaN and infinities as null, so that it stays valid JSON (a diverged run has them)."""
     if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
+        return {k: json_safe(x) for k, x in v.items()}
     if isinstance(v, list):
-        return [_finite(x) for x in v]
+        return [json_safe(x) for x in v]
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
@@ -68,61 +322,294 @@ def _f(v) -> str:
     return repr(float(v))
 
 
-def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
-    """Write the result files into out_dir (created if needed). Raises ResultsExistError if out_dir
-    already holds a summary.json and force is false."""
-    out = Path(out_dir)
-    if (out / "summary.json").exists() and not force:
-        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
-                                f"another directory.")
-    out.mkdir(parents=True, exist_ok=True)
+CHUNK_ROWS = 20_000  # CSV rows built at a time: the save's memory does not grow with the run
+
+
+def _chunks(n: int, per: int):
+    step = max(1, CHUNK_ROWS // max(per, 1))
+    for k0 in range(0, n, step):
+        yield k0, min(k0 + step, n)
+
+
+def save_files(result: SimResult, out: Path, progress=None) -> Path:
+    """Write the run's files into the existing folder out, each whole or absent, summary.json last.
+    progress(file name, fraction of it written), if given, is called as the files are written."""
     names = result.scenario.ugv_names
-    ugv_rows = [[_f(t), names[i], *map(_f, result.ugv_pose[k, i]), *map(_f, result.ugv_u[k, i]),
-                 PHASE_NAMES[result.ugv_phase[k, i]]]
-                for k, t in enumerate(result.ugv_t) for i in range(result.n_ugv)]
-    uav_rows = [[_f(t), *map(_f, result.uav_x[k]), *map(_f, result.uav_w[k]), *map(_f, result.uav_ref[k])]
-                for k, t in enumerate(result.uav_t)]
+    n = result.n_ugv
+    report = (lambda name: None) if progress is None else (lambda name: lambda f: progress(name, f))
+
+    def ugv_rows():
+        t_all = result.ugv_t
+        for k0, k1 in _chunks(len(t_all), n):
+            yield k1 / max(len(t_all), 1), [
+                [_f(t_all[k]), names[i], *map(_f, result.ugv_pose[k, i]), *map(_f, result.ugv_u[k, i]),
+                 PHASE_NAMES[result.ugv_phase[k, i]]] for k in range(k0, k1) for i in range(n)]
+
+    def uav_rows():
+        t_all = result.uav_t
+        for k0, k1 in _chunks(len(t_all), 1):
+            yield k1 / max(len(t_all), 1), [
+                [_f(t_all[k]), *map(_f, result.uav_x[k]), *map(_f, result.uav_w[k]), *map(_f, result.uav_ref[k])]
+                for k in range(k0, k1)]
+
+    def tracking_rows():
+        t_all = result.ugv_t
+        for k0, k1 in _chunks(len(t_all), n):
+            yield k1 / max(len(t_all), 1), [list(map(_f, row)) for row in tracking(result, slice(k0, k1))]
+
     b_rows = [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4])] for r in result.broadcasts]
-    _atomic_write(out / "ugv.csv", _csv(UGV_COLUMNS, ugv_rows))
-    _atomic_write(out / "uav.csv", _csv(UAV_COLUMNS, uav_rows))
-    _atomic_write(out / "broadcasts.csv", _csv(BROADCAST_COLUMNS, b_rows))
-    _atomic_write(out / "tracking.csv", _csv(TRACKING_COLUMNS, [list(map(_f, row)) for row in tracking(result)]))
+    _write_csv(out / "ugv.csv", UGV_COLUMNS, ugv_rows(), report("ugv.csv"))
+    _write_csv(out / "uav.csv", UAV_COLUMNS, uav_rows(), report("uav.csv"))
+    _write_csv(out / "broadcasts.csv", BROADCAST_COLUMNS, [(1.0, b_rows)], report("broadcasts.csv"))
+    _write_csv(out / "tracking.csv", TRACKING_COLUMNS, tracking_rows(), report("tracking.csv"))
     _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
     # summary.json last: its presence marks a complete run.
-    _atomic_write(out / "summary.json", json.dumps(_finite(summary(result)), indent=2, allow_nan=False) + "\n")
+    _atomic_write(out / "summary.json", json.dumps(json_safe(summary(result)), indent=2, allow_nan=False) + "\n")
+    if progress is not None:
+        progress("summary.json", 1.0)
     return out
 
 
+def save_result(result: SimResult, out_dir, force: bool = False) -> Path:
+    """Write the result files into out_dir: into a fresh folder beside it, which then replaces out_dir as a
+    whole (so nothing of an older run survives). Raises ResultsExistError if out_dir already holds a run and
+    force is false, ResultsFolderError if out_dir cannot be used (see ResultsWriter)."""
+    with ResultsWriter(out_dir, force) as w:
+        save_files(result, w.stage)
+        return w.commit()
+
+
+class DamagedRunError(ValueError):
+    """A results folder that cannot be read back: missing, foreign, cut short or edited; the message is one
+    sentence naming the file and what is wrong."""
+
+
+DRAWABLE = 1e12  # m, rad, m/s: a logged value beyond this (or not finite) is where a diverged run left the world
+
+# summary.json keys that load_result reads: key -> (allowed types, may be null, what is allowed)
+_NUMBER = (int, float)
+_SUMMARY_KEYS = {
+    "seed": ((int,), False, "an integer from 0 to 2^63 - 1"),
+    "status": ((str,), False, "one of " + ", ".join(s.label for s in Status if s != Status.RUNNING)),
+    "t_end": (_NUMBER, False, "a number of seconds >= 0"),
+    "t_formation": (_NUMBER, True, "a number of seconds or null"),
+    "min_separation": (_NUMBER, True, "a number of metres or null"),
+    "collisions": ((int,), False, "an integer >= 0"),
+    "uav_saturated_time": (_NUMBER, False, "a number of seconds >= 0"),
+    "diverged_vehicle": ((str,), True, "a vehicle name (UAV, R1, ...) or null"),
+    "target": ((list,), False, "a list of two numbers [x, y]"),
+}
+_OPTIONAL_KEYS = {
+    "t_uav_on_target": (_NUMBER, True, "a number of seconds or null"),
+    "min_obstacle_clearance": (_NUMBER, True, "a number of metres or null"),
+}
+
+
+def _damaged(path, what: str):
+    raise DamagedRunError(f"{path}: {what}.")
+
+
+def _read_text(path: Path, what: str = "") -> str:
+    """A file of the run as text; one sentence if it is missing, unreadable or not UTF-8."""
+    if not path.exists():
+        _damaged(path, f"the file is missing, so this is not a whole airground run{what}")
+    if not path.is_file():
+        _damaged(path, "it is not a file")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except OSError as e:
+        _damaged(path, f"it cannot be read ({e.strerror})")
+    except UnicodeDecodeError as e:
+        _damaged(path, f"byte {e.start} is not UTF-8 text; the file is damaged or is not airground's")
+
+
+def read_summary(run_dir) -> dict:
+    """summary.json of a results folder, checked for the keys load_result reads; DamagedRunError otherwise."""
+    path = Path(run_dir) / "summary.json"
+    text = _read_text(path)
+    try:
+        s = json.loads(text)
+    except ValueError as e:
+        _damaged(path, f"not valid JSON ({str(e).rstrip('.')})")
+    if not isinstance(s, dict):
+        _damaged(path, f"it must hold a JSON object of the run's metrics, not {type(s).__name__}")
+    for keys, required in ((_SUMMARY_KEYS, True), (_OPTIONAL_KEYS, False)):
+        for k, (types, nullable, allowed) in keys.items():
+            if k not in s:
+                if required:
+                    _damaged(path, f"the key {k} is missing ({allowed})")
+                continue
+            v = s[k]
+            ok = (v is None and nullable) or (isinstance(v, types) and not isinstance(v, bool))
+            if ok and isinstance(v, float):
+                ok = math.isfinite(v)
+            if ok and k in ("seed", "collisions", "t_end", "uav_saturated_time"):
+                ok = 0 <= v <= (2**63 - 1 if k == "seed" else math.inf)
+            if ok and k == "status":
+                ok = v in {st.label for st in Status if st != Status.RUNNING}
+            if ok and k == "target":
+                ok = len(v) == 2 and all(isinstance(c, _NUMBER) and not isinstance(c, bool) and math.isfinite(c)
+                                         for c in v)
+            if not ok:
+                shown = repr(v) if len(repr(v)) <= 60 else repr(v)[:57] + "..."
+                _damaged(path, f"{k} = {shown} is not allowed; it must be {allowed}")
+    return s
+
+
+def _read_csv(path: Path, columns: list, text_columns: tuple = (), min_rows: int = 1):
+    """A CSV file of the run: ({text column: tuple of its strings}, the other columns as floats (R, K)); one
+    sentence for a missing file, a wrong header, a line with the wrong number of fields or a value that is
+    not a number."""
+    import numpy as np
+
+    rows = list(csv.reader(io.StringIO(_read_text(path), newline="")))
+    if not rows or rows[0] != columns:
+        _damaged(path, f"the first line must be the header {','.join(columns)}")
+    del rows[0]
+    if len(rows) < min_rows:
+        _damaged(path, f"it holds {len(rows)} rows after the header; a run logs at least {min_rows}")
+    width = len(columns)
+    if any(len(r) != width for r in rows):
+        k = next(k for k, r in enumerate(rows) if len(r) != width)
+        _damaged(path, f"line {k + 2} has {len(rows[k])} fields; every line has the {width} columns "
+                       f"{', '.join(columns)} (the file is cut short or edited)")
+    cols = list(zip(*rows)) if rows else [()] * width
+    del rows
+    text = {c: cols[j] for j, c in enumerate(columns) if c in text_columns}
+    numeric = [j for j, c in enumerate(columns) if c not in text_columns]
+    values = np.empty((len(cols[0]), len(numeric)))
+    for m, j in enumerate(numeric):
+        try:
+            values[:, m] = np.fromiter(map(float, cols[j]), np.float64, len(cols[j]))
+        except ValueError:
+            for k, v in enumerate(cols[j]):
+                try:
+                    float(v)
+                except ValueError:
+                    shown = v if len(v) <= 30 else v[:27] + "..."
+                    _damaged(path, f"line {k + 2}: {columns[j]} = {shown!r} is not a number")
+            raise
+    return text, values
+
+
 def load_result(run_dir) -> SimResult:
-    """Read a results directory written by save_result back into a SimResult."""
+    """Read a results directory written by save_result back into a SimResult. A folder that is missing, not
+    a run, cut short or edited so that it cannot be read raises DamagedRunError, one sentence naming the file
+    and what is wrong (what it can read but disagrees with itself, airground check reports)."""
     import tomllib
 
     import numpy as np
 
-    from ..scenario import scenario_from_dict
-    from .result import Status
+    from ..scenario import ScenarioError, scenario_from_dict
 
     d = Path(run_dir)
-    if not (d / "summary.json").is_file():
-        raise FileNotFoundError(f"{d} holds no run (no summary.json).")
-    s = json.loads((d / "summary.json").read_text())
-    sc = scenario_from_dict(tomllib.loads((d / "scenario.toml").read_text()), str(d / "scenario.toml"))
+    if not d.exists():
+        _damaged(d, "no such folder, so no saved run here; give a results folder written by 'airground run'")
+    if not d.is_dir():
+        _damaged(d, "it is a file, not a results folder written by 'airground run'")
+    if not (d / "summary.json").exists():
+        _damaged(d, "no saved run here (no summary.json); give a folder written by 'airground run'")
+    s = read_summary(d)
+    toml_path = d / "scenario.toml"
+    try:
+        raw = tomllib.loads(_read_text(toml_path))
+    except tomllib.TOMLDecodeError as e:
+        _damaged(toml_path, f"not valid TOML ({e})")
+    try:
+        sc = scenario_from_dict(raw, str(toml_path))
+    except ScenarioError as e:
+        raise DamagedRunError(str(e)) from None
     n = sc.n_ugv
-    with open(d / "ugv.csv", newline="") as f:
-        rows = list(csv.reader(f))[1:]
+    ugv_path = d / "ugv.csv"
+    text, values = _read_csv(ugv_path, UGV_COLUMNS, ("ugv", "phase"))
+    rows = len(values)
+    if rows % n:
+        _damaged(ugv_path, f"it holds {rows} rows, not a whole number of logged times of the {n} UGVs of "
+                           "scenario.toml (a file is cut short or edited)")
+    t_count = rows // n
+    names = sc.ugv_names
+    if text["ugv"] != tuple(names) * t_count:
+        k = next(k for k, v in enumerate(text["ugv"]) if v != names[k % n])
+        _damaged(ugv_path, f"line {k + 2} is for {text['ugv'][k]!r} where {names[k % n]} is expected; each logged "
+                           f"time has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
     phase_code = {name: k for k, name in enumerate(PHASE_NAMES)}
-    t_count = len(rows) // n
-    ugv = np.array([[float(v) for v in (r[0], *r[2:7])] for r in rows]).reshape(t_count, n, 6)
-    phases = np.array([phase_code[r[7]] for r in rows], dtype=np.int8).reshape(t_count, n)
-    uav = np.loadtxt(d / "uav.csv", delimiter=",", skiprows=1, ndmin=2)
-    b = np.loadtxt(d / "broadcasts.csv", delimiter=",", skiprows=1, ndmin=2)
+    phases = np.fromiter((phase_code.get(p, -1) for p in text["phase"]), np.int8, rows)
+    if (phases < 0).any():
+        k = int(np.argmax(phases < 0))
+        _damaged(ugv_path, f"line {k + 2}: phase = {text['phase'][k]!r} is not one of {', '.join(PHASE_NAMES)}")
+    phases = phases.reshape(t_count, n)
+    ugv = values.reshape(t_count, n, 6)
+    t = ugv[:, :, 0]
+    if not (t == t[:, :1]).all():
+        k = int(np.argmax(~(t == t[:, :1]).all(axis=1)))
+        _damaged(ugv_path, f"the rows of logged time {k + 1} (lines {k * n + 2} to {k * n + n + 1}) have "
+                           "different times t")
+    ugv_t = t[:, 0]
+    _check_times(ugv_path, ugv_t, lambda k: k * n + 2)
+    uav_path = d / "uav.csv"
+    _, uav = _read_csv(uav_path, UAV_COLUMNS)
+    _check_times(uav_path, uav[:, 0], lambda k: k + 2)
+    if uav[-1, 0] != ugv_t[-1]:
+        _damaged(uav_path, f"it ends at t = {uav[-1, 0]!r} s and ugv.csv at t = {ugv_t[-1]!r} s; both log the "
+                           "final time of the same run (a file is cut short or from another run)")
+    b_path = d / "broadcasts.csv"
+    _, b = _read_csv(b_path, BROADCAST_COLUMNS, min_rows=0)
+    if len(b) and not np.isfinite(b).all():
+        _damaged(b_path, "a value is not a finite number")
+    null = lambda v: math.nan if v is None else v  # noqa: E731 - summary.json writes NaN and infinities as null
     return SimResult(
-        scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=s["t_end"],
+        scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=float(s["t_end"]),
         t_formation=s["t_formation"], t_on_target=s.get("t_uav_on_target"),
-        ugv_t=ugv[:, 0, 0], ugv_pose=ugv[:, :, 1:4], ugv_u=ugv[:, :, 4:6], ugv_phase=phases,
+        ugv_t=ugv_t, ugv_pose=ugv[:, :, 1:4], ugv_u=ugv[:, :, 4:6], ugv_phase=phases,
         uav_t=uav[:, 0], uav_x=uav[:, 1:13], uav_w=uav[:, 13:17], uav_ref=uav[:, 17:23],
-        broadcasts=b.reshape(-1, 5), min_separation=s["min_separation"], collisions=s["collisions"],
-        saturated_time=s["uav_saturated_time"], diverged_vehicle=s["diverged_vehicle"],
+        broadcasts=b.reshape(-1, 5), min_separation=null(s["min_separation"]), collisions=s["collisions"],
+        saturated_time=float(s["uav_saturated_time"]), diverged_vehicle=s["diverged_vehicle"],
         uav_goal=np.array([s["target"][0], s["target"][1], sc.uav.altitude]),
         min_obstacle_clearance=s.get("min_obstacle_clearance"), stall=s.get("stall"),
     )
+
+
+def _check_times(path: Path, t, line_of) -> None:
+    """Logged times: finite, from 0 on, increasing."""
+    import numpy as np
+
+    bad = np.flatnonzero(~np.isfinite(t) | (t < 0))
+    if len(bad):
+        k = int(bad[0])
+        _damaged(path, f"line {line_of(k)}: t = {t[k]!r} is not allowed; logged times are finite and >= 0")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        k = int(back[0]) + 1
+        _damaged(path, f"line {line_of(k)}: t = {t[k]!r} s does not come after {t[k - 1]!r} s; logged times "
+                       "increase (the file is edited or mixed from two runs)")
+
+
+def drawable(result: SimResult, run_dir=None) -> SimResult:
+    """The part of a run that can be drawn: its logs up to the last time at which every UGV pose and the UAV's
+    state are finite and within DRAWABLE (a diverged run ends in NaN or infinities), with t_end there. The
+    run itself when all of it can be; DamagedRunError when nothing can."""
+    import dataclasses
+
+    import numpy as np
+
+    ok_ugv = np.all(np.isfinite(result.ugv_pose) & (np.abs(result.ugv_pose) <= DRAWABLE), axis=(1, 2))
+    ok_uav = np.all(np.isfinite(result.uav_x) & (np.abs(result.uav_x) <= DRAWABLE), axis=1)
+    if ok_ugv.all() and ok_uav.all():
+        return result
+    k_ugv = len(ok_ugv) if ok_ugv.all() else int(np.argmin(ok_ugv))
+    k_uav = len(ok_uav) if ok_uav.all() else int(np.argmin(ok_uav))
+    where = Path(run_dir) / ("ugv.csv" if k_ugv < len(ok_ugv) else "uav.csv") if run_dir is not None else "the run"
+    t_bad = result.ugv_t[k_ugv] if k_ugv < len(ok_ugv) else result.uav_t[k_uav]
+    if k_ugv == 0 or k_uav == 0:
+        _damaged(where, f"a state is not finite (or beyond {DRAWABLE:g}) from the first logged time on, t = "
+                        f"{t_bad:g} s (the run {'diverged' if result.status == Status.DIVERGED else 'is damaged'}); "
+                        "there is nothing to draw")
+    t_last = min(result.ugv_t[k_ugv - 1], result.uav_t[k_uav - 1])
+    ku = int(np.searchsorted(result.ugv_t, t_last, side="right"))
+    ka = int(np.searchsorted(result.uav_t, t_last, side="right"))
+    if ku == 0 or ka == 0:
+        _damaged(where, f"no logged time before t = {t_bad:g} s has every state finite; there is nothing to draw")
+    return dataclasses.replace(
+        result, t_end=float(t_last), ugv_t=result.ugv_t[:ku], ugv_pose=result.ugv_pose[:ku], ugv_u=result.ugv_u[:ku],
+        ugv_phase=result.ugv_phase[:ku], uav_t=result.uav_t[:ka], uav_x=result.uav_x[:ka], uav_w=result.uav_w[:ka],
+        uav_ref=result.uav_ref[:ka], broadcasts=result.broadcasts[result.broadcasts[:, 0] <= t_last])
