@@ -164,23 +164,24 @@ def _grid_of_positions(world, c):
 
 
 @kernel
-def _sense_and_decide(i, t, mem, inbox, team, parked, world, near, obstacles, c):
+def _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, override, command, near,
+                      obstacles, c):
     """UGV i senses the others (the world's sensor: every UGV within its sensing radius, in near, or in a
     larger buffer for a crowd) and its brain decides; the command applied is the brain's unless a host
-    replaced it."""
-    pose, everyone = world.pose, world.sensed
-    m, nearest = gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, world.sgrid, near)
+    replaced it. (The world's arrays come one by one: a call that takes the whole World costs more than the
+    decision of a small team.)"""
+    m, near_d = gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, sgrid, near)
     if m > near.shape[0]:
         near = np.empty((m, 6))
-        gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, world.sgrid, near)
-    world.nearest[i] = nearest
+        gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, sgrid, near)
+    nearest[i] = near_d
     sensed = Sensed(pose[i, 0], pose[i, 1], pose[i, 2], everyone[i, 2], everyone[i, 3], near, m, obstacles)
     u1, u2 = ugv_decide(t, mem[i], inbox, team, parked, sensed, c)
-    if world.override[i]:
-        u1 = max(-c.v_max, min(world.command[i, 0], c.v_max))
-        u2 = max(-c.w_max, min(world.command[i, 1], c.w_max))
-    world.u[i, 0] = u1
-    world.u[i, 1] = u2
+    if override[i]:
+        u1 = max(-c.v_max, min(command[i, 0], c.v_max))
+        u2 = max(-c.w_max, min(command[i, 1], c.w_max))
+    u[i, 0] = u1
+    u[i, 1] = u2
 
 
 @kernel(parallel=True)
@@ -192,8 +193,8 @@ def _decide_in_parallel(t, mem, pos, phase, team_of, sent, valid, rgrid, slots, 
         if talking[i]:
             c = cs[0]
             inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots)
-            world = World(pose, u, nearest, fail_t, talking, sensed, sgrid, near, override, command, snapshot)
-            _sense_and_decide(i, t, mem, inbox, team, parked, world, near[get_thread_id()], obstacles, c)
+            _sense_and_decide(i, t, mem, inbox, team, parked, pose, sensed, sgrid, nearest, u, override, command,
+                              near[get_thread_id()], obstacles, c)
 
 
 @kernel
@@ -220,7 +221,8 @@ def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
             if world.talking[i]:
                 inbox = Inbox(ib.pos[i], ib.phase[i], ib.team[i], ib.t[i], medium.valid, medium.rgrid, medium.slots)
                 team, parked = ugv_receive(t, mem[i], inbox, c)
-                _sense_and_decide(i, t, mem, inbox, team, parked, world, world.near[0], obstacles, c)
+                _sense_and_decide(i, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest,
+                                  world.u, world.override, world.command, world.near[0], obstacles, c)
         return
     # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
     slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
@@ -236,7 +238,8 @@ def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
     else:
         for i in range(n):
             if world.talking[i]:
-                _sense_and_decide(i, t, mem, inbox, team, parked, world, world.near[0], obstacles, c)
+                _sense_and_decide(i, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest,
+                                  world.u, world.override, world.command, world.near[0], obstacles, c)
 
 
 @kernel
