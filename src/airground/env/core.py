@@ -1,0 +1,222 @@
+"""One team in the learning environments: an engine run (sim.engine.init / step / set_command) with what the
+environments add to it (observations, rewards, the velocity action), shared by the PettingZoo and the
+Gymnasium environment; and the copy of a run that the expert policy looks ahead on."""
+
+import copy
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import typed
+
+from ..brain.records import PHASE_NAMES
+from ..coordination.obstacles import clearances
+from ..scenario import Scenario, load_scenario
+from ..sim import engine
+from ..sim.result import Status
+from ..swarm import random_poses
+from . import kernels
+from .kernels import ENV_PARAMS, new_extras, obs_size, team_of
+
+ACTIONS = ("command", "velocity")
+RUNNING = int(Status.RUNNING)
+# Reward weights (kernels.observe_team, and the docstring of airground.env).
+REWARDS = {"circle": 1.0, "slot": 1.0, "spacing": 0.1, "heading": 1.0, "done": 10.0, "collision": 10.0,
+           "near": 1.0, "effort": 0.01}
+MAX_SEED = 2**63 - 1
+
+
+def as_scenario(scenario) -> Scenario:
+    """A Scenario as it is, or a built-in one by name, or a scenario file by path."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, Path)):
+        return load_scenario(scenario)
+    raise TypeError(f"scenario must be a Scenario, a built-in name or a path, got {type(scenario).__name__}")
+
+
+def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_steps: int, rewards) -> np.ndarray:
+    if action not in ACTIONS:
+        raise ValueError(f"action must be one of {', '.join(ACTIONS)}, got {action!r}")
+    if int(control_steps) < 1:
+        raise ValueError(f"control_steps must be at least 1, got {control_steps}")
+    if int(k_msg) < 0 or int(k_sense) < 0:
+        raise ValueError("k_msg and k_sense must be at least 0")
+    weights = dict(REWARDS)
+    unknown = set(rewards or {}) - set(REWARDS)
+    if unknown:
+        raise ValueError(f"unknown reward weights {sorted(unknown)}; the weights are {', '.join(REWARDS)}")
+    weights.update(rewards or {})
+    p = np.zeros(1, ENV_PARAMS)
+    p[0]["k_msg"], p[0]["k_sense"], p[0]["n_possible"] = k_msg, k_sense, sc.n_ugv
+    p[0]["duration"], p[0]["velocity"], p[0]["control_steps"] = sc.duration, action == "velocity", control_steps
+    for name, w in weights.items():
+        p[0][f"w_{name}"] = float(w)
+    return p
+
+
+def start_poses(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
+    """Random start poses for sc's team (random_start): uniform in the rectangle around its start poses (2 m
+    margin), 2 safety distances apart, outside d_targ + 1 m of the target and clear of the obstacles."""
+    poses = np.asarray(sc.ugv.poses, dtype=np.float64)
+    lo, hi = poses[:, :2].min(axis=0) - 2.0, poses[:, :2].max(axis=0) + 2.0
+    gap = 2.0 * (2.0 * sc.ugv.radius + sc.avoidance.safety_margin)
+    obstacles = engine.pack_obstacles(sc)
+    for _ in range(100):
+        p = random_poses(rng, sc.n_ugv, lo, hi, gap, keep_out=(sc.target.position, sc.formation.d_targ + 1.0))
+        if not sc.obstacles or (clearances(p[:, :2].copy(), obstacles, np.empty(len(p)))
+                                > sc.ugv.radius + 2.0 * sc.avoidance.safety_margin).all():
+            return p
+    raise ValueError(f"{sc.name}: no random start poses clear of the obstacles in 100 tries")
+
+
+class TeamRun:
+    """One engine run and its observations, rewards and flags (kernels.observe_team), for one environment.
+
+    step(actions) takes (N, 2) float64: commands (u1, u2), or desired velocities in each robot's frame
+    (action="velocity"); a NaN row lets that robot's brain drive. It calls engine.set_command for every
+    robot and engine.step, so the run is the engine's and its brains'."""
+
+    def __init__(self, scenario, action="command", k_msg=4, k_sense=4, control_steps=1, rewards=None,
+                 random_start=False):
+        self.scenario = sc = as_scenario(scenario)
+        self.action = action
+        self.params = env_params(sc, action, int(k_msg), int(k_sense), int(control_steps), rewards)
+        self.control_steps = int(control_steps)
+        self.random_start = bool(random_start)
+        self.n = n = sc.n_ugv
+        self.obs_dim = obs_size(int(k_msg), int(k_sense))
+        self.obs = np.zeros((n, self.obs_dim), np.float32)
+        self.rew = np.zeros(n)
+        self.term = np.zeros(n, np.bool_)
+        self.trunc = np.zeros(n, np.bool_)
+        self.u = np.zeros((n, 2))
+        self.out = np.zeros(2)  # the engine's status and time after the last reset or step
+        self.state = None
+        self.resets = 0
+
+    def engine_seed(self, seed, rng: np.random.Generator) -> int:
+        """The engine's seed of an episode: reset's seed; without one, the scenario's seed the first time
+        (so a plain reset runs the scenario as simulate() does), then a draw of the environment's RNG."""
+        if seed is not None:
+            return int(seed) % (MAX_SEED + 1)
+        if self.resets == 0:
+            return self.scenario.seed
+        return int(rng.integers(0, MAX_SEED, endpoint=True))
+
+    def reset(self, seed, rng: np.random.Generator) -> None:
+        sc = self.scenario
+        if self.random_start:
+            sc = sc.replace(**{"ugv.poses": start_poses(sc, rng).tolist()})
+        self.state = engine.init(sc, self.engine_seed(seed, rng))
+        self.resets += 1
+        self.teams = typed.List([team_of(self.state)])
+        self.extras = typed.List([new_extras(self.state)])
+        kernels.observe(self.teams, self.extras, self.params, 0.0, True, self.obs, self.rew, self.term, self.trunc,
+                        self.out)
+
+    def step(self, actions: np.ndarray) -> None:
+        state = self.state
+        t0 = self.t
+        if self.status_code != RUNNING:
+            raise RuntimeError("the episode has ended: call reset()")
+        if self.action == "velocity":
+            for _ in range(self.control_steps):
+                kernels.velocity(self.teams, self.extras, actions, self.u)
+                self._command(self.u)
+                if engine.step(state, 1) != Status.RUNNING:
+                    break
+        else:
+            self._command(actions)
+            engine.step(state, self.control_steps)
+        kernels.observe(self.teams, self.extras, self.params, t0, False, self.obs, self.rew, self.term, self.trunc,
+                        self.out)
+
+    def _command(self, u: np.ndarray) -> None:
+        state = self.state
+        for i in range(self.n):
+            u1, u2 = u[i]
+            if math.isnan(u1) or math.isnan(u2):
+                engine.set_command(state, i, None)
+            else:
+                engine.set_command(state, i, u1, u2)
+
+    @property
+    def status_code(self) -> int:
+        return int(self.out[0])
+
+    @property
+    def status(self) -> Status:
+        return Status(int(self.out[0]))
+
+    @property
+    def t(self) -> float:
+        return float(self.out[1])
+
+    def phases(self) -> list[str]:
+        return [PHASE_NAMES[p] for p in self.state.mem["phase"]]
+
+    def global_state(self) -> np.ndarray:
+        """The whole team at once (for centralised critics): t / duration, the true target, the UAV's
+        position and velocity, then per UGV x, y, cos psi, sin psi, u1, u2, phase."""
+        state = self.state
+        t = self.t
+        tx, ty = kernels.target_now(t, self.teams[0], self.extras[0])
+        x = state.uav.x
+        pose, u = state.world.pose, state.world.u
+        per = np.column_stack([pose[:, :2], np.cos(pose[:, 2]), np.sin(pose[:, 2]), u, state.mem["phase"]])
+        out = np.concatenate([[t / self.scenario.duration, tx, ty], x[:3], x[6:9], per.ravel()]).astype(np.float32)
+        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def state_dim(self) -> int:
+        return 9 + 7 * self.n
+
+    def result(self):
+        """The SimResult of the episode (sim.result): the trajectories and outcome, for airground's metrics,
+        figures and reports. An episode still running is ended first (INTERRUPTED)."""
+        if self.state.status == Status.RUNNING:
+            engine.interrupt(self.state)
+        return engine.result(self.state)
+
+
+def copied(dst, src):
+    """src's values in dst's arrays: arrays copied in place, tuples (and namedtuples) rebuilt around them,
+    anything else (a seed, a parameter record) taken from src."""
+    if isinstance(src, np.ndarray):
+        np.copyto(dst, src)
+        return dst
+    if isinstance(src, tuple):
+        items = [copied(d, s) for d, s in zip(dst, src)]
+        return type(src)(*items) if hasattr(src, "_fields") else tuple(items)
+    return src
+
+
+def copy_state(dst, src) -> None:
+    """Make the engine state dst (a deep copy of a run of the same scenario) equal to src, in place: every
+    array but the log buffers (the counters of which are copied: a run logs into its own buffers)."""
+    for name, value in vars(src).items():
+        if name == "parts":
+            dst.parts.clear()
+        elif name not in ("scenario", "logs"):
+            setattr(dst, name, copied(getattr(dst, name), value))
+
+
+class Lookahead:
+    """A copy of an engine run stepped once with every brain driving: the commands the brains give at this
+    step (their decision depends only on the state at its start, not on the commands of this step)."""
+
+    def __init__(self):
+        self.shadow = None
+        self.source = None
+
+    def commands(self, state) -> np.ndarray:
+        if self.source is not state:
+            self.shadow = copy.deepcopy(state, {id(state.scenario): state.scenario})
+            self.source = state
+        else:
+            copy_state(self.shadow, state)
+        shadow = self.shadow
+        shadow.world.override[:] = False
+        if shadow.status == Status.RUNNING:
+            engine.step(shadow, 1)
+        return shadow.world.u.copy()

@@ -1,0 +1,228 @@
+"""The Gymnasium environments: one policy commands the whole team (FormationEnv, registered as
+airground/Formation-v0), and B teams stepped in one compiled call (FormationVectorEnv, its vector entry
+point). See airground.env for observations, actions, rewards and endings."""
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numba import typed
+
+from ..sim import engine
+from ..sim.result import Status
+from . import kernels
+from .core import MAX_SEED, TeamRun, as_scenario, copy_state, env_params, start_poses
+from .kernels import new_extras, obs_size, team_of
+from .render import Renderer
+
+_ENDED = (int(Status.DONE), int(Status.COLLISION), int(Status.DIVERGED), int(Status.INTERRUPTED))
+
+
+def _spaces(sc, action: str, obs_dim: int):
+    n, c = sc.n_ugv, sc.ugv
+    lim = np.array([c.v_max, c.w_max]) if action == "command" else np.array([c.v_max, c.v_max])
+    lim = np.tile(lim, (n, 1))
+    return (spaces.Box(-np.inf, np.inf, (n, obs_dim), np.float32), spaces.Box(-lim, lim, dtype=np.float64))
+
+
+class FormationEnv(gym.Env):
+    """One airground team as a Gymnasium environment: observation (N, D) float32, one row per UGV; action
+    (N, 2) float64, a command (u1, u2) per UGV (or a desired velocity, action="velocity"; a NaN row lets
+    that UGV's brain drive); reward the sum of the UGVs' rewards. Terminated on DONE, a collision, a
+    divergence, or (terminate_on_failure) when a UGV fails; truncated at the scenario's duration."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario="paper-3", *, action="command", k_msg=4, k_sense=4, control_steps=1, rewards=None,
+                 random_start=False, terminate_on_failure=True, render_mode=None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.run = TeamRun(scenario, action, k_msg, k_sense, control_steps, rewards, random_start)
+        self.scenario = self.run.scenario
+        self.terminate_on_failure = bool(terminate_on_failure)
+        self.observation_space, self.action_space = _spaces(self.scenario, action, self.run.obs_dim)
+        self._np_random, _ = gym.utils.seeding.np_random(self.scenario.seed)
+        self._renderer = None
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.run.reset(seed, self.np_random)
+        return self.run.obs.copy(), self._info()
+
+    def step(self, action):
+        run = self.run
+        alive = ~run.term
+        run.step(np.asarray(action, dtype=np.float64).reshape(run.n, 2))
+        status = run.status_code
+        terminated = status in _ENDED or (self.terminate_on_failure and bool((run.term & alive).any()))
+        truncated = status == int(Status.TIMEOUT)
+        return run.obs.copy(), float(run.rew[alive].sum()), terminated, truncated, self._info()
+
+    def _info(self):
+        run = self.run
+        return {"status": run.status.label, "t": run.t, "phase": run.phases(), "agent_rewards": run.rew.copy()}
+
+    def state(self):
+        """The global state (TeamRun.global_state)."""
+        return self.run.global_state()
+
+    def result(self):
+        """The episode's SimResult (TeamRun.result)."""
+        return self.run.result()
+
+    @property
+    def engine_state(self):
+        return self.run.state
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer(self.scenario)
+        return self._renderer.draw(self.run)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class FormationVectorEnv(VectorEnv):
+    """num_envs teams of one scenario stepped in one call: a numba loop over their engine states on all
+    threads (kernels.step_batch: the engine's run_steps and the brains, as in simulate()). Observations
+    (B, N, D), actions (B, N, 2) as FormationEnv's (NaN rows: the brains drive), rewards (B,) the teams' sums;
+    infos["agent_rewards"] (B, N) for multi-agent training, infos["status"], infos["t"]. Teams that ended
+    are reset at the next step (AutoresetMode.NEXT_STEP)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs=8, scenario="paper-3", *, action="command", k_msg=4, k_sense=4, control_steps=1,
+                 rewards=None, random_start=False, terminate_on_failure=True, render_mode=None):
+        if render_mode is not None:
+            raise ValueError("FormationVectorEnv does not render; render one FormationEnv instead")
+        self.num_envs = B = int(num_envs)
+        if B < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.scenario = sc = as_scenario(scenario)
+        self.action = action
+        self.params = env_params(sc, action, int(k_msg), int(k_sense), int(control_steps), rewards)
+        self.random_start = bool(random_start)
+        self.terminate_on_failure = bool(terminate_on_failure)
+        n = sc.n_ugv
+        self.n = n
+        D = obs_size(int(k_msg), int(k_sense))
+        self.single_observation_space, self.single_action_space = _spaces(sc, action, D)
+        self.observation_space = batch_space(self.single_observation_space, B)
+        self.action_space = batch_space(self.single_action_space, B)
+        self.render_mode = None
+        self._obs = np.zeros((B, n, D), np.float32)
+        self._rew = np.zeros((B, n))
+        self._term = np.zeros((B, n), np.bool_)
+        self._trunc = np.zeros((B, n), np.bool_)
+        self._u = np.zeros((B, n, 2))
+        self._mode = np.zeros(B, np.int64)
+        self._done = np.zeros(B, np.bool_)
+        self._status = np.zeros(B, np.int64)
+        self._t = np.zeros(B)
+        self._np_random, _ = gym.utils.seeding.np_random(sc.seed)
+        self._template = None
+        self.states = []
+        self.teams = None
+        self.extras = None
+        self._resets = 0
+
+    def _new_state(self, seed: int):
+        if self.random_start:
+            sc = self.scenario.replace(**{"ugv.poses": start_poses(self.scenario, self.np_random).tolist()})
+            return engine.init(sc, seed)
+        if self._template is None:
+            self._template = engine.init(self.scenario, seed)
+        return engine.init(self.scenario, seed)
+
+    def _restart(self, b: int, seed: int) -> None:
+        """Team b back at t = 0 with the engine seed: a copy of the first run's start when the start poses
+        are the scenario's, a new run otherwise."""
+        if self.random_start or b >= len(self.states):
+            state = self._new_state(seed)
+            if b >= len(self.states):
+                self.states.append(state)
+            else:
+                self.states[b] = state
+        else:
+            state = self.states[b]
+            copy_state(state, self._template)
+            state.seed = seed
+            state.medium = state.medium._replace(seed=np.int64(seed))
+        if self.teams is not None and b < len(self.teams):
+            self.teams[b] = team_of(state)
+            ex = self.extras[b]
+            ex.ref[:] = state.world.pose
+
+    def _seeds(self, seed):
+        B = self.num_envs
+        if seed is None:
+            if self._resets == 0:
+                return [(self.scenario.seed + b) % (MAX_SEED + 1) for b in range(B)]
+            return [int(s) for s in self.np_random.integers(0, MAX_SEED, size=B, endpoint=True)]
+        if isinstance(seed, int):
+            return [(seed + b) % (MAX_SEED + 1) for b in range(B)]
+        seeds = [int(s) for s in seed]
+        if len(seeds) != B:
+            raise ValueError(f"{len(seeds)} seeds for {B} teams")
+        return seeds
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            first = seed if isinstance(seed, int) else int(list(seed)[0])
+            self._np_random, _ = gym.utils.seeding.np_random(first)
+        seeds = self._seeds(seed)
+        self._resets += 1
+        self.states = []
+        self.teams = None
+        for b, s in enumerate(seeds):
+            self._restart(b, s)
+        self.teams = typed.List([team_of(s) for s in self.states])
+        self.extras = typed.List([new_extras(s) for s in self.states])
+        self._mode[:] = 2
+        self._call(np.full((self.num_envs, self.n, 2), np.nan))
+        self._done[:] = False
+        return self._obs.copy(), self._infos()
+
+    def _call(self, actions):
+        kernels.step_batch(self.teams, self.extras, actions, self.params, self._mode, self._u, self._obs, self._rew,
+                           self._term, self._trunc, self._status, self._t)
+
+    def step(self, actions):
+        if self.teams is None:
+            raise RuntimeError("call reset() first")
+        a = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, self.n, 2)
+        done = np.flatnonzero(self._done)
+        if len(done):
+            seeds = self.np_random.integers(0, MAX_SEED, size=len(done), endpoint=True)
+            for b, s in zip(done, seeds):
+                self._restart(int(b), int(s))
+        self._mode[:] = 1
+        self._mode[done] = 2
+        alive = ~self._term
+        alive[done] = True
+        self._call(a)
+        status = self._status
+        terminated = np.isin(status, _ENDED)
+        if self.terminate_on_failure:
+            terminated |= (self._term & alive).any(axis=1)
+        truncated = status == int(Status.TIMEOUT)
+        terminated[done] = False
+        truncated[done] = False
+        self._done = terminated | truncated
+        rewards = np.where(alive, self._rew, 0.0).sum(axis=1)
+        return self._obs.copy(), rewards, terminated, truncated, self._infos()
+
+    def _infos(self):
+        return {"agent_rewards": self._rew.copy(), "status": self._status.copy(), "t": self._t.copy()}
+
+    def close_extras(self, **kwargs):
+        self.states = []
+        self.teams = None
+        self.extras = None

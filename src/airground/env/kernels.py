@@ -1,0 +1,465 @@
+"""The compiled side of the learning environments (airground.env): what each agent observes, its reward,
+the velocity action's tracking path, and the batched step of many teams.
+
+A team is the engine's state of one run (sim.engine.State) as a flat namedtuple (Team), so that a numba loop
+can step many of them: the engine's own kernel (engine.run_steps) advances each, and the brains decide in
+it as in simulate(). What is here only reads the engine's records and writes the commands a host may apply
+(World.override and World.command, what engine.set_command writes); it decides nothing for a brain.
+"""
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import prange
+
+from ..brain.inbox import heard
+from ..brain.records import COORD, FAILED, PARK
+from ..brain.ugv import known_target
+from ..coordination.index import build_slots, empty_slots, gather
+from ..coordination.obstacles import n_obstacles, obstacle_nearest
+from ..geometry import chord, robot_frame_errors, wrap
+from ..jit import kernel
+from ..network.links import received_slot
+from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, run_steps
+from ..uav.path import target_at
+from ..ugv.control import reference_inputs, tracking_law
+from ..ugv.kinematics import unicycle_step
+
+# One run of the engine, flat: its records of one (st, cs, cu, cl, cw as arrays of one) and its namedtuples.
+Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
+# What the environment keeps beside a run: the velocity action's reference robots (N, 3), the potentials
+# of the progress rewards (N, 2) [circle, slot], the even slots around the true target (coordination.index),
+# who holds each slot (N,), scratch for what the UGVs sense (N, 4), their sensed neighbours (K, 6), the
+# validity of received messages (N,) and who still works (N,), the target's way-points (K, 3) (none when
+# it is fixed) and the distance of each UGV to its nearest other one (N,).
+Extras = namedtuple("Extras", "ref phi slots who sensed near valid alive waypoints nearest")
+
+ENV_PARAMS = np.dtype([
+    ("k_msg", "i8"),           # received messages observed, the nearest first
+    ("k_sense", "i8"),         # sensed robots observed, the nearest first
+    ("n_possible", "i8"),      # UGVs of the team
+    ("duration", "f8"),        # s: the scenario's duration (truncation)
+    ("velocity", "?"),         # actions are desired velocities (else commands (u1, u2))
+    ("control_steps", "i8"),   # engine control steps per environment step
+    ("w_circle", "f8"),        # reward per m of progress towards the circle
+    ("w_slot", "f8"),          # per m of progress towards the UGV's even slot
+    ("w_spacing", "f8"),       # per s at a neighbour spacing error of 100 % (or more)
+    ("w_heading", "f8"),       # at the end, per pi rad of heading error from facing the target
+    ("w_done", "f8"),          # at the end, when the team is DONE
+    ("w_collision", "f8"),     # penalty of a collision (or a divergence)
+    ("w_near", "f8"),          # per s deep in the safety margin of another UGV or an obstacle
+    ("w_effort", "f8"),        # per s at full |u1| and |u2|
+])
+
+# Observation of one agent (float32), in its own frame (x forward, y to the left) unless said otherwise.
+OWN = ("x", "y", "cos_psi", "sin_psi", "u1", "u2")  # own pose in the world frame, the command applied last
+PHASES = ("COORD", "PARK", "ORIENT", "DONE", "FAILED")  # its brain's phase, one-hot
+LEADER = ("has_vl", "vl_dx", "vl_dy", "vl_radius_error", "vl_age", "park_flag", "vl_vx", "vl_vy")
+MISC = ("team", "time")  # the team its brain counts / team size, t / duration
+MESSAGE = ("dx", "dy", "age", "parked", "mask")  # one received status message (k_msg of them)
+SENSED = ("dx", "dy", "vx", "vy", "distance", "mask")  # one sensed robot (k_sense of them)
+OBSTACLE = ("dx", "dy", "clearance", "mask")  # nearest point of an obstacle's boundary
+_HEAD = len(OWN) + len(PHASES) + len(LEADER) + len(MISC)
+
+
+def obs_size(k_msg: int, k_sense: int) -> int:
+    return _HEAD + k_msg * len(MESSAGE) + k_sense * len(SENSED) + len(OBSTACLE)
+
+
+def observation_fields(k_msg: int, k_sense: int) -> list[str]:
+    """The name of every entry of an agent's observation, in order."""
+    names = list(OWN) + [f"phase_{p}" for p in PHASES] + list(LEADER) + list(MISC)
+    names += [f"msg{j}_{f}" for j in range(k_msg) for f in MESSAGE]
+    names += [f"sensed{j}_{f}" for j in range(k_sense) for f in SENSED]
+    return names + [f"obstacle_{f}" for f in OBSTACLE]
+
+
+def team_of(state) -> Team:
+    """The Team of an engine state (its arrays, not copies)."""
+    return Team(state.st, state.mem, state.cs, state.uav, np.array([state.cu]), state.medium, np.array([state.cl]),
+                state.world, np.array([state.cw]), state.logs, state.obstacles)
+
+
+def new_extras(state) -> Extras:
+    sc = state.scenario
+    n = sc.n_ugv
+    wp = sc.target.path(sc.duration) if sc.target.moves else np.zeros((0, 3))
+    pose = state.world.pose
+    return Extras(pose.copy(), np.zeros((n, 2)), empty_slots(n), np.zeros(n, np.int64), np.zeros((n, 4)),
+                  np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.ones(n, np.bool_), np.asarray(wp, np.float64),
+                  np.full(n, np.inf))
+
+
+@kernel
+def _frame(dx, dy, c, s):
+    """A world-frame vector in the frame of a robot heading (cos, sin) = (c, s)."""
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+@kernel
+def _received(team, i):
+    """What UGV i received at its last decision (control step k - 1): the newest status message of each
+    sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none)."""
+    medium = team.medium
+    cw = team.cw[0]
+    k = team.st[0].k
+    if cw.per_link:
+        ib = medium.inboxes
+        return ib.pos[i], ib.phase[i], ib.t[i]
+    ring = medium.ring
+    slot = received_slot(k - 1, team.cl[0].ugv_delay_steps, ring.t.shape[0]) if k > 0 else -1
+    if slot < 0:
+        return ring.pos[0], ring.phase[0], medium.not_heard
+    return ring.pos[slot], ring.phase[slot], ring.t[slot]
+
+
+@kernel
+def target_now(t, team, ex):
+    """Where the target truly is at time t (the reward's reference, not what any robot knows)."""
+    if ex.waypoints.shape[0] > 0:
+        x, y, _, _ = target_at(t, ex.waypoints)
+        return x, y
+    cu = team.cu[0]
+    return cu.target_x, cu.target_y
+
+
+@kernel
+def _observe_agent(i, t, team, ex, p, out):
+    """Agent i's observation at time t into out (D,): what its brain knows and senses (module OWN .. OBSTACLE)."""
+    c = team.cs[0]
+    pose = team.world.pose
+    u = team.world.u
+    m_ = team.mem[i]
+    x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
+    cs_ = math.cos(psi)
+    sn = math.sin(psi)
+    out[:] = 0.0
+    out[0] = x
+    out[1] = y
+    out[2] = cs_
+    out[3] = sn
+    out[4] = u[i, 0]
+    out[5] = u[i, 1]
+    out[6 + min(max(m_.phase, 0), 4)] = 1.0
+    q = 11
+    if m_.has_vl:
+        tx, ty = known_target(m_, t, c)
+        fx, fy = _frame(tx - x, ty - y, cs_, sn)
+        vx, vy = _frame(m_.vl_vx, m_.vl_vy, cs_, sn)
+        out[q] = 1.0
+        out[q + 1] = fx
+        out[q + 2] = fy
+        out[q + 3] = math.hypot(fx, fy) - c.d_targ
+        out[q + 4] = t - m_.vl_t
+        out[q + 6] = vx
+        out[q + 7] = vy
+    out[q + 5] = 1.0 if m_.park_flag else 0.0
+    q += 8
+    out[q] = m_.team / p.n_possible
+    out[q + 1] = t / p.duration
+    q += 2
+    # Received status messages: the k_msg nearest valid senders other than itself, by received position.
+    pos, phase, sent = _received(team, i)
+    heard(sent, (team.st[0].k - 1) * c.dt, ex.valid, c.ugv_timeout)  # the time of its last decision
+    n = pos.shape[0]
+    taken = 0
+    last_d = -1.0
+    last_j = -1
+    while taken < p.k_msg:
+        best = math.inf
+        bj = -1
+        for j in range(n):
+            if j == i or not ex.valid[j]:
+                continue
+            d = math.hypot(pos[j, 0] - x, pos[j, 1] - y)
+            if (d > last_d or (d == last_d and j > last_j)) and (d < best or (d == best and j < bj)):
+                best = d
+                bj = j
+        if bj < 0:
+            break
+        fx, fy = _frame(pos[bj, 0] - x, pos[bj, 1] - y, cs_, sn)
+        r = q + taken * 5
+        out[r] = fx
+        out[r + 1] = fy
+        out[r + 2] = t - sent[bj]
+        out[r + 3] = 1.0 if phase[bj] >= PARK else 0.0
+        out[r + 4] = 1.0
+        last_d = best
+        last_j = bj
+        taken += 1
+    q += p.k_msg * 5
+    # Sensed robots, as the engine's sensor gives them to the brain (coordination.index.gather).
+    near = ex.near
+    m, nearest = gather(i, x, y, c.sense_radius, ex.sensed, team.world.sgrid, near)
+    if m > near.shape[0]:
+        near = np.empty((m, 6))
+        gather(i, x, y, c.sense_radius, ex.sensed, team.world.sgrid, near)
+    ex.nearest[i] = nearest
+    taken = 0
+    last_d = -1.0
+    last_j = -1.0
+    while taken < p.k_sense:
+        best = math.inf
+        bk = -1
+        bj = -1.0
+        for r in range(m):
+            d = near[r, 2]
+            j = near[r, 3]
+            if (d > last_d or (d == last_d and j > last_j)) and (bk < 0 or d < best or (d == best and j < bj)):
+                best = d
+                bk = r
+                bj = j
+        if bk < 0:
+            break
+        fx, fy = _frame(near[bk, 0], near[bk, 1], cs_, sn)
+        vx, vy = _frame(near[bk, 4], near[bk, 5], cs_, sn)
+        r = q + taken * 6
+        out[r] = fx
+        out[r + 1] = fy
+        out[r + 2] = vx
+        out[r + 3] = vy
+        out[r + 4] = best
+        out[r + 5] = 1.0
+        last_d = best
+        last_j = near[bk, 3]
+        taken += 1
+    q += p.k_sense * 6
+    obstacles = team.obstacles
+    if n_obstacles(obstacles) > 0:
+        bd = math.inf
+        bx = 0.0
+        by = 0.0
+        for k in range(n_obstacles(obstacles)):
+            qx, qy, d = obstacle_nearest(k, x, y, obstacles)
+            if d < bd:
+                bd, bx, by = d, qx, qy
+        fx, fy = _frame(bx - x, by - y, cs_, sn)
+        out[q] = fx
+        out[q + 1] = fy
+        out[q + 2] = bd - c.radius
+        out[q + 3] = 1.0
+    for r in range(out.shape[0]):
+        if not math.isfinite(out[r]):
+            out[r] = 0.0
+
+
+@kernel
+def _potentials(t, team, ex, dist, slot_dist):
+    """Distances of every working UGV to the circle around the true target and to its even slot (the one
+    of build_slots around the true target, by the UGVs' order of bearings); returns (tx, ty, m, d_neigh)."""
+    c = team.cs[0]
+    pose = team.world.pose
+    n = pose.shape[0]
+    tx, ty = target_now(t, team, ex)
+    m = 0
+    for i in range(n):
+        ex.alive[i] = team.mem[i].phase != FAILED
+        if ex.alive[i]:
+            m += 1
+    build_slots(tx, ty, pose[:, :2], ex.alive, ex.slots)
+    rank, order, bearing, meta = ex.slots
+    phi = meta[2]
+    for i in range(n):
+        dist[i] = abs(math.hypot(pose[i, 0] - tx, pose[i, 1] - ty) - c.d_targ)
+        slot_dist[i] = 0.0
+        if ex.alive[i] and m > 0:
+            a = phi + 2.0 * math.pi * rank[i] / m
+            slot_dist[i] = math.hypot(pose[i, 0] - tx - c.d_targ * math.cos(a),
+                                      pose[i, 1] - ty - c.d_targ * math.sin(a))
+            ex.who[rank[i]] = i
+    d_neigh = c.d_neigh if c.d_neigh_set else (chord(c.d_targ, m) if m >= 2 else 1.0)
+    return tx, ty, m, d_neigh
+
+
+@kernel
+def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
+    """Observations (N, D), rewards (N,) and per-agent terminated / truncated flags of a team after a step
+    begun at t_before (first: just reset, rewards zero). The rewards (airground.env docs):
+
+    progress  w_circle (|d - d_targ| before - after) + w_slot (slot distance before - after), d to the true
+              target, the slot the even polygon around it in the UGVs' order of bearings;
+    spacing   -w_spacing dt mean min(1, |gap - d_neigh| / d_neigh) over its two angular neighbours;
+    near miss -w_near dt x, x in [0, 1] how deep it is in the safety margin (2 radius + margin) of the
+              nearest UGV or (radius + margin) of an obstacle;
+    effort    -w_effort dt ((u1 / v_max)^2 + (u2 / w_max)^2);
+    collision -w_collision for each UGV in a collision (every one if the engine diverged);
+    at the end (any stop or the time limit): -w_heading |heading error from facing the target| / pi, and
+              +w_done when the team is DONE.
+    """
+    st = team.st[0]
+    c = team.cs[0]
+    pose = team.world.pose
+    u = team.world.u
+    n = pose.shape[0]
+    t = st.t_end
+    for j in range(n):
+        ex.sensed[j, 0] = pose[j, 0]
+        ex.sensed[j, 1] = pose[j, 1]
+        ex.sensed[j, 2] = u[j, 0] * math.cos(pose[j, 2])
+        ex.sensed[j, 3] = u[j, 0] * math.sin(pose[j, 2])
+    for i in range(n):
+        _observe_agent(i, t, team, ex, p, obs[i])
+    dist = np.empty(n)
+    slot_dist = np.empty(n)
+    tx, ty, m, d_neigh = _potentials(t, team, ex, dist, slot_dist)
+    status = st.status
+    ended = status != RUNNING
+    elapsed = t - t_before
+    margin = c.safe_distance - 2.0 * c.radius
+    rank = ex.slots[0]
+    obstacles = team.obstacles
+    any_hit = False
+    for i in range(n):
+        term[i] = (ended and status != TIMEOUT) or not ex.alive[i]
+        trunc[i] = status == TIMEOUT
+        if first:
+            rew[i] = 0.0
+            ex.phi[i, 0] = dist[i]
+            ex.phi[i, 1] = slot_dist[i]
+            continue
+        r = p.w_circle * (ex.phi[i, 0] - dist[i]) + p.w_slot * (ex.phi[i, 1] - slot_dist[i])
+        ex.phi[i, 0] = dist[i]
+        ex.phi[i, 1] = slot_dist[i]
+        if ex.alive[i] and m >= 2:
+            s = ex.who[(rank[i] + 1) % m]
+            e = min(1.0, abs(math.hypot(pose[s, 0] - pose[i, 0], pose[s, 1] - pose[i, 1]) - d_neigh) / d_neigh)
+            s = ex.who[(rank[i] + m - 1) % m]
+            e += min(1.0, abs(math.hypot(pose[s, 0] - pose[i, 0], pose[s, 1] - pose[i, 1]) - d_neigh) / d_neigh)
+            r -= p.w_spacing * elapsed * 0.5 * e
+        d_n = ex.nearest[i]
+        clear = math.inf
+        if n_obstacles(obstacles) > 0:
+            for k in range(n_obstacles(obstacles)):
+                clear = min(clear, obstacle_nearest(k, pose[i, 0], pose[i, 1], obstacles)[2] - c.radius)
+        x_near = 0.0
+        if d_n < c.safe_distance:
+            x_near = 1.0 if margin <= 0.0 else min(1.0, (c.safe_distance - d_n) / margin)
+        if clear < margin:
+            x_near = max(x_near, 1.0 if margin <= 0.0 else min(1.0, (margin - clear) / margin))
+        r -= p.w_near * elapsed * x_near
+        r -= p.w_effort * elapsed * ((u[i, 0] / c.v_max) ** 2 + (u[i, 1] / c.w_max) ** 2)
+        if status == COLLISION and (d_n < 2.0 * c.radius or clear < 0.0):
+            r -= p.w_collision
+            any_hit = True
+        if ended and ex.alive[i]:
+            facing = math.atan2(ty - pose[i, 1], tx - pose[i, 0])
+            r -= p.w_heading * abs(wrap(facing - pose[i, 2])) / math.pi
+            if status == DONE_:
+                r += p.w_done
+        rew[i] = r
+    if not first and (status == DIVERGED or (status == COLLISION and not any_hit)):
+        for i in range(n):
+            rew[i] -= p.w_collision
+    for i in range(n):
+        if not math.isfinite(rew[i]):
+            rew[i] = -p.w_collision
+
+
+@kernel
+def observe(teams, extras, p_arr, t_before, first, obs, rew, term, trunc, out):
+    """observe_team for teams[0] (a typed list of one: a cheap call from Python); out (2,) gets the engine's
+    status and time."""
+    team = teams[0]
+    observe_team(team, extras[0], p_arr[0], t_before, first, obs, rew, term, trunc)
+    out[0] = team.st[0].status
+    out[1] = team.st[0].t_end
+
+
+@kernel
+def velocity_commands(team, ex, v, out):
+    """The brain's tracking path towards desired velocities v (N, 2) in each robot's frame: for each UGV in
+    COORD, a virtual reference robot (ex.ref, started on the robot) steers along v (ugv.control.
+    reference_inputs), the robot tracks it with eq 5 (tracking_law) and the reference moves over the step;
+    out (N, 2) gets the commands, NaN where the brain's own command is to go through (a NaN velocity, or a
+    UGV past COORD: its brain parks and orients it), and the reference is put back on that robot."""
+    c = team.cs[0]
+    pose = team.world.pose
+    for i in range(pose.shape[0]):
+        x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
+        if math.isnan(v[i, 0]) or math.isnan(v[i, 1]) or team.mem[i].phase != COORD:
+            ex.ref[i, 0] = x
+            ex.ref[i, 1] = y
+            ex.ref[i, 2] = psi
+            out[i, 0] = math.nan
+            out[i, 1] = math.nan
+            continue
+        cs_ = math.cos(psi)
+        sn = math.sin(psi)
+        vx = cs_ * v[i, 0] - sn * v[i, 1]
+        vy = sn * v[i, 0] + cs_ * v[i, 1]
+        u1r, u2r = reference_inputs(vx, vy, ex.ref[i, 2], c.v_max, c.w_max, c.k_psi, c.ref_fraction)
+        e1, e2, e3 = robot_frame_errors(x, y, psi, ex.ref[i, 0], ex.ref[i, 1], ex.ref[i, 2])
+        u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
+        out[i, 0] = u1
+        out[i, 1] = u2
+        ex.ref[i, 0], ex.ref[i, 1], ex.ref[i, 2] = unicycle_step(ex.ref[i, 0], ex.ref[i, 1], ex.ref[i, 2], u1r, u2r,
+                                                                 c.dt)
+
+
+@kernel
+def velocity(teams, extras, v, out):
+    """velocity_commands for teams[0] (a typed list of one)."""
+    velocity_commands(teams[0], extras[0], v, out)
+
+
+@kernel
+def command(world, u):
+    """What engine.set_command does, for every UGV at once in compiled code: apply u (N, 2) instead of the
+    brain's command (the engine saturates it), or the brain's own where a row is NaN."""
+    for i in range(u.shape[0]):
+        if math.isnan(u[i, 0]) or math.isnan(u[i, 1]):
+            world.override[i] = False
+        else:
+            world.override[i] = True
+            world.command[i, 0] = u[i, 0]
+            world.command[i, 1] = u[i, 1]
+
+
+@kernel
+def _advance(team, k_end):
+    st = team.st[0]
+    # The batch keeps no trajectories: the log buffers are rewound before each call (the engine stops a call
+    # when they are full).
+    st.n_ugv_log = 0
+    st.n_uav_log = 0
+    run_steps(min(k_end, team.cw[0].n_steps), st, team.mem, team.cs, team.uav, team.cu[0], team.medium, team.cl[0],
+              team.world, team.cw[0], team.logs, team.obstacles)
+
+
+@kernel
+def step_team(team, ex, actions, p, u, obs, rew, term, trunc):
+    """One environment step of one team: apply the actions (N, 2) for p.control_steps control steps of the
+    engine, then observe. u (N, 2): scratch for the velocity action's commands."""
+    st = team.st[0]
+    t0 = st.t_end
+    if p.velocity:
+        for _ in range(p.control_steps):
+            if st.status != RUNNING:
+                break
+            velocity_commands(team, ex, actions, u)
+            command(team.world, u)
+            _advance(team, st.k + 1)
+    else:
+        command(team.world, actions)
+        if st.status == RUNNING:
+            _advance(team, st.k + p.control_steps)
+    observe_team(team, ex, p, t0, False, obs, rew, term, trunc)
+
+
+@kernel(parallel=True)
+def step_batch(teams, extras, actions, p_arr, mode, u, obs, rew, term, trunc, status, t):
+    """Step every team b with mode[b] = 1 (actions[b] (N, 2)), observe those with mode 2 (just reset), leave
+    those with mode 0; on all threads, each team on one. u (B, N, 2): scratch. obs (B, N, D), rew, term,
+    trunc (B, N); status (B,) and t (B,) get each team's engine status and time."""
+    nb = len(teams)
+    for q in prange(nb):
+        # (the record is taken inside the loop: numba passes a record into a parallel loop's body wrongly)
+        b = np.int64(q)
+        team = teams[b]
+        if mode[b] == 1:
+            step_team(team, extras[b], actions[b], p_arr[0], u[b], obs[b], rew[b], term[b], trunc[b])
+        elif mode[b] == 2:
+            observe_team(team, extras[b], p_arr[0], team.st[0].t_end, True, obs[b], rew[b], term[b], trunc[b])
+        status[b] = team.st[0].status
+        t[b] = team.st[0].t_end

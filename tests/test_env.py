@@ -1,0 +1,279 @@
+"""The learning environments (airground.env): the PettingZoo and Gymnasium API checks, seeding, what an agent
+observes, the velocity action, rewards and endings, the batched API, and the expert reproducing simulate()."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+pytest.importorskip("pettingzoo")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+from pettingzoo.test import parallel_api_test  # noqa: E402
+
+from airground import Status, load_scenario, simulate  # noqa: E402
+from airground.env import (  # noqa: E402
+    ENV_ID,
+    FormationEnv,
+    FormationVectorEnv,
+    expert_policy,
+    observation_fields,
+    parallel_env,
+)
+
+FIELDS = observation_fields(4, 4)
+F = {name: k for k, name in enumerate(FIELDS)}
+
+
+def _same_result(res, ref):
+    for name in ("ugv_t", "ugv_pose", "ugv_u", "ugv_phase", "uav_t", "uav_x", "uav_w", "uav_ref", "broadcasts"):
+        a, b = getattr(res, name), getattr(ref, name)
+        assert a.shape == b.shape and np.array_equal(a, b), name
+    assert (res.status, res.t_end, res.t_formation, res.min_separation, res.collisions) == (
+        ref.status, ref.t_end, ref.t_formation, ref.min_separation, ref.collisions)
+
+
+def _random_actions(env, rng, agents):
+    return {a: rng.uniform(env.action_space(a).low, env.action_space(a).high) for a in agents}
+
+
+@pytest.mark.parametrize("action", ["command", "velocity"])
+def test_the_parallel_env_passes_the_pettingzoo_api_test(action):
+    parallel_api_test(parallel_env("paper-3", action=action), num_cycles=300)
+
+
+def test_a_failed_ugv_is_a_terminated_agent_and_the_others_go_on():
+    sc = load_scenario("failure").replace(failures=[{"ugv": "R2", "at": 0.5}])
+    env = parallel_env(sc)
+    parallel_api_test(env, num_cycles=200)
+    env.reset(seed=1)
+    done = {}
+    while env.agents and env.run.t < 1.0:
+        _, _, term, trunc, info = env.step({})
+        if term["R2"] if "R2" in term else False:
+            assert info["R2"]["phase"] == "FAILED" and env.run.t == pytest.approx(0.51)
+        done.update({a: t for a, t in term.items() if t})
+    assert done == {"R2": True} and "R2" not in env.agents and len(env.agents) == 5
+
+
+@pytest.mark.parametrize("action", ["command", "velocity"])
+def test_the_gymnasium_env_passes_check_env(action):
+    with warnings.catch_warnings():
+        # Its only warnings: the observation space is unbounded (distances, ages, positions).
+        warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is")
+        check_env(gym.make(ENV_ID, scenario="paper-3", action=action).unwrapped)
+
+
+def test_gym_make_takes_a_builtin_name_a_file_or_a_scenario(tmp_path):
+    import tomli_w
+
+    sc = load_scenario("paper-5").replace(duration=5.0)
+    path = tmp_path / "five.toml"
+    path.write_text(tomli_w.dumps(sc.to_dict()))
+    for scenario in ("paper-5", str(path), sc):
+        env = gym.make(ENV_ID, scenario=scenario)
+        obs, _ = env.reset(seed=3)
+        assert obs.shape == (5, len(FIELDS)) and obs.dtype == np.float32
+        assert env.action_space.shape == (5, 2) and env.action_space.dtype == np.float64
+        env.close()
+    envs = gym.make_vec(ENV_ID, num_envs=3, scenario="paper-3")
+    assert isinstance(envs.unwrapped, FormationVectorEnv)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (3, 3, len(FIELDS))
+    with pytest.raises(ValueError, match="action"):
+        FormationEnv("paper-3", action="torque")
+
+
+def test_the_same_seed_gives_the_same_episode_and_another_seed_another_on_lossy_links():
+    sc = load_scenario("lossy-links").replace(duration=20.0)
+
+    def episode(seed, steps=600):
+        env = parallel_env(sc)
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(7)
+        trace = [np.stack([obs[a] for a in env.possible_agents])]
+        rewards = []
+        for k in range(steps):
+            acts = {a: None for a in env.agents} if k % 2 else _random_actions(env, rng, env.agents)
+            obs, rew, *_ = env.step(acts)
+            trace.append(np.stack([obs[a] for a in env.possible_agents]))
+            rewards.append(list(rew.values()))
+        return trace + [np.array(rewards)], env.engine_state.medium.inboxes.t.copy()
+
+    a, ia = episode(5)
+    b, ib = episode(5)
+    c, ic = episode(6)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b)) and np.array_equal(ia, ib)
+    assert not np.array_equal(ia, ic)  # other link draws: other messages received
+
+
+def test_random_start_draws_start_poses_from_the_seed():
+    env = FormationEnv("obstacles", random_start=True)
+    p1 = env.reset(seed=11)[0][:, :2].copy()
+    p2 = env.reset(seed=11)[0][:, :2].copy()
+    p3 = env.reset(seed=12)[0][:, :2].copy()
+    assert np.array_equal(p1, p2) and not np.array_equal(p1, p3)
+    sc = env.scenario
+    d = np.hypot(p3[:, 0] - sc.target.position[0], p3[:, 1] - sc.target.position[1])
+    assert (d > sc.formation.d_targ + 1.0).all()
+
+
+def test_an_agent_observes_what_its_brain_knows_and_senses_in_its_own_frame():
+    sc = load_scenario("paper-5")
+    env = parallel_env(sc)
+    obs, _ = env.reset()
+    assert obs["R1"][F["has_vl"]] == 0.0 and obs["R1"][F["msg0_mask"]] == 0.0  # nothing received yet
+    for _ in range(700):  # 7 s: broadcasts and messages have arrived
+        obs, *_ = env.step({})
+    state = env.engine_state
+    for i, a in enumerate(env.possible_agents):
+        o = obs[a].astype(np.float64)
+        x, y, psi = state.world.pose[i]
+        m = state.mem[i]
+        assert o[F["x"]] == np.float32(x) and o[F["cos_psi"]] == np.float32(math.cos(psi))
+        assert o[F[f"phase_{['COORD', 'PARK', 'ORIENT', 'DONE', 'FAILED'][m['phase']]}"]] == 1.0
+        assert o[F["has_vl"]] == 1.0
+        dx, dy = m["vl_x"] - x, m["vl_y"] - y
+        fx, fy = math.cos(psi) * dx + math.sin(psi) * dy, -math.sin(psi) * dx + math.cos(psi) * dy
+        assert o[F["vl_dx"]] == pytest.approx(fx, abs=1e-5) and o[F["vl_dy"]] == pytest.approx(fy, abs=1e-5)
+        assert o[F["vl_age"]] == pytest.approx(state.t - m["vl_t"], abs=1e-5)
+        # The received messages, the nearest first, in its frame; ages at least the link's delay.
+        masks = o[[F[f"msg{j}_mask"] for j in range(4)]]
+        assert masks.tolist() == [1.0] * 4
+        dist = np.hypot(o[[F[f"msg{j}_dx"] for j in range(4)]], o[[F[f"msg{j}_dy"] for j in range(4)]])
+        assert np.all(np.diff(dist) >= -1e-5)
+        assert (o[[F[f"msg{j}_age"] for j in range(4)]] >= sc.network.ugv_delay_s - 1e-6).all()
+        # The sensed robots: every other UGV within the sensing radius, at its true distance.
+        others = np.hypot(*(state.world.pose[:, :2] - state.world.pose[i, :2]).T)
+        others[i] = np.inf
+        within = np.sort(others[others < state.c["sense_radius"]])[:4]
+        sensed = o[[F[f"sensed{j}_distance"] for j in range(4)]][:len(within)]
+        assert np.allclose(sensed, within, atol=1e-5)
+
+
+def test_the_velocity_action_is_followed_by_the_tracking_law_then_the_brain_parks():
+    env = parallel_env("paper-3", action="velocity")
+    env.reset()
+    start = env.engine_state.world.pose.copy()
+    for _ in range(300):
+        env.step({"R1": np.array([0.6, 0.0]), "R2": np.array([0.0, 0.0])})  # R3: its brain
+    pose = env.engine_state.world.pose
+    ahead = (pose[0, :2] - start[0, :2]) @ np.array([math.cos(start[0, 2]), math.sin(start[0, 2])])
+    assert ahead == pytest.approx(0.6 * 3.0, rel=0.05)  # the reference drives at min(|v|, 0.9 v_max)
+    assert np.allclose(pose[1], start[1])  # v = 0: it stays
+    # Everybody on its brain's velocity: the formation completes (the brain parks and orients).
+    env2 = parallel_env("paper-3", action="velocity")
+    env2.reset()
+    while env2.agents:
+        *_, info = env2.step({})
+    assert info["R1"]["status"] == "done"
+
+
+def test_collisions_end_the_episode_with_a_penalty_and_done_with_a_bonus():
+    sc = load_scenario("paper-3").replace(**{"ugv.poses": [[-1.0, 5.0, 0.0], [1.0, 5.0, math.pi], [8.0, 8.0, 0.0]]})
+    env = FormationEnv(sc)
+    env.reset()
+    for _ in range(200):
+        obs, reward, term, trunc, info = env.step(np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 0.0]]))
+        if term:
+            break
+    assert term and not trunc and info["status"] == "collision"
+    assert info["agent_rewards"][0] < -5 and info["agent_rewards"][1] < -5 and info["agent_rewards"][2] > -1
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((3, 2)))
+
+
+def test_truncated_at_the_duration():
+    env = FormationEnv(load_scenario("paper-3").replace(duration=0.5), control_steps=10)
+    env.reset()
+    for k in range(5):
+        _, _, term, trunc, info = env.step(np.zeros((3, 2)))
+    assert trunc and not term and info["t"] == pytest.approx(0.5)
+
+
+def test_the_expert_reproduces_simulate_bit_for_bit_on_paper_3():
+    sc = load_scenario("paper-3")
+    env = parallel_env(sc)
+    policy = expert_policy(env)
+    obs, _ = env.reset()
+    total = 0.0
+    while env.agents:
+        actions = policy(obs)
+        assert all(env.action_space(a).contains(u) for a, u in actions.items())
+        obs, rew, term, trunc, info = env.step(actions)
+        total += sum(rew.values())
+    _same_result(env.result(), simulate(sc))
+    assert info["R1"]["status"] == "done" and total > 0
+
+
+def test_the_expert_reproduces_simulate_bit_for_bit_on_lossy_links_through_gymnasium():
+    sc = load_scenario("lossy-links")
+    env = gym.make(ENV_ID, scenario=sc)
+    policy = expert_policy(env)
+    obs, _ = env.reset(seed=sc.seed)
+    term = trunc = False
+    while not (term or trunc):
+        obs, _, term, trunc, info = env.step(policy(obs))
+    assert info["status"] == "done"
+    _same_result(env.unwrapped.result(), simulate(sc))
+
+
+def test_the_expert_on_faulty_links_for_a_short_run_and_letting_the_brains_drive():
+    sc = load_scenario("lossy-links").replace(duration=8.0)
+    for passthrough in (False, True):
+        env = FormationEnv(sc)
+        policy = expert_policy(env, passthrough=passthrough)
+        obs, _ = env.reset(seed=4)
+        trunc = False
+        while not trunc:
+            obs, _, _, trunc, _ = env.step(policy(obs))
+        _same_result(env.result(), simulate(sc, seed=4))
+
+
+def test_the_batch_steps_teams_as_the_single_env_does():
+    sc = load_scenario("lossy-links").replace(duration=3.0)
+    B = 3
+    vec = FormationVectorEnv(B, sc)
+    singles = [FormationEnv(sc) for _ in range(B)]
+    vobs, _ = vec.reset(seed=20)
+    sobs = [e.reset(seed=20 + b)[0] for b, e in enumerate(singles)]
+    assert np.array_equal(vobs, np.stack(sobs))
+    rng = np.random.default_rng(0)
+    for k in range(150):
+        a = rng.uniform(-1.0, 1.0, size=(B, 5, 2))
+        a[1] = np.nan  # team 1: the brains drive
+        vobs, vrew, vterm, vtrunc, vinfo = vec.step(a)
+        for b, e in enumerate(singles):
+            o, r, te, tr, info = e.step(a[b])
+            assert np.array_equal(vobs[b], o) and vrew[b] == r and (vterm[b], vtrunc[b]) == (te, tr)
+            assert np.array_equal(vinfo["agent_rewards"][b], info["agent_rewards"])
+    # Team 1 is simulate()'s run so far.
+    ref = simulate(sc.replace(duration=1.5), seed=21)
+    assert np.array_equal(vec.states[1].world.pose, ref.final_poses)
+
+
+def test_the_batch_resets_teams_that_ended_at_the_next_step():
+    sc = load_scenario("paper-3").replace(duration=0.3)
+    vec = FormationVectorEnv(2, sc, control_steps=10)
+    vec.reset(seed=0)
+    for _ in range(3):
+        obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+    assert trunc.all() and info["t"] == pytest.approx([0.3, 0.3])
+    obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+    assert not trunc.any() and (rew == 0).all() and (info["t"] == 0).all()
+    assert np.array_equal(obs[0][:, :2], np.asarray(sc.ugv.poses, np.float32)[:, :2])
+    obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+    assert info["t"] == pytest.approx([0.1, 0.1])
+
+
+def test_an_episode_renders_and_gives_its_sim_result():
+    env = FormationEnv(load_scenario("obstacles").replace(duration=1.0), render_mode="rgb_array", control_steps=20)
+    env.reset()
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    env.step(np.zeros((env.run.n, 2)))
+    res = env.result()
+    assert res.status == Status.INTERRUPTED and res.t_end == pytest.approx(0.2)
+    assert env.state().shape == (9 + 7 * env.run.n,)
