@@ -35,6 +35,14 @@ def _same_result(res, ref):
         ref.status, ref.t_end, ref.t_formation, ref.min_separation, ref.collisions)
 
 
+def _engine_run(sc, seed):
+    from airground.sim import engine
+
+    state = engine.init(sc, seed)
+    engine.step(state, 10**9)
+    return state
+
+
 def _random_actions(env, rng, agents):
     return {a: rng.uniform(env.action_space(a).low, env.action_space(a).high) for a in agents}
 
@@ -225,11 +233,12 @@ def test_the_expert_on_faulty_links_for_a_short_run_and_letting_the_brains_drive
     for passthrough in (False, True):
         env = FormationEnv(sc)
         policy = expert_policy(env, passthrough=passthrough)
-        obs, _ = env.reset(seed=4)
-        trunc = False
-        while not trunc:
-            obs, _, _, trunc, _ = env.step(policy(obs))
-        _same_result(env.result(), simulate(sc, seed=4))
+        for seed in (4, 9):  # the second episode in the same environment, on the same arrays
+            obs, _ = env.reset(seed=seed)
+            trunc = False
+            while not trunc:
+                obs, _, _, trunc, _ = env.step(policy(obs))
+            _same_result(env.result(), simulate(sc, seed=seed))
 
 
 def test_the_batch_steps_teams_as_the_single_env_does():
@@ -266,6 +275,20 @@ def test_the_batch_resets_teams_that_ended_at_the_next_step():
     assert np.array_equal(obs[0][:, :2], np.asarray(sc.ugv.poses, np.float32)[:, :2])
     obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
     assert info["t"] == pytest.approx([0.1, 0.1])
+    # A team restarted with a new seed is simulate()'s run with that seed (lossy links: the seed matters).
+    sc = load_scenario("lossy-links").replace(duration=0.5)
+    vec = FormationVectorEnv(2, sc, control_steps=10)
+    vec.reset(seed=0)
+    for episode in range(2):
+        seeds = [s.seed for s in vec.states]
+        for _ in range(5):
+            *_, trunc, _ = vec.step(np.full((2, 5, 2), np.nan))
+        assert trunc.all()
+        for b in range(2):
+            assert np.array_equal(vec.states[b].world.pose, simulate(sc, seed=seeds[b]).final_poses)
+            assert np.array_equal(vec.states[b].medium.inboxes.t, _engine_run(sc, seeds[b]).medium.inboxes.t)
+        vec.step(np.full((2, 5, 2), np.nan))  # the reset
+    assert [s.seed for s in vec.states] != seeds
 
 
 def test_an_episode_renders_and_gives_its_sim_result():
@@ -277,3 +300,4 @@ def test_an_episode_renders_and_gives_its_sim_result():
     res = env.result()
     assert res.status == Status.INTERRUPTED and res.t_end == pytest.approx(0.2)
     assert env.state().shape == (9 + 7 * env.run.n,)
+

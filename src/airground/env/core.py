@@ -108,10 +108,17 @@ class TeamRun:
         sc = self.scenario
         if self.random_start:
             sc = sc.replace(**{"ugv.poses": start_poses(sc, rng).tolist()})
-        self.state = engine.init(sc, self.engine_seed(seed, rng))
+        fresh = engine.init(sc, self.engine_seed(seed, rng))
         self.resets += 1
-        self.teams = typed.List([team_of(self.state)])
-        self.extras = typed.List([new_extras(self.state)])
+        if self.state is None:
+            self.state = fresh
+            self.ex = new_extras(fresh)
+            self.teams = typed.List([team_of(fresh)])  # built once: a typed list costs milliseconds
+            self.extras = typed.List([self.ex])
+        else:  # the same arrays, so the typed lists stay valid
+            copy_state(self.state, fresh)
+            self.state.scenario = fresh.scenario
+            self.ex.ref[:] = fresh.world.pose
         kernels.observe(self.teams, self.extras, self.params, 0.0, True, self.obs, self.rew, self.term, self.trunc,
                         self.out)
 
@@ -161,7 +168,7 @@ class TeamRun:
         position and velocity, then per UGV x, y, cos psi, sin psi, u1, u2, phase."""
         state = self.state
         t = self.t
-        tx, ty = kernels.target_now(t, self.teams[0], self.extras[0])
+        tx, ty = kernels.target_now(t, self.ex.waypoints, state.cu)
         x = state.uav.x
         pose, u = state.world.pose, state.world.u
         per = np.column_stack([pose[:, :2], np.cos(pose[:, 2]), np.sin(pose[:, 2]), u, state.mem["phase"]])

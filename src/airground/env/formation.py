@@ -125,40 +125,36 @@ class FormationVectorEnv(VectorEnv):
         self._mode = np.zeros(B, np.int64)
         self._done = np.zeros(B, np.bool_)
         self._status = np.zeros(B, np.int64)
+        self._seed = np.zeros(B, np.int64)
         self._t = np.zeros(B)
         self._np_random, _ = gym.utils.seeding.np_random(sc.seed)
         self._template = None
         self.states = []
+        self._ex = []
         self.teams = None
         self.extras = None
         self._resets = 0
 
-    def _new_state(self, seed: int):
+    def _fresh(self, seed: int):
+        """A run of the scenario at t = 0 (random start poses with random_start)."""
         if self.random_start:
             sc = self.scenario.replace(**{"ugv.poses": start_poses(self.scenario, self.np_random).tolist()})
             return engine.init(sc, seed)
         if self._template is None:
             self._template = engine.init(self.scenario, seed)
-        return engine.init(self.scenario, seed)
+        return self._template
 
     def _restart(self, b: int, seed: int) -> None:
-        """Team b back at t = 0 with the engine seed: a copy of the first run's start when the start poses
-        are the scenario's, a new run otherwise."""
-        if self.random_start or b >= len(self.states):
-            state = self._new_state(seed)
-            if b >= len(self.states):
-                self.states.append(state)
-            else:
-                self.states[b] = state
-        else:
-            state = self.states[b]
-            copy_state(state, self._template)
-            state.seed = seed
-            state.medium = state.medium._replace(seed=np.int64(seed))
-        if self.teams is not None and b < len(self.teams):
-            self.teams[b] = team_of(state)
-            ex = self.extras[b]
-            ex.ref[:] = state.world.pose
+        """Team b back at t = 0 with engine seed seed, in its own arrays (so that the typed lists the batch
+        kernel reads stay valid; its seed goes to the kernel in self._seed)."""
+        fresh = self._fresh(seed)
+        state = self.states[b]
+        copy_state(state, fresh)
+        state.scenario = fresh.scenario
+        state.seed = seed
+        state.medium = state.medium._replace(seed=np.int64(seed))
+        self._seed[b] = seed
+        self._ex[b].ref[:] = state.world.pose
 
     def _seeds(self, seed):
         B = self.num_envs
@@ -179,20 +175,21 @@ class FormationVectorEnv(VectorEnv):
             self._np_random, _ = gym.utils.seeding.np_random(first)
         seeds = self._seeds(seed)
         self._resets += 1
-        self.states = []
-        self.teams = None
+        if self.teams is None:  # built once: typed lists cost milliseconds per team to build or change
+            self.states = [engine.init(self.scenario, s) for s in seeds]
+            self._ex = [new_extras(s) for s in self.states]
+            self.teams = typed.List([team_of(s) for s in self.states])
+            self.extras = typed.List(self._ex)
         for b, s in enumerate(seeds):
             self._restart(b, s)
-        self.teams = typed.List([team_of(s) for s in self.states])
-        self.extras = typed.List([new_extras(s) for s in self.states])
         self._mode[:] = 2
         self._call(np.full((self.num_envs, self.n, 2), np.nan))
         self._done[:] = False
         return self._obs.copy(), self._infos()
 
     def _call(self, actions):
-        kernels.step_batch(self.teams, self.extras, actions, self.params, self._mode, self._u, self._obs, self._rew,
-                           self._term, self._trunc, self._status, self._t)
+        kernels.step_batch(self.teams, self.extras, self._seed, actions, self.params, self._mode, self._u, self._obs,
+                           self._rew, self._term, self._trunc, self._status, self._t)
 
     def step(self, actions):
         if self.teams is None:
@@ -224,5 +221,6 @@ class FormationVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs):
         self.states = []
+        self._ex = []
         self.teams = None
         self.extras = None

@@ -21,7 +21,7 @@ from ..coordination.obstacles import n_obstacles, obstacle_nearest
 from ..geometry import chord, robot_frame_errors, wrap
 from ..jit import kernel
 from ..network.links import received_slot
-from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, run_steps
+from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, Medium, run_steps
 from ..uav.path import target_at
 from ..ugv.control import reference_inputs, tracking_law
 from ..ugv.kinematics import unicycle_step
@@ -33,6 +33,9 @@ Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # who holds each slot (N,), scratch for what the UGVs sense (N, 4), their sensed neighbours (K, 6), the
 # validity of received messages (N,) and who still works (N,), the target's way-points (K, 3) (none when
 # it is fixed) and the distance of each UGV to its nearest other one (N,).
+# The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
+_MEDIUM = ("ring", "inboxes", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard")
+assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
 Extras = namedtuple("Extras", "ref phi slots who sensed near valid alive waypoints nearest")
 
 ENV_PARAMS = np.dtype([
@@ -98,39 +101,35 @@ def _frame(dx, dy, c, s):
 
 
 @kernel
-def _received(team, i):
+def _received(medium, per_link, delay_steps, k, i):
     """What UGV i received at its last decision (control step k - 1): the newest status message of each
     sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none)."""
-    medium = team.medium
-    cw = team.cw[0]
-    k = team.st[0].k
-    if cw.per_link:
+    if per_link:
         ib = medium.inboxes
         return ib.pos[i], ib.phase[i], ib.t[i]
     ring = medium.ring
-    slot = received_slot(k - 1, team.cl[0].ugv_delay_steps, ring.t.shape[0]) if k > 0 else -1
+    slot = received_slot(k - 1, delay_steps, ring.t.shape[0]) if k > 0 else -1
     if slot < 0:
         return ring.pos[0], ring.phase[0], medium.not_heard
     return ring.pos[slot], ring.phase[slot], ring.t[slot]
 
 
 @kernel
-def target_now(t, team, ex):
-    """Where the target truly is at time t (the reward's reference, not what any robot knows)."""
-    if ex.waypoints.shape[0] > 0:
-        x, y, _, _ = target_at(t, ex.waypoints)
+def target_now(t, waypoints, cu):
+    """Where the target truly is at time t (the reward's reference, not what any robot knows); waypoints
+    (K, 3) of a moving target (none: fixed at cu's target)."""
+    if waypoints.shape[0] > 0:
+        x, y, _, _ = target_at(t, waypoints)
         return x, y
-    cu = team.cu[0]
     return cu.target_x, cu.target_y
 
 
 @kernel
-def _observe_agent(i, t, team, ex, p, out):
-    """Agent i's observation at time t into out (D,): what its brain knows and senses (module OWN .. OBSTACLE)."""
-    c = team.cs[0]
-    pose = team.world.pose
-    u = team.world.u
-    m_ = team.mem[i]
+def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, sgrid, near, valid, obstacles, p,
+                   out):
+    """Agent i's observation at time t into out (D,): what its brain knows (mem: its memory record; pos,
+    phase, sent: what it received at its last decision, at t_decided) and senses (the engine's sensor over
+    sensed (N, 4), grid sgrid) (module OWN .. OBSTACLE). Returns the distance to its nearest sensed robot."""
     x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
     cs_ = math.cos(psi)
     sn = math.sin(psi)
@@ -141,27 +140,26 @@ def _observe_agent(i, t, team, ex, p, out):
     out[3] = sn
     out[4] = u[i, 0]
     out[5] = u[i, 1]
-    out[6 + min(max(m_.phase, 0), 4)] = 1.0
+    out[6 + min(max(mem.phase, 0), 4)] = 1.0
     q = 11
-    if m_.has_vl:
-        tx, ty = known_target(m_, t, c)
+    if mem.has_vl:
+        tx, ty = known_target(mem, t, c)
         fx, fy = _frame(tx - x, ty - y, cs_, sn)
-        vx, vy = _frame(m_.vl_vx, m_.vl_vy, cs_, sn)
+        vx, vy = _frame(mem.vl_vx, mem.vl_vy, cs_, sn)
         out[q] = 1.0
         out[q + 1] = fx
         out[q + 2] = fy
         out[q + 3] = math.hypot(fx, fy) - c.d_targ
-        out[q + 4] = t - m_.vl_t
+        out[q + 4] = t - mem.vl_t
         out[q + 6] = vx
         out[q + 7] = vy
-    out[q + 5] = 1.0 if m_.park_flag else 0.0
+    out[q + 5] = 1.0 if mem.park_flag else 0.0
     q += 8
-    out[q] = m_.team / p.n_possible
+    out[q] = mem.team / p.n_possible
     out[q + 1] = t / p.duration
     q += 2
     # Received status messages: the k_msg nearest valid senders other than itself, by received position.
-    pos, phase, sent = _received(team, i)
-    heard(sent, (team.st[0].k - 1) * c.dt, ex.valid, c.ugv_timeout)  # the time of its last decision
+    heard(sent, t_decided, valid, c.ugv_timeout)
     n = pos.shape[0]
     taken = 0
     last_d = -1.0
@@ -170,7 +168,7 @@ def _observe_agent(i, t, team, ex, p, out):
         best = math.inf
         bj = -1
         for j in range(n):
-            if j == i or not ex.valid[j]:
+            if j == i or not valid[j]:
                 continue
             d = math.hypot(pos[j, 0] - x, pos[j, 1] - y)
             if (d > last_d or (d == last_d and j > last_j)) and (d < best or (d == best and j < bj)):
@@ -190,12 +188,10 @@ def _observe_agent(i, t, team, ex, p, out):
         taken += 1
     q += p.k_msg * 5
     # Sensed robots, as the engine's sensor gives them to the brain (coordination.index.gather).
-    near = ex.near
-    m, nearest = gather(i, x, y, c.sense_radius, ex.sensed, team.world.sgrid, near)
+    m, nearest = gather(i, x, y, c.sense_radius, sensed, sgrid, near)
     if m > near.shape[0]:
         near = np.empty((m, 6))
-        gather(i, x, y, c.sense_radius, ex.sensed, team.world.sgrid, near)
-    ex.nearest[i] = nearest
+        gather(i, x, y, c.sense_radius, sensed, sgrid, near)
     taken = 0
     last_d = -1.0
     last_j = -1.0
@@ -222,10 +218,9 @@ def _observe_agent(i, t, team, ex, p, out):
         out[r + 4] = best
         out[r + 5] = 1.0
         last_d = best
-        last_j = near[bk, 3]
+        last_j = bj
         taken += 1
     q += p.k_sense * 6
-    obstacles = team.obstacles
     if n_obstacles(obstacles) > 0:
         bd = math.inf
         bx = 0.0
@@ -242,34 +237,33 @@ def _observe_agent(i, t, team, ex, p, out):
     for r in range(out.shape[0]):
         if not math.isfinite(out[r]):
             out[r] = 0.0
+    return nearest
 
 
 @kernel
-def _potentials(t, team, ex, dist, slot_dist):
-    """Distances of every working UGV to the circle around the true target and to its even slot (the one
-    of build_slots around the true target, by the UGVs' order of bearings); returns (tx, ty, m, d_neigh)."""
-    c = team.cs[0]
-    pose = team.world.pose
+def _potentials(tx, ty, pose, mem, c, alive, slots, who, dist, slot_dist):
+    """Distances of every working UGV to the circle around the true target (tx, ty) and to its even slot
+    (the one of build_slots around it, by the UGVs' order of bearings); who[rank] the UGV of each slot.
+    Returns (m, d_neigh): how many work, and their desired neighbour distance."""
     n = pose.shape[0]
-    tx, ty = target_now(t, team, ex)
     m = 0
     for i in range(n):
-        ex.alive[i] = team.mem[i].phase != FAILED
-        if ex.alive[i]:
+        alive[i] = mem[i].phase != FAILED
+        if alive[i]:
             m += 1
-    build_slots(tx, ty, pose[:, :2], ex.alive, ex.slots)
-    rank, order, bearing, meta = ex.slots
-    phi = meta[2]
+    build_slots(tx, ty, pose[:, :2], alive, slots)
+    rank = slots[0]
+    phi = slots[3][2]
     for i in range(n):
         dist[i] = abs(math.hypot(pose[i, 0] - tx, pose[i, 1] - ty) - c.d_targ)
         slot_dist[i] = 0.0
-        if ex.alive[i] and m > 0:
+        if alive[i] and m > 0:
             a = phi + 2.0 * math.pi * rank[i] / m
             slot_dist[i] = math.hypot(pose[i, 0] - tx - c.d_targ * math.cos(a),
                                       pose[i, 1] - ty - c.d_targ * math.sin(a))
-            ex.who[rank[i]] = i
+            who[rank[i]] = i
     d_neigh = c.d_neigh if c.d_neigh_set else (chord(c.d_targ, m) if m >= 2 else 1.0)
-    return tx, ty, m, d_neigh
+    return m, d_neigh
 
 
 @kernel
@@ -286,52 +280,73 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
     collision -w_collision for each UGV in a collision (every one if the engine diverged);
     at the end (any stop or the time limit): -w_heading |heading error from facing the target| / pi, and
               +w_done when the team is DONE.
+    A UGV that has failed gets 0.
     """
     st = team.st[0]
     c = team.cs[0]
-    pose = team.world.pose
-    u = team.world.u
+    world = team.world
+    pose = world.pose
+    u = world.u
+    mem = team.mem
+    medium = team.medium
+    per_link = team.cw[0].per_link
+    delay_steps = team.cl[0].ugv_delay_steps
+    obstacles = team.obstacles
+    sensed = ex.sensed
+    sgrid = world.sgrid
+    near = ex.near
+    valid = ex.valid
+    nearest = ex.nearest
+    phi = ex.phi
+    alive = ex.alive
+    who = ex.who
+    slots = ex.slots
     n = pose.shape[0]
     t = st.t_end
+    k = st.k
+    t_decided = (k - 1) * c.dt  # the time of the brains' last decision
     for j in range(n):
-        ex.sensed[j, 0] = pose[j, 0]
-        ex.sensed[j, 1] = pose[j, 1]
-        ex.sensed[j, 2] = u[j, 0] * math.cos(pose[j, 2])
-        ex.sensed[j, 3] = u[j, 0] * math.sin(pose[j, 2])
+        sensed[j, 0] = pose[j, 0]
+        sensed[j, 1] = pose[j, 1]
+        sensed[j, 2] = u[j, 0] * math.cos(pose[j, 2])
+        sensed[j, 3] = u[j, 0] * math.sin(pose[j, 2])
+    pos, phase, sent = _received(medium, per_link, delay_steps, k, 0)
     for i in range(n):
-        _observe_agent(i, t, team, ex, p, obs[i])
+        if per_link:
+            pos, phase, sent = _received(medium, per_link, delay_steps, k, i)
+        nearest[i] = _observe_agent(i, t, t_decided, pose, u, mem[i], c, pos, phase, sent, sensed, sgrid, near, valid,
+                                    obstacles, p, obs[i])
     dist = np.empty(n)
     slot_dist = np.empty(n)
-    tx, ty, m, d_neigh = _potentials(t, team, ex, dist, slot_dist)
+    tx, ty = target_now(t, ex.waypoints, team.cu[0])
+    m, d_neigh = _potentials(tx, ty, pose, mem, c, alive, slots, who, dist, slot_dist)
     status = st.status
     ended = status != RUNNING
     elapsed = t - t_before
     margin = c.safe_distance - 2.0 * c.radius
-    rank = ex.slots[0]
-    obstacles = team.obstacles
+    rank = slots[0]
     any_hit = False
     for i in range(n):
-        term[i] = (ended and status != TIMEOUT) or not ex.alive[i]
+        term[i] = (ended and status != TIMEOUT) or not alive[i]
         trunc[i] = status == TIMEOUT
-        if first:
+        if first or not alive[i]:
             rew[i] = 0.0
-            ex.phi[i, 0] = dist[i]
-            ex.phi[i, 1] = slot_dist[i]
+            phi[i, 0] = dist[i]
+            phi[i, 1] = slot_dist[i]
             continue
-        r = p.w_circle * (ex.phi[i, 0] - dist[i]) + p.w_slot * (ex.phi[i, 1] - slot_dist[i])
-        ex.phi[i, 0] = dist[i]
-        ex.phi[i, 1] = slot_dist[i]
-        if ex.alive[i] and m >= 2:
-            s = ex.who[(rank[i] + 1) % m]
+        r = p.w_circle * (phi[i, 0] - dist[i]) + p.w_slot * (phi[i, 1] - slot_dist[i])
+        phi[i, 0] = dist[i]
+        phi[i, 1] = slot_dist[i]
+        if m >= 2:
+            s = who[(rank[i] + 1) % m]
             e = min(1.0, abs(math.hypot(pose[s, 0] - pose[i, 0], pose[s, 1] - pose[i, 1]) - d_neigh) / d_neigh)
-            s = ex.who[(rank[i] + m - 1) % m]
+            s = who[(rank[i] + m - 1) % m]
             e += min(1.0, abs(math.hypot(pose[s, 0] - pose[i, 0], pose[s, 1] - pose[i, 1]) - d_neigh) / d_neigh)
             r -= p.w_spacing * elapsed * 0.5 * e
-        d_n = ex.nearest[i]
+        d_n = nearest[i]
         clear = math.inf
-        if n_obstacles(obstacles) > 0:
-            for k in range(n_obstacles(obstacles)):
-                clear = min(clear, obstacle_nearest(k, pose[i, 0], pose[i, 1], obstacles)[2] - c.radius)
+        for q in range(n_obstacles(obstacles)):
+            clear = min(clear, obstacle_nearest(q, pose[i, 0], pose[i, 1], obstacles)[2] - c.radius)
         x_near = 0.0
         if d_n < c.safe_distance:
             x_near = 1.0 if margin <= 0.0 else min(1.0, (c.safe_distance - d_n) / margin)
@@ -342,7 +357,7 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
         if status == COLLISION and (d_n < 2.0 * c.radius or clear < 0.0):
             r -= p.w_collision
             any_hit = True
-        if ended and ex.alive[i]:
+        if ended:
             facing = math.atan2(ty - pose[i, 1], tx - pose[i, 0])
             r -= p.w_heading * abs(wrap(facing - pose[i, 2])) / math.pi
             if status == DONE_:
@@ -350,7 +365,8 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
         rew[i] = r
     if not first and (status == DIVERGED or (status == COLLISION and not any_hit)):
         for i in range(n):
-            rew[i] -= p.w_collision
+            if alive[i]:
+                rew[i] -= p.w_collision
     for i in range(n):
         if not math.isfinite(rew[i]):
             rew[i] = -p.w_collision
@@ -367,20 +383,18 @@ def observe(teams, extras, p_arr, t_before, first, obs, rew, term, trunc, out):
 
 
 @kernel
-def velocity_commands(team, ex, v, out):
+def velocity_commands(pose, mem, c, ref, v, out):
     """The brain's tracking path towards desired velocities v (N, 2) in each robot's frame: for each UGV in
-    COORD, a virtual reference robot (ex.ref, started on the robot) steers along v (ugv.control.
+    COORD, a virtual reference robot (ref, started on the robot) steers along v (ugv.control.
     reference_inputs), the robot tracks it with eq 5 (tracking_law) and the reference moves over the step;
     out (N, 2) gets the commands, NaN where the brain's own command is to go through (a NaN velocity, or a
     UGV past COORD: its brain parks and orients it), and the reference is put back on that robot."""
-    c = team.cs[0]
-    pose = team.world.pose
     for i in range(pose.shape[0]):
         x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
-        if math.isnan(v[i, 0]) or math.isnan(v[i, 1]) or team.mem[i].phase != COORD:
-            ex.ref[i, 0] = x
-            ex.ref[i, 1] = y
-            ex.ref[i, 2] = psi
+        if math.isnan(v[i, 0]) or math.isnan(v[i, 1]) or mem[i].phase != COORD:
+            ref[i, 0] = x
+            ref[i, 1] = y
+            ref[i, 2] = psi
             out[i, 0] = math.nan
             out[i, 1] = math.nan
             continue
@@ -388,19 +402,20 @@ def velocity_commands(team, ex, v, out):
         sn = math.sin(psi)
         vx = cs_ * v[i, 0] - sn * v[i, 1]
         vy = sn * v[i, 0] + cs_ * v[i, 1]
-        u1r, u2r = reference_inputs(vx, vy, ex.ref[i, 2], c.v_max, c.w_max, c.k_psi, c.ref_fraction)
-        e1, e2, e3 = robot_frame_errors(x, y, psi, ex.ref[i, 0], ex.ref[i, 1], ex.ref[i, 2])
+        u1r, u2r = reference_inputs(vx, vy, ref[i, 2], c.v_max, c.w_max, c.k_psi, c.ref_fraction)
+        e1, e2, e3 = robot_frame_errors(x, y, psi, ref[i, 0], ref[i, 1], ref[i, 2])
         u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
         out[i, 0] = u1
         out[i, 1] = u2
-        ex.ref[i, 0], ex.ref[i, 1], ex.ref[i, 2] = unicycle_step(ex.ref[i, 0], ex.ref[i, 1], ex.ref[i, 2], u1r, u2r,
+        ref[i, 0], ref[i, 1], ref[i, 2] = unicycle_step(ref[i, 0], ref[i, 1], ref[i, 2], u1r, u2r,
                                                                  c.dt)
 
 
 @kernel
 def velocity(teams, extras, v, out):
     """velocity_commands for teams[0] (a typed list of one)."""
-    velocity_commands(teams[0], extras[0], v, out)
+    team = teams[0]
+    velocity_commands(team.world.pose, team.mem, team.cs[0], extras[0].ref, v, out)
 
 
 @kernel
@@ -417,48 +432,57 @@ def command(world, u):
 
 
 @kernel
-def _advance(team, k_end):
+def _with_seed(m, seed):
+    """The medium m with another seed for its link draws (the same arrays)."""
+    return Medium(m.ring, m.inboxes, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard)
+
+
+@kernel
+def _advance(team, k_end, seed):
+    """engine.run_steps of the team up to k_end, with the link draws of seed (the medium's seed is a number
+    in its tuple: a team restarted with another seed keeps its arrays and gets the new number here)."""
     st = team.st[0]
     # The batch keeps no trajectories: the log buffers are rewound before each call (the engine stops a call
     # when they are full).
     st.n_ugv_log = 0
     st.n_uav_log = 0
-    run_steps(min(k_end, team.cw[0].n_steps), st, team.mem, team.cs, team.uav, team.cu[0], team.medium, team.cl[0],
+    medium = _with_seed(team.medium, seed)
+    run_steps(min(k_end, team.cw[0].n_steps), st, team.mem, team.cs, team.uav, team.cu[0], medium, team.cl[0],
               team.world, team.cw[0], team.logs, team.obstacles)
 
 
 @kernel
-def step_team(team, ex, actions, p, u, obs, rew, term, trunc):
-    """One environment step of one team: apply the actions (N, 2) for p.control_steps control steps of the
-    engine, then observe. u (N, 2): scratch for the velocity action's commands."""
+def step_team(team, ex, seed, actions, p, u, obs, rew, term, trunc):
+    """One environment step of one team (its engine seed: seed): apply the actions (N, 2) for p.control_steps
+    control steps of the engine, then observe. u (N, 2): scratch for the velocity action's commands."""
     st = team.st[0]
     t0 = st.t_end
     if p.velocity:
         for _ in range(p.control_steps):
             if st.status != RUNNING:
                 break
-            velocity_commands(team, ex, actions, u)
+            velocity_commands(team.world.pose, team.mem, team.cs[0], ex.ref, actions, u)
             command(team.world, u)
-            _advance(team, st.k + 1)
+            _advance(team, st.k + 1, seed)
     else:
         command(team.world, actions)
         if st.status == RUNNING:
-            _advance(team, st.k + p.control_steps)
+            _advance(team, st.k + p.control_steps, seed)
     observe_team(team, ex, p, t0, False, obs, rew, term, trunc)
 
 
 @kernel(parallel=True)
-def step_batch(teams, extras, actions, p_arr, mode, u, obs, rew, term, trunc, status, t):
+def step_batch(teams, extras, seeds, actions, p_arr, mode, u, obs, rew, term, trunc, status, t):
     """Step every team b with mode[b] = 1 (actions[b] (N, 2)), observe those with mode 2 (just reset), leave
-    those with mode 0; on all threads, each team on one. u (B, N, 2): scratch. obs (B, N, D), rew, term,
-    trunc (B, N); status (B,) and t (B,) get each team's engine status and time."""
+    those with mode 0; on all threads, each team on one; seeds (B,) their engine seeds. u (B, N, 2): scratch.
+    obs (B, N, D), rew, term, trunc (B, N); status (B,) and t (B,) get each team's engine status and time."""
     nb = len(teams)
     for q in prange(nb):
         # (the record is taken inside the loop: numba passes a record into a parallel loop's body wrongly)
         b = np.int64(q)
         team = teams[b]
         if mode[b] == 1:
-            step_team(team, extras[b], actions[b], p_arr[0], u[b], obs[b], rew[b], term[b], trunc[b])
+            step_team(team, extras[b], seeds[b], actions[b], p_arr[0], u[b], obs[b], rew[b], term[b], trunc[b])
         elif mode[b] == 2:
             observe_team(team, extras[b], p_arr[0], team.st[0].t_end, True, obs[b], rew[b], term[b], trunc[b])
         status[b] = team.st[0].status
