@@ -301,3 +301,23 @@ def test_an_episode_renders_and_gives_its_sim_result():
     assert res.status == Status.INTERRUPTED and res.t_end == pytest.approx(0.2)
     assert env.state().shape == (9 + 7 * env.run.n,)
 
+
+def _example(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "examples" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"example_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_examples_run(tmp_path, capsys):
+    _example("random_policy").main(["--episodes", "1", "--max-steps", "50"])
+    assert _example("expert").main(["--duration", "5"])
+    png = tmp_path / "curve.png"
+    curve = _example("train_cem").main(["--iterations", "2", "--population", "4", "--elite", "2", "--duration", "2",
+                                        "--out", str(png)])
+    assert png.stat().st_size > 0 and curve.shape == (2, 3)
+    assert "episode 0: 50 steps" in capsys.readouterr().out
