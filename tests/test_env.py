@@ -241,11 +241,12 @@ def test_the_expert_on_faulty_links_for_a_short_run_and_letting_the_brains_drive
             _same_result(env.result(), simulate(sc, seed=seed))
 
 
-def test_the_batch_steps_teams_as_the_single_env_does():
+@pytest.mark.parametrize("action", ["command", "velocity"])
+def test_the_batch_steps_teams_as_the_single_env_does(action):
     sc = load_scenario("lossy-links").replace(duration=3.0)
     B = 3
-    vec = FormationVectorEnv(B, sc)
-    singles = [FormationEnv(sc) for _ in range(B)]
+    vec = FormationVectorEnv(B, sc, action=action)
+    singles = [FormationEnv(sc, action=action) for _ in range(B)]
     vobs, _ = vec.reset(seed=20)
     sobs = [e.reset(seed=20 + b)[0] for b, e in enumerate(singles)]
     assert np.array_equal(vobs, np.stack(sobs))
@@ -261,6 +262,22 @@ def test_the_batch_steps_teams_as_the_single_env_does():
     # Team 1 is simulate()'s run so far.
     ref = simulate(sc.replace(duration=1.5), seed=21)
     assert np.array_equal(vec.states[1].world.pose, ref.final_poses)
+
+
+def test_the_expert_of_the_batch_gives_every_team_its_brains_commands():
+    sc = load_scenario("lossy-links").replace(duration=2.0)
+    a, b = FormationVectorEnv(2, sc), FormationVectorEnv(2, sc)
+    expert, brains = expert_policy(a), expert_policy(b, passthrough=True)
+    oa, _ = a.reset(seed=3)
+    ob, _ = b.reset(seed=3)
+    for _ in range(120):
+        actions = expert(oa)
+        assert a.action_space.contains(actions)
+        oa, ra, *_ = a.step(actions)
+        ob, rb, *_ = b.step(brains(ob))
+        assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+    with pytest.raises(ValueError, match="passthrough"):
+        expert_policy(FormationEnv(sc, action="velocity"))
 
 
 def test_the_batch_resets_teams_that_ended_at_the_next_step():
