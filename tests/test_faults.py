@@ -32,13 +32,14 @@ def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch
 
 
 def _slow_run(tmp_path, extra=(), **changes):
-    """The CLI on a run of about half a minute of CPU (the UAV at 10 us, a parking test nobody can pass),
+    """The CLI on a run of about half a minute of CPU (the UAV at 10 us, never quite on target, so that no UGV
+    parks and the team never stalls),
     started once the kernels are cached; returns the process, its out folder and scenario."""
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
     sc = load_scenario(changes.pop("base", "paper-3")).replace(**{
         "sim.uav_dt": 1e-5, "parking.paper_rule": "neighbours", "parking.neigh_tol": 1e-9, "parking.gap_tol": 1e-12,
-        "name": "slow", **changes})
+        "uav.on_target_tol": 1e-9, "name": "slow", **changes})
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     simulate(sc.replace(duration=0.01))  # compiled kernels in the cache before the clock starts
     p = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out), *extra],

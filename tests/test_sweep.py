@@ -341,6 +341,7 @@ seeds = 4
 "sim.uav_dt" = 1e-5
 "parking.paper_rule" = "neighbours"
 "parking.neigh_tol" = 1e-9
+"uav.on_target_tol" = 1e-9
 """
 
 
