@@ -55,7 +55,6 @@ def format_table(s: dict, paper) -> str:
 
 def _cmd_run(args) -> int:
     from .jit import cache_is_warm
-    from .metrics import summary
     from .sim.engine import simulate
     from .sim.io import ResultsExistError, save_result
 
@@ -71,18 +70,127 @@ def _cmd_run(args) -> int:
               file=sys.stderr)
     result = simulate(sc, seed=args.seed)
     save_result(result, out, force=args.force)  # first: the run is kept whatever happens to the printing
+    return _print_run(result, out, args)
+
+
+def _print_run(result, out: Path, args) -> int:
+    """The outcome line and the table of a saved run, its views, and the exit code of run and launch."""
+    from .metrics import summary
+
+    sc = result.scenario
     s = summary(result)
     tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
     print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
     if result.diverged_vehicle:
         print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
     print(format_table(s, sc.paper))
-    _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif,
-                 mcap=args.mcap, rerun=args.rerun)
+    _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif, mcap=args.mcap,
+                 rerun=args.rerun)
     print(f"wrote {out}/")
     if result.status.label == "interrupted":
         return 130
     return 0 if s["status"] == "done" else 1
+
+
+def _deploy_scenario(args):
+    """The scenario and seed of a deploy command, checked before any network is opened."""
+    sc = load_scenario(args.scenario)
+    if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
+        raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
+    if getattr(args, "speed", 1.0) <= 0 or not np.isfinite(getattr(args, "speed", 1.0)):
+        raise ScenarioError(f"--speed {args.speed} is not allowed; it must be a positive number.")
+    return sc, sc.seed if args.seed is None else args.seed
+
+
+def _log(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _cmd_node(args) -> int:
+    from .deploy.net import DeployError, check_endpoint
+
+    sc, seed = _deploy_scenario(args)
+    try:
+        if args.role == "ugv":
+            if args.name not in sc.ugv_names:
+                raise DeployError(f"{args.name} is not a UGV of {sc.name}; its UGVs are {sc.ugv_names[0]} .. "
+                                  f"{sc.ugv_names[-1]}.", EXIT_BAD_INPUT)
+        if args.role == "world":
+            from .sim.io import ResultsExistError
+
+            out = Path(args.out)
+            if (out / "summary.json").exists() and not args.force:
+                raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
+                                        f"another directory.")
+            check_endpoint(args.listen, "--listen")
+            from .deploy import world
+
+            result = world.run(sc, seed, args.listen, out, args.clock, args.speed, args.prefix, args.wait, args.force,
+                               patience=args.patience, log=_log)
+            if not args.no_figures:
+                _write_views(result, out)
+            _log(f"world: {sc.name} {result.status.label} at t = {result.t_end:.2f} s; wrote {out}/")
+            return 130 if result.status.label == "interrupted" else (0 if result.status.label == "done" else 1)
+        check_endpoint(args.connect, "--connect")
+        check_endpoint(args.listen, "--listen")
+        if args.role == "ugv":
+            from .deploy import ugv_node
+
+            return ugv_node.run(sc, args.name, seed, args.connect, args.listen, args.clock, args.prefix, args.timeout,
+                                log=_log)
+        from .deploy import uav_node
+
+        return uav_node.run(sc, seed, args.connect, args.listen, args.clock, args.prefix, args.timeout, log=_log)
+    except DeployError as e:
+        print(f"airground: {e}", file=sys.stderr)
+        return e.code
+
+
+def _cmd_launch(args) -> int:
+    from .deploy.launch import Launch
+    from .deploy.net import DeployError
+    from .jit import cache_is_warm
+    from .sim.io import ResultsExistError, load_result
+
+    sc, seed = _deploy_scenario(args)
+    out = Path(args.out) if args.out else Path("results") / sc.name
+    if (out / "summary.json").exists() and not args.force:
+        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
+                                f"another directory.")
+    import zenoh  # noqa: F401  (fail here, with the extra's name, rather than in every node)
+
+    if not cache_is_warm():
+        print("airground: compiling the simulator, once after installing or editing it (about half a minute)...",
+              file=sys.stderr)
+    from .deploy import uav_node, ugv_node
+
+    ugv_node.warm_up(sc)  # compile once here rather than in every node at the same time
+    uav_node.warm_up(sc)
+    if (out / "summary.json").exists():
+        (out / "summary.json").unlink()  # --force: a run that ends early must not leave the old summary behind
+    launch = Launch(args.scenario, sc, out, args.seed, args.clock, args.speed, args.prefix, args.port, args.wait,
+                    args.force, patience=args.patience)
+    try:
+        launch.start()
+        rc = launch.wait()
+    except DeployError as e:
+        launch.stop()
+        print(f"airground: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        launch.stop()
+        rc = 130
+    if not (out / "summary.json").is_file():
+        print(f"airground: the world wrote no results ({launch.logs / 'world.log'}: "
+              f"{_last(launch.logs / 'world.log')}).", file=sys.stderr)
+        return 1 if rc in (0, None) else rc
+    return _print_run(load_result(out), out, args)
+
+
+def _last(path: Path) -> str:
+    from .deploy.launch import _last_line
+
+    return _last_line(path)
 
 
 def _write_views(result, out: Path, figures=True, animate=False, gif=False, mcap=False, rerun=False):
@@ -220,6 +328,59 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bounds", type=float, nargs=4, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
                    help="arena boundary, m")
     p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("node", help="run one robot's brain, or the world, as a process on a Zenoh network "
+                                    "(docs/deploy.md; extra 'deploy')")
+    roles = p.add_subparsers(dest="role", required=True, parser_class=_Parser)
+    for role, text in (("ugv", "one UGV's brain"), ("uav", "the UAV's brain (mission side and controller)"),
+                       ("world", "the stand-in for the robots' bodies: plants, sensing, the medium's failures, "
+                                 "the results folder")):
+        r = roles.add_parser(role, help=text)
+        if role == "ugv":
+            r.add_argument("name", help="which UGV: R1 .. Rn")
+        r.add_argument("scenario", help="a built-in scenario name or a scenario file (the same on every node)")
+        r.add_argument("--seed", type=int, help="override the scenario's seed (the same on every node)")
+        r.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
+                       help="wall: real time; lockstep: step by step with the world (default wall)")
+        r.add_argument("--prefix", default="airground", help="the team's key-expression prefix (default airground)")
+        if role == "world":
+            r.add_argument("--listen", default="tcp/127.0.0.1:7447",
+                           help="the endpoint the nodes connect to (default tcp/127.0.0.1:7447)")
+            r.add_argument("--out", required=True, help="results directory")
+            r.add_argument("--force", action="store_true", help="replace an existing results directory")
+            r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+            r.add_argument("--speed", type=float, default=1.0, help="wall clock: times real time (default 1)")
+            r.add_argument("--wait", type=float, default=60.0, help="how long to wait for the team to join, s")
+            r.add_argument("--patience", type=float, default=0.1,
+                           help="wall clock: how long to wait for a late UGV command before the robot keeps its last "
+                                "one, s of wall time (the clock slips by the wait); 0: never wait (default 0.1)")
+        else:
+            r.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the world's endpoint")
+            r.add_argument("--listen", default="tcp/127.0.0.1:0",
+                           help="this node's endpoint, for the other nodes (default tcp/127.0.0.1:0; on a network: "
+                                "tcp/0.0.0.0:0)")
+            r.add_argument("--timeout", type=float, default=4.0, help="give up reaching the world after this, s")
+        r.set_defaults(func=_cmd_node)
+    p = sub.add_parser("launch", help="run a scenario with every robot in its own process over Zenoh on loopback, "
+                                      "print the table of final errors and write the results (extra 'deploy')")
+    p.add_argument("scenario", help="a built-in scenario name (see 'airground list') or a scenario file")
+    p.add_argument("--out", help="results directory (default results/<scenario name>/)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--force", action="store_true", help="replace an existing results directory")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.add_argument("--animate", action="store_true", help="also write mission.mp4")
+    p.add_argument("--gif", action="store_true", help="with --animate: a GIF instead of an MP4")
+    p.add_argument("--mcap", action="store_true", help="also write mission.mcap (Foxglove); extra 'logs'")
+    p.add_argument("--rerun", action="store_true", help="also write mission.rrd (Rerun); extra 'logs'")
+    p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
+                   help="wall: every node in real time; lockstep: the world waits for every command of each step, "
+                        "and the results are airground run's, byte for byte (default wall)")
+    p.add_argument("--speed", type=float, default=1.0, help="wall clock: run this many times faster than real time")
+    p.add_argument("--prefix", default="airground", help="the team's key-expression prefix (default airground)")
+    p.add_argument("--port", type=int, help="the world's loopback port (default: a free one)")
+    p.add_argument("--wait", type=float, default=120.0, help="how long the world waits for the nodes to come up, s")
+    p.add_argument("--patience", type=float, default=0.1,
+                   help="wall clock: how long the world waits for a late UGV command, s of wall time (default 0.1)")
+    p.set_defaults(func=_cmd_launch)
     p = sub.add_parser("list", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_list)
     p = sub.add_parser("fly", help="fly the quadrotor alone from a start to a goal and print the result")
@@ -241,6 +402,8 @@ def main(argv=None) -> int:
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except ImportError as e:  # an optional extra that is not installed; the message names it
+        if getattr(e, "name", None) == "zenoh":
+            e = "the deploy commands need eclipse-zenoh: pip install 'airground[deploy]'."
         print(f"airground: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader of our output went away (e.g. | head): stop quietly

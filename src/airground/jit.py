@@ -4,8 +4,8 @@ hash of this package's source).
 Numba's own cache checks only the file that defines each kernel, so editing a law in one module could
 leave a stale compiled caller in another. Keying the cache folder on the source files means any edit
 recompiles everything that depends on it. Front-end modules that no kernel reads are left out of the key
-(a new module is in it until listed here: the safe side). AIRGROUND_CACHE_DIR moves the cache;
-NUMBA_CACHE_DIR wins.
+(a new module is in it until listed here: the safe side); so is deploy/, which defines no kernel.
+AIRGROUND_CACHE_DIR moves the cache; NUMBA_CACHE_DIR wins.
 """
 
 import hashlib
@@ -25,7 +25,7 @@ def configure() -> None:
     digest = hashlib.sha256()
     for path in sorted(package.rglob("*.py")):
         rel = path.relative_to(package).as_posix()
-        if rel in FRONT_END or rel.startswith("report/"):
+        if rel in FRONT_END or rel.startswith(("report/", "deploy/")):
             continue
         digest.update(str(path.relative_to(package)).encode())
         digest.update(path.read_bytes())

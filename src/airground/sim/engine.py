@@ -535,3 +535,12 @@ def _judge_escort(result: SimResult) -> None:
         start = len(held) - np.argmin(held[::-1]) if not held.all() else 0
         result.status = Status.DONE
         result.t_formation = float(track[start, 0])
+
+
+# The world's half of a control step under public names, for a host that runs the brains in other processes
+# (airground.deploy.world): the same kernels run_steps calls, so that its plants, checks and logs are these.
+sense = _sense
+separation = _separation
+log_ugv = _log_ugv
+log_uav = _log_uav
+grid_of_positions = _grid_of_positions

@@ -1,0 +1,176 @@
+"""`airground launch SCENARIO --out DIR`: the world, the UAV and one node per UGV, each its own process, on
+loopback; progress; every process stopped at the end or on Ctrl-C.
+
+The world listens on tcp/127.0.0.1:<a free port>; the other nodes connect to it and listen on loopback
+ports of their own. Each node's output goes to DIR/logs/<node>.log. A node that exits before the run starts
+stops the launch (its last line is shown); once the run has started a node's end is the world's business
+(a UGV that goes away is a failure of the run).
+"""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from . import wire
+from .net import DeployError, open_session
+
+STOP_GRACE_S = 2.0  # nodes end within this after the world has; then they are terminated
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = [x for x in path.read_text(errors="replace").splitlines() if x.strip()]
+    except OSError:
+        return ""
+    return lines[-1] if lines else ""
+
+
+class Launch:
+    def __init__(self, scenario_arg: str, sc, out: Path, seed, clock: str, speed: float, prefix: str, port: int | None,
+                 wait: float, force: bool, patience: float = 0.1, err=sys.stderr):
+        self.sc = sc
+        self.out = out
+        self.err = err
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.keys = wire.Keys(prefix)
+        self.logs = out / "logs"
+        self.logs.mkdir(parents=True, exist_ok=True)
+        arg = str(Path(scenario_arg).resolve()) if Path(scenario_arg).is_file() else scenario_arg
+        common = [arg, "--clock", clock, "--prefix", prefix] + ([] if seed is None else ["--seed", str(seed)])
+        base = [sys.executable, "-m", "airground.cli", "node"]
+        self.cmds = {"world": base + ["world", *common, "--listen", self.endpoint, "--out", str(out), "--speed",
+                                      repr(speed), "--wait", repr(wait), "--patience", repr(patience), "--no-figures"]
+                     + (["--force"] if force else [])}
+        peer = ["--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0", "--timeout", "20"]
+        self.cmds["uav"] = base + ["uav", *common, *peer]
+        for name in sc.ugv_names:
+            self.cmds[name] = base + ["ugv", name, *common, *peer]
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._files = []
+        self.started = False
+        self.progress = None
+
+    def _spawn(self, name: str) -> None:
+        f = open(self.logs / f"{name}.log", "w")
+        self._files.append(f)
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.procs[name] = subprocess.Popen(self.cmds[name], stdout=f, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True, env=env)
+
+    def say(self, text: str) -> None:
+        print(text, file=self.err, flush=True)
+
+    def start(self) -> None:
+        self._spawn("world")
+        deadline = time.monotonic() + 60.0
+        while not _listening(self.port):
+            if self.procs["world"].poll() is not None:
+                raise DeployError(f"the world node ended before listening: {_last_line(self.logs / 'world.log')}")
+            if time.monotonic() > deadline:
+                raise DeployError(f"the world node did not listen on {self.endpoint} within 60 s.")
+            time.sleep(0.05)
+        for name in ["uav", *self.sc.ugv_names]:
+            self._spawn(name)
+        pids = ", ".join(f"{name} {p.pid}" for name, p in self.procs.items())
+        self.say(f"launched on {self.endpoint} (pids: {pids}); logs in {self.logs}/")
+
+    def _watch(self):
+        session = open_session(None, self.endpoint)
+
+        def on_progress(sample):
+            try:
+                self.progress = json.loads(sample.payload.to_bytes())
+            except ValueError:
+                pass
+
+        sub = session.declare_subscriber(self.keys.progress, on_progress)
+        return session, sub
+
+    def wait(self) -> int:
+        """Follow the run until the world ends; the world's exit code."""
+        session, sub = self._watch()
+        world = self.procs["world"]
+        last_print = 0.0
+        tty = self.err.isatty()
+        try:
+            while world.poll() is None:
+                time.sleep(0.1)
+                p = self.progress
+                if p is not None and not self.started:
+                    self.started = True
+                if not self.started:
+                    for name, proc in self.procs.items():
+                        if name != "world" and proc.poll() is not None:
+                            line = _last_line(self.logs / f"{name}.log")
+                            self.stop()
+                            raise DeployError(f"{name} ended before the run started (exit {proc.returncode}): {line}",
+                                              2 if proc.returncode == 2 else 1)
+                now = time.monotonic()
+                if p is not None and (tty or now - last_print >= 5.0):
+                    last_print = now
+                    phases = ", ".join(f"{k} {v}" for k, v in p["phases"].items())
+                    line = f"t = {p['t']:7.1f} s of {p['duration']:g} s   {phases}"
+                    print(("\r" + line + "   ") if tty else line, end="" if tty else "\n", file=self.err, flush=True)
+        except KeyboardInterrupt:
+            if tty:
+                print(file=self.err)
+            self.say("stopping (Ctrl-C): the world writes what has run so far...")
+            self.stop()
+        finally:
+            if tty and self.started:
+                print(file=self.err)
+            sub.undeclare()
+            session.close()
+        self._reap()
+        return world.returncode
+
+    def stop(self) -> None:
+        """Ask the world to end the run (it tells the nodes), then wait for everybody."""
+        world = self.procs.get("world")
+        if world is not None and world.poll() is None:
+            world.send_signal(signal.SIGINT)
+            try:
+                world.wait(timeout=30.0)
+            except subprocess.TimeoutExpired:
+                world.kill()
+                world.wait()
+        self._reap()
+
+    def _reap(self) -> None:
+        """The nodes end within STOP_GRACE_S of the world; stragglers are terminated, then killed."""
+        deadline = time.monotonic() + STOP_GRACE_S
+        for sig in (None, signal.SIGTERM, signal.SIGKILL):
+            for name, proc in self.procs.items():
+                if proc.poll() is None and sig is not None:
+                    if sig == signal.SIGTERM:
+                        self.say(f"{name} did not end within {STOP_GRACE_S:g} s of the world; terminating it.")
+                    proc.send_signal(sig)
+            while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
+                time.sleep(0.05)
+            if all(p.poll() is not None for p in self.procs.values()):
+                break
+            deadline = time.monotonic() + 1.0
+        for f in self._files:
+            f.close()
+        self._files = []
+
+    def exit_codes(self) -> dict:
+        return {name: p.returncode for name, p in self.procs.items()}

@@ -1,0 +1,127 @@
+"""The UAV's brain as a process: `airground node uav SCENARIO --connect tcp/HOST:PORT`.
+
+At every UAV step its body (the world node, or the quadrotor's driver) sends its state on uav/state; it calls
+brain.uav.uav_mission (the on-target flag and the broadcast when one is due) and brain.uav.uav_control (the
+reference path and the cascaded controller), the functions the simulator calls; it publishes a broadcast on
+uav/broadcast (its number in an 8-byte attachment) and the rotor speeds on uav/cmd.
+
+With --clock wall it answers the newest state that came in (older ones are skipped); with --clock lockstep
+it answers every one, in order.
+"""
+
+import math
+
+import numpy as np
+
+from ..brain.records import BROADCAST, KIND_BROADCAST, UAV_MEMORY
+from ..brain.uav import uav_control, uav_mission
+from ..network.links import UAV_SENDER
+from ..sim.build import uav_params
+from ..uav.flight import transfer_path
+from . import wire
+from .net import Node, Stopped, install_stop_signals
+
+
+def flight_plan(sc):
+    """The UAV's reference path, as the engine builds it (sim.engine.State)."""
+    target = np.array(sc.target.position)
+    goal = np.array([target[0], target[1], sc.uav.altitude])
+    return transfer_path(sc.uav.position, goal, sc.uav.cruise_speed, sc.uav.max_accel,
+                         waypoints=sc.target.path(sc.duration) if sc.target.moves else None)
+
+
+def new_memory() -> np.ndarray:
+    mem = np.zeros(1, UAV_MEMORY)
+    mem[0]["t_on_target"] = math.nan
+    return mem
+
+
+def warm_up(sc) -> None:
+    """Load (or compile) the UAV brain's kernels for the argument types the node calls them with."""
+    mem = new_memory()
+    x = np.zeros(12)
+    x[:3] = sc.uav.position
+    p = uav_params(sc)
+    path = flight_plan(sc)
+    uav_mission(np.float64(0.0), mem[0], x, path, p, np.zeros(1, BROADCAST))
+    uav_control(np.float64(0.0), mem[0], x, path, p)
+
+
+def run(sc, seed: int, connect: str, listen: str, clock: str, prefix: str, timeout: float, log=print) -> int:
+    keys = wire.Keys(prefix)
+    install_stop_signals()
+    node = Node("uav", keys, wire.run_id(sc, seed), listen, connect)
+    try:
+        answer = node.join("uav", clock, timeout, connect)
+        for key in (keys.uav_state, keys.stop):
+            node.subscribe(key)
+        warm_up(sc)
+        node.declare_alive()
+        node.wait_team(["world", *sc.ugv_names], timeout=float(answer.get("wait", 60.0)))
+        return _loop(node, sc, clock == "lockstep", log)
+    except Stopped:
+        return 130
+    finally:
+        node.close()
+
+
+def _loop(node: Node, sc, lockstep: bool, log) -> int:
+    keys = node.keys
+    p = uav_params(sc)
+    path = flight_plan(sc)
+    mem = new_memory()
+    m = mem[0]
+    out = np.zeros(1, BROADCAST)
+    counts = {"steps": 0, "skipped": 0, "broadcasts": 0}
+    pending = None
+    stopped = None
+
+    def handle(item) -> None:
+        nonlocal pending, stopped
+        key = item[0]
+        if key == "alive":
+            if item[1] == "world" and not item[2]:
+                stopped = stopped or "gone"
+            return
+        msg = node.decode(item[1])
+        if msg is None:
+            return
+        kind, sender, rec, _ = msg
+        if key == keys.stop:
+            stopped = "stop"
+        elif key == keys.uav_state:
+            if kind != wire.KIND_UAV_STATE or sender != wire.WORLD_SENDER:
+                node.refuse_sender()
+                return
+            if pending is not None:
+                counts["skipped"] += 1
+            pending = rec
+
+    while not stopped:
+        item = node.next(0.2)
+        if item is None:
+            continue
+        handle(item)
+        if not lockstep:
+            while (more := node.next(0)) is not None:
+                handle(more)
+        if pending is None or stopped:
+            continue
+        rec, pending = pending, None
+        x = np.array(rec["x"], dtype=np.float64)
+        if uav_mission(rec["t_mission"], m, x, path, p, out):
+            number = int(m["next_broadcast"]) - 1
+            node.put(keys.broadcast, wire.encode(KIND_BROADCAST, UAV_SENDER, node.run, out[0]),
+                     attachment=number.to_bytes(8, "little"))
+            counts["broadcasts"] += 1
+        clipped = uav_control(rec["t"], m, x, path, p)
+        node.put(keys.uav_cmd, wire.pack_uav_command(node.run, rec["t"], rec["n"], m, clipped))
+        counts["steps"] += 1
+    if stopped == "gone":
+        log("uav: the world went away; stopping.")
+    else:
+        node.send_stats(counts)
+    sentence = node.refused_sentence()
+    if sentence:
+        log(sentence)
+    return 0 if stopped == "stop" else 1
