@@ -107,6 +107,15 @@ def _log(text: str) -> None:
 
 
 def _cmd_node(args) -> int:
+    """A node's life; it then leaves at once: Zenoh's runtime can take seconds to wind down at interpreter exit,
+    and a node must be gone within 2 s of the world."""
+    code = _node(args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _node(args) -> int:
     from .deploy.net import DeployError, check_endpoint
 
     sc, seed = _deploy_scenario(args)

@@ -356,7 +356,8 @@ class World:
         w = self.state.world
         if at < w.fail_t[i]:
             w.fail_t[i] = at
-            self.detected.append({"ugv": self.names[i], "at": at, "how": how})
+            self.detected.append({"ugv": self.names[i], "at": at, "how": how,
+                                  "detected_at": int(self.st["k"]) * self.dt})
             self.log(f"world: {self.names[i]} {how}; recorded as failed at t = {at:.2f} s.")
 
     # Lockstep.

@@ -1,0 +1,388 @@
+"""Each robot in its own process over Zenoh, on loopback: the same results as in process (lockstep, byte for
+byte; wall clock, within the paper's bounds), the wire format, bad input, and faults (a node killed, the
+world killed, Ctrl-C on launch)."""
+
+import importlib.util
+import json
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from airground import load_scenario, simulate
+from airground.brain.records import (
+    BROADCAST,
+    FAILED,
+    KIND_BROADCAST,
+    KIND_STATUS,
+    STATUS,
+    WireError,
+    encode,
+    new_record,
+)
+from airground.sim.io import load_result, save_result
+
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("zenoh") is None,
+                                reason="needs the extra 'deploy' (eclipse-zenoh)")
+
+CLI = [sys.executable, "-m", "airground.cli"]
+SAME = ["ugv.csv", "uav.csv", "summary.json", "broadcasts.csv", "tracking.csv", "scenario.toml"]
+PAPER_MAX = {"paper-3": 7.51, "paper-5": 9.18}
+PAPER_MEAN = {"paper-3": (6.64 + 7.51 + 5.78) / 3, "paper-5": (7.14 + 0.34 + 9.18 + 2.72 + 8.50) / 5}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def scenario_file(tmp_path: Path, base: str, **changes) -> Path:
+    sc = load_scenario(base).replace(**changes)
+    path = tmp_path / f"{sc.name}.toml"
+    path.write_text(tomli_w.dumps(sc.to_dict()))
+    return path
+
+
+def in_process(scenario, out: Path) -> Path:
+    save_result(simulate(load_scenario(scenario)), out)
+    return out
+
+
+def launch(scenario, out: Path, *options, timeout=900):
+    return subprocess.run([*CLI, "launch", str(scenario), "--out", str(out), "--no-figures", *options],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_same_files(a: Path, b: Path) -> None:
+    for name in SAME:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def one_sentence(stderr: str) -> str:
+    lines = [x for x in stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    return lines[0]
+
+
+def pids(stderr_line: str) -> dict:
+    return {name: int(pid) for name, pid in re.findall(r"(\w+) (\d+)", stderr_line.split("pids: ")[1])}
+
+
+class Progress:
+    """The world's progress messages, heard from a session of our own."""
+
+    def __init__(self, port: int):
+        from airground.deploy.net import open_session
+
+        self.t = None
+        self.session = open_session(None, f"tcp/127.0.0.1:{port}")
+        self.sub = self.session.declare_subscriber("airground/world/progress", self._on)
+
+    def _on(self, sample):
+        self.t = json.loads(sample.payload.to_bytes())["t"]
+
+    def wait_for(self, t: float, timeout: float, proc=None) -> None:
+        deadline = time.monotonic() + timeout
+        while self.t is None or self.t < t:
+            assert time.monotonic() < deadline, f"the run did not reach t = {t} s"
+            assert proc is None or proc.poll() is None, "the launch ended early"
+            time.sleep(0.05)
+
+    def close(self):
+        self.sub.undeclare()
+        self.session.close()
+
+
+# The wire.
+
+def test_every_message_is_the_brain_header_then_its_record_and_others_are_refused():
+    from airground.deploy import wire
+
+    run = 1234
+    st = new_record(STATUS, t=0.5, x=1.0, y=2.0, phase=1, team=3)
+    assert wire.encode(KIND_STATUS, 2, run, st) == encode(KIND_STATUS, 2, run, st)
+    kind, sender, rec, _ = wire.decode(encode(KIND_STATUS, 2, run, st), run)
+    assert (kind, sender, float(rec["x"])) == (KIND_STATUS, 2, 1.0)
+    rows = np.arange(12.0).reshape(2, 6)
+    sensed = np.array((0.1, 10, 1.0, 2.0, 0.5, 0.3, 0.4, wire.FLAG_LOCKSTEP, 3, 3, 2), dtype=wire.SENSED)[()]
+    packed = wire.pack_sensed(run, 0.1, 10, 1.0, 2.0, 0.5, 0.3, 0.4, wire.FLAG_LOCKSTEP, 3, b"\x01\x00\x01", rows)
+    assert packed == wire.encode_sensed(wire.WORLD_SENDER, run, sensed, np.array([1, 0, 1], bool), rows)
+    kind, sender, rec, (talking, got) = wire.decode(packed, run)
+    assert kind == wire.KIND_SENSED and sender == wire.WORLD_SENDER and int(rec["k"]) == 10
+    assert talking.tolist() == [True, False, True] and np.array_equal(got, rows)
+    cmd = wire.pack_ugv_command(1, run, 0.1, 10, 0.5, -0.2, 0, 3)
+    assert len(cmd) == 16 + wire.UGV_COMMAND.itemsize and float(wire.decode(cmd, run)[2]["u2"]) == -0.2
+    x = np.arange(12.0)
+    state = wire.pack_uav_state(run, 0.002, 2, 0.002, x)
+    assert np.array_equal(wire.decode(state, run)[2]["x"], x)
+    from airground.deploy.uav_node import new_memory
+
+    mem = new_memory()[0]
+    mem["w"] = (1, 2, 3, 4)
+    reply = wire.decode(wire.pack_uav_command(run, 0.002, 2, mem, 1), run)[2]
+    assert reply["w"].tolist() == [1, 2, 3, 4] and np.isnan(reply["t_on_target"]) and int(reply["clipped"]) == 1
+    b = encode(KIND_BROADCAST, -1, run, new_record(BROADCAST, t=1.0))
+    for bad, reason in ((b[:2] + b"\x09" + b[3:], "version"), (b, "run"), (b[:10], "damaged"),
+                        (cmd[:2] + b"\x09" + cmd[3:], "version"), (cmd[:-1], "damaged")):
+        with pytest.raises(WireError) as e:
+            wire.decode(bad, run + (1 if bad is b else 0))
+        assert wire.refusal_reason(e.value) == reason
+
+
+def test_deploy_defines_no_kernel():
+    """deploy/ is left out of the compiled-kernel cache key (jit.configure): it must not define kernels."""
+    for path in (Path(__file__).parents[1] / "src" / "airground" / "deploy").glob("*.py"):
+        assert "@kernel" not in path.read_text() and "njit" not in path.read_text(), path.name
+
+
+# Lockstep: the same run as in process, byte for byte.
+
+def test_lockstep_matches_in_process_and_refuses_messages_of_another_run_or_version(tmp_path):
+    """A short paper-3 while a stranger on the network sends status messages and broadcasts of another run,
+    of another wire version and damaged ones: they are counted, not applied."""
+    from airground.deploy.net import open_session
+    from airground.deploy.wire import run_id
+
+    path = scenario_file(tmp_path, "paper-3", duration=3.0, name="p3-short")
+    sc = load_scenario(path)
+    port = free_port()
+    stop = threading.Event()
+
+    def stranger():
+        while not stop.is_set():
+            try:
+                session = open_session("tcp/127.0.0.1:0", f"tcp/127.0.0.1:{port}")
+                break
+            except Exception:
+                time.sleep(0.2)
+        run = run_id(sc, sc.seed)
+        other = encode(KIND_STATUS, 0, run + 1, new_record(STATUS, t=0.0, x=50.0, y=50.0))
+        mine = encode(KIND_STATUS, 0, run, new_record(STATUS, t=0.0, x=50.0, y=50.0))
+        old = mine[:2] + b"\x07" + mine[3:]
+        bcast = encode(KIND_BROADCAST, -1, run + 1, new_record(BROADCAST, t=0.0, x=9.0, y=9.0, park=1))
+        while not stop.is_set():
+            for key, data in (("airground/ugv/R1/status", other), ("airground/ugv/R1/status", old),
+                              ("airground/ugv/R1/status", mine[:20]), ("airground/uav/broadcast", bcast)):
+                session.put(key, data)
+            time.sleep(0.02)
+        session.close()
+
+    thread = threading.Thread(target=stranger, daemon=True)
+    thread.start()
+    try:
+        r = launch(path, tmp_path / "deployed", "--clock", "lockstep", "--port", str(port))
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+    assert r.returncode == 1, r.stderr  # a 3 s paper-3 times out, as in process
+    assert_same_files(in_process(path, tmp_path / "in-process"), tmp_path / "deployed")
+    report = json.loads((tmp_path / "deployed" / "deploy.json").read_text())
+    assert report["clock"] == "lockstep" and report["detected_failures"] == []
+    for name in ("R2", "R3"):
+        refused = report["nodes"][name]["refused"]
+        assert refused["run"] > 0 and refused["version"] > 0 and refused["damaged"] > 0, (name, refused)
+    assert report["nodes"]["world"]["refused"]["run"] > 0  # the world hears broadcasts too
+    assert r.stdout.splitlines()[0].startswith("p3-short: timeout at t = 3.00 s")
+
+
+@pytest.mark.slow
+def test_lockstep_paper_3_is_byte_identical_to_airground_run(tmp_path, paper3):
+    save_result(paper3, tmp_path / "in-process")
+    r = launch("paper-3", tmp_path / "deployed", "--clock", "lockstep")
+    assert r.returncode == 0, r.stderr
+    assert_same_files(tmp_path / "in-process", tmp_path / "deployed")
+
+
+@pytest.mark.slow
+def test_lockstep_lossy_links_is_byte_identical_to_airground_run(tmp_path):
+    """Loss, jitter, a range limit and an outage, applied at each receiver from the seeded draws: the whole
+    run (not shortened)."""
+    r = launch("lossy-links", tmp_path / "deployed", "--clock", "lockstep")
+    assert r.returncode == 0, r.stderr
+    assert_same_files(in_process("lossy-links", tmp_path / "in-process"), tmp_path / "deployed")
+
+
+# Wall clock.
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper-3", "paper-5"])
+def test_wall_clock_ends_done_within_the_in_process_bounds(tmp_path, name):
+    r = launch(name, tmp_path / "deployed", "--clock", "wall", "--speed", "2")
+    assert r.returncode == 0, r.stderr + r.stdout
+    s = json.loads((tmp_path / "deployed" / "summary.json").read_text())
+    assert s["status"] == "done"
+    assert s["collisions"] == 0 and s["min_separation"] > 2 * load_scenario(name).ugv.radius
+    assert all(d["error_pct"] <= 0.5 for d in s["distance_to_target"])
+    assert s["max_neighbour_error_pct"] <= PAPER_MAX[name]
+    assert s["mean_neighbour_error_pct"] <= PAPER_MEAN[name]
+    assert s["max_heading_error_deg"] <= 1.0
+    assert s["uav_final_error"] <= 0.05
+    report = json.loads((tmp_path / "deployed" / "deploy.json").read_text())
+    assert report["clock"] == "wall" and report["speed"] == 2.0 and report["detected_failures"] == []
+    assert report["ugv_command_rtt"]["samples"] > 0 and report["nodes"]["uav"]["skipped"] == 0
+
+
+# Faults.
+
+@pytest.mark.slow
+def test_a_ugv_node_killed_mid_run_is_a_failure_and_the_others_respace(tmp_path):
+    """SIGKILL of R2 at t ~ 15 s: the world records it failed from its last command on, the others notice its
+    silence (the brain's failure path) and space evenly for five."""
+    path = scenario_file(tmp_path, "failure", failures=[], name="kill")
+    port = free_port()
+    out = tmp_path / "deployed"
+    proc = subprocess.Popen([*CLI, "launch", str(path), "--out", str(out), "--no-figures", "--clock", "wall",
+                             "--speed", "2", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stderr.readline()
+    progress = Progress(port)
+    try:
+        progress.wait_for(15.0, timeout=300, proc=proc)
+        killed_at = progress.t
+        subprocess.run(["kill", "-KILL", str(pids(first)["R2"])], check=True)
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        progress.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr + stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "done" and s["collisions"] == 0
+    [f] = s["failures"]
+    assert f["ugv"] == "R2" and f["failed"] and killed_at - 2.0 <= f["at"] <= killed_at + 2.0
+    assert s["survivors"] == ["R1", "R3", "R4", "R5", "R6"]
+    assert s["max_neighbour_error_pct"] <= 1.0 and s["max_heading_error_deg"] <= 1.0
+    report = json.loads((out / "deploy.json").read_text())
+    [d] = report["detected_failures"]
+    assert d["ugv"] == "R2" and d["how"] == "fell silent" and d["detected_at"] >= f["at"] + 1.0  # ugv_timeout_s
+    r = load_result(out)
+    # Its body held its last command for the watchdog's 0.25 s, then stopped it; FAILED once recorded.
+    assert np.ptp(r.ugv_pose[r.ugv_t > f["at"] + 0.3, 1, :2], axis=0).max() == 0.0
+    assert np.all(r.ugv_phase[r.ugv_t >= d["detected_at"], 1] == FAILED)
+
+
+def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_path):
+    port = free_port()
+    out = tmp_path / "deployed"
+    proc = subprocess.Popen([*CLI, "launch", "paper-3", "--out", str(out), "--no-figures", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stderr.readline()
+    progress = Progress(port)
+    try:
+        progress.wait_for(1.0, timeout=300, proc=proc)
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        stdout, stderr = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        progress.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "terminating" not in stderr  # every node ended by itself once the world had stopped
+    assert took < 15.0
+    for pid in pids(first).values():
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+    assert stdout.startswith("paper-3: interrupted at t = ")
+    r = load_result(out)
+    assert r.status.label == "interrupted" and 1.0 <= r.t_end < 300.0
+    check = subprocess.run([*CLI, "check", str(out)], capture_output=True, text=True)
+    assert check.returncode in (0, 1) and "Traceback" not in check.stderr
+
+
+def _node(*args):
+    return subprocess.Popen([*CLI, "node", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_every_node_ends_within_2_s_of_the_world_going_away(tmp_path):
+    path = scenario_file(tmp_path, "paper-3", duration=120.0)
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    world = _node("world", str(path), "--listen", ep, "--out", str(tmp_path / "w"), "--no-figures")
+    nodes = {}
+    progress = None
+    try:
+        time.sleep(1.0)
+        nodes = {name: _node(*(["uav"] if name == "uav" else ["ugv", name]), str(path), "--connect", ep,
+                             "--timeout", "20")
+                 for name in ("uav", "R1", "R2", "R3")}
+        progress = Progress(port)
+        progress.wait_for(0.5, timeout=300, proc=world)
+        world.kill()
+        t0 = time.monotonic()
+        ended = {}
+        while len(ended) < len(nodes) and time.monotonic() - t0 < 10.0:
+            for name, p in nodes.items():
+                if name not in ended and p.poll() is not None:
+                    ended[name] = time.monotonic() - t0
+            time.sleep(0.02)
+    finally:
+        if progress is not None:
+            progress.close()
+        for p in [world, *nodes.values()]:
+            if p.poll() is None:
+                p.kill()
+    assert set(ended) == set(nodes) and max(ended.values()) <= 2.0, ended
+    for name, p in nodes.items():
+        assert p.returncode == 1
+        assert one_sentence(p.stderr.read()) == f"{name}: the world went away; stopping."
+
+
+def test_bad_input_is_one_sentence_and_exit_2(tmp_path):
+    r = subprocess.run([*CLI, "node", "ugv", "R9", "paper-3", "--connect", "tcp/127.0.0.1:1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert one_sentence(r.stderr) == "airground: R9 is not a UGV of paper-3; its UGVs are R1 .. R3."
+    r = subprocess.run([*CLI, "node", "uav", "paper-3", "--connect", "localhost"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "is not a Zenoh endpoint" in one_sentence(r.stderr)
+    r = subprocess.run([*CLI, "launch", "paper-3", "--speed", "0", "--out", str(tmp_path / "x")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--speed" in one_sentence(r.stderr)
+
+
+def test_a_node_that_cannot_reach_the_world_says_so_within_10_s():
+    port = free_port()  # nobody listens there
+    t0 = time.monotonic()
+    r = subprocess.run([*CLI, "node", "ugv", "R1", "paper-3", "--connect", f"tcp/127.0.0.1:{port}"],
+                       capture_output=True, text=True, timeout=60)
+    assert time.monotonic() - t0 < 10.0
+    assert r.returncode == 1
+    assert one_sentence(r.stderr).startswith(f"airground: nothing answers at tcp/127.0.0.1:{port}")
+
+
+def test_a_second_node_of_a_running_name_or_of_another_run_is_refused(tmp_path):
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    world = _node("world", "paper-3", "--listen", ep, "--out", str(tmp_path / "w"), "--wait", "60")
+    r1 = None
+    try:
+        time.sleep(1.0)
+        r1 = _node("ugv", "R1", "paper-3", "--connect", ep, "--timeout", "20")
+        time.sleep(3.0)
+        cases = [(["ugv", "R1", "paper-3"], "airground: R1 is already running on this network."),
+                 (["ugv", "R2", "paper-3", "--seed", "7"],
+                  "airground: R2 was started with another scenario or seed than the world's (paper-3, seed 0)."),
+                 (["ugv", "R2", "paper-3", "--clock", "lockstep"],
+                  "airground: the world runs --clock wall; start R2 with --clock wall.")]
+        for args, sentence in cases:
+            r = subprocess.run([*CLI, "node", *args, "--connect", ep, "--timeout", "20"], capture_output=True,
+                               text=True, timeout=60)
+            assert r.returncode == 2 and one_sentence(r.stderr) == sentence, r.stderr
+        assert r1.poll() is None  # the first R1 is still there, waiting for its team
+    finally:
+        for p in (world, r1):
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in (world, r1):
+            if p is not None:
+                p.wait(timeout=30)
