@@ -146,6 +146,68 @@ def test_deploy_defines_no_kernel():
 
 # Lockstep: the same run as in process, byte for byte.
 
+class _QuietNode:
+    """A network that carries nothing (for a world driven from the test)."""
+
+    def __init__(self, name, keys, run, listen, connect):
+        self.keys, self.run = keys, run
+        self.alive, self.ready, self.gone = set(), set(), set()
+        self.session = type("Session", (), {"declare_queryable": lambda self, key, handler: type(
+            "Queryable", (), {"undeclare": lambda self: None})()})()
+
+    def subscribe(self, key):
+        pass
+
+    def declare_alive(self):
+        pass
+
+    def put(self, key, data, attachment=None):
+        pass
+
+    def next(self, timeout):
+        return None
+
+    def stats(self):
+        return {}
+
+    def close(self):
+        pass
+
+
+def test_lockstep_world_undoes_the_uav_steps_of_a_step_that_ends_in_a_collision(monkeypatch):
+    """The world exchanges the UAV's steps while the UGVs decide; when the UGVs' part of the step is a
+    collision, the engine never ran those UAV steps, so the world undoes them: its UAV log is then the engine's
+    of a run stopped at that step."""
+    from airground.brain.uav import uav_control, uav_mission
+    from airground.deploy import uav_node, wire
+    from airground.deploy import world as world_module
+    from airground.sim import engine
+    from airground.sim.build import uav_params
+
+    sc = load_scenario("paper-3").replace(duration=1.0)
+    monkeypatch.setattr(world_module, "Node", _QuietNode)
+    w = world_module.World(sc, sc.seed, "lockstep", 1.0, wire.Keys(), "tcp/127.0.0.1:0", 1.0, log=lambda s: None)
+    mem, path, p, out = uav_node.new_memory(), uav_node.flight_plan(sc), uav_params(sc), np.zeros(1, BROADCAST)
+
+    def uav_answers(n, t_mission):
+        x = w.state.uav.x.copy()
+        uav_mission(t_mission, mem[0], x, path, p, out)
+        clipped = uav_control(n * w.uav_dt, mem[0], x, path, p)
+        w.uav_reply = wire.decode(wire.pack_uav_command(w.run, n * w.uav_dt, n, mem[0], clipped), w.run)[2]
+
+    monkeypatch.setattr(w, "_uav_state", uav_answers)
+    monkeypatch.setattr(w, "_wait_ugvs", lambda k, t: {i: (0.0, 0.0, 0, 3) for i in range(3)})
+    real = engine.separation
+    monkeypatch.setattr(engine, "separation", lambda world, cw, st: int(st["k"]) == 20 or real(world, cw, st))
+    w._run_lockstep()
+    assert int(w.st["status"]) == engine.COLLISION and int(w.st["k"]) == 20
+    ref = engine.init(sc.replace(duration=0.2))
+    engine.step(ref, 100)
+    got = np.concatenate([part[2] for part in w.state.parts])
+    want = np.concatenate([part[2] for part in ref.parts])
+    assert np.array_equal(got, want) and int(w.st["sat_steps"]) == int(ref.st[0]["sat_steps"])
+
+
 def test_lockstep_matches_in_process_and_refuses_messages_of_another_run_or_version(tmp_path):
     """A short paper-3 while a stranger on the network sends status messages and broadcasts of another run,
     of another wire version and damaged ones: they are counted, not applied."""

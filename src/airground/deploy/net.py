@@ -6,6 +6,7 @@ but the world connect to the world's endpoint; gossip tells each the others' end
 """
 
 import json
+import os
 import queue
 import re
 import resource
@@ -14,6 +15,14 @@ import time
 
 from ..brain.records import WireError
 from . import wire
+
+# Zenoh's runtimes (RX, TX, acceptor, network) handed over to one application worker: a node's traffic is a few
+# hundred small messages a second, and fewer threads to wake per message cost 2-3x less CPU (measured: a
+# 1 kHz ping-pong, 93 and 57 us of CPU per message against 186 and 160 us), which is what lets a team hold real
+# time on a small machine. Set ZENOH_RUNTIME to override; it is read when the first session opens.
+RUNTIME = ("(rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app), "
+           "app: (worker_threads: 1, max_blocking_threads: 1))")
+os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
 
 ENDPOINT = re.compile(r"^(tcp|udp|tls|quic)/(\[[0-9a-fA-F:.]+\]|[^\s:/\[\]]+):\d{1,5}$")
 LOOPBACK_ANY = "tcp/127.0.0.1:0"

@@ -257,9 +257,9 @@ class World:
                 self.sent_at_ugv[i] = time.monotonic()
                 self.node.put(self.keys.sensed(self.names[i]), data)
 
-    def _apply_ugv(self, t: float, cmds: dict) -> bool:
-        """The UGVs' commands of this step (index -> (u1, u2, phase, team)), failures, separation, log. False if
-        the run stopped (a collision)."""
+    def _apply_ugv(self, t: float, cmds: dict, stop: bool = True) -> bool:
+        """The UGVs' commands of this step (index -> (u1, u2, phase, team)), failures, separation, log. False on
+        a collision (the run then stops, here unless stop is false)."""
         s = self.state
         w, mem, st, cw = s.world, s.mem, self.st, s.cw
         for i, (u1, u2, phase, team) in cmds.items():
@@ -282,7 +282,8 @@ class World:
         if engine.separation(w, cw, st):
             st["collisions"] += 1
             st["status"] = engine.COLLISION
-            self._stop()
+            if stop:
+                self._stop()
             return False
         if int(st["k"]) % s.logs.ugv_every == 0:
             engine.log_ugv(st, t, w, mem, s.logs)
@@ -393,7 +394,10 @@ class World:
                 if w.talking[i] and self.cmds[i] is not None and self.cmds[i]["k"] == k}
 
     def _run_lockstep(self) -> None:
-        st, n_sub = self.st, self.n_sub
+        """The engine's control step (run_steps), with one liberty that changes no number: the UAV's steps,
+        which do not depend on the UGVs, are exchanged while the UGVs decide, and undone if the UGVs' part of
+        the step ends the run (the engine stops before the UAV's steps then)."""
+        st, n_sub, s = self.st, self.n_sub, self.state
         while st["status"] == engine.RUNNING:
             if self.stop_flag:
                 return
@@ -404,17 +408,21 @@ class World:
             if rec is None:
                 return
             self._sense(t, int(rec["n_bcast"]), publish=True)
-            cmds = self._wait_ugvs(k, t)
-            if self.stop_flag:  # finish this step with the commands that came in, the others held
-                cmds = self._held(k)
-            if not self._apply_ugv(t, cmds):
-                return
+            before = (s.uav.x.copy(), s.uav.mem.copy(), int(st["sat_steps"]), int(st["n_uav_log"]), int(st["n_bcast"]))
             self._apply_uav(0, rec, t)
             for sub in range(1, n_sub):
                 n = k * n_sub + sub
-                tu = n * self.uav_dt
-                self._uav_state(n, tu)
+                self._uav_state(n, n * self.uav_dt)
                 self._apply_uav(sub, None if self.stop_flag else self._wait_uav(n), t)
+            cmds = self._wait_ugvs(k, t)
+            if self.stop_flag:  # finish this step with the commands that came in, the others held
+                cmds = self._held(k)
+            if not self._apply_ugv(t, cmds, stop=False):
+                s.uav.x[:] = before[0]
+                s.uav.mem[:] = before[1]
+                st["sat_steps"], st["n_uav_log"], st["n_bcast"] = before[2:]
+                self._stop()
+                return
             self._end_step()
             self._progress(t)
 
