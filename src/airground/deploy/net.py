@@ -209,9 +209,17 @@ class Node:
             self.next(0.05)
         self.declare_ready()
 
+    def mark_run(self) -> None:
+        """The run starts now: CPU and wall time are also counted from here (run_cpu_s, run_wall_s)."""
+        self._run_mark = (cpu_seconds(), time.monotonic())
+
     def stats(self) -> dict:
-        return {"node": self.name, **self.counts, "cpu_s": cpu_seconds() - self.cpu_start,
-                "wall_s": time.monotonic() - self.t_start}
+        out = {"node": self.name, **self.counts, "cpu_s": cpu_seconds() - self.cpu_start,
+               "wall_s": time.monotonic() - self.t_start}
+        mark = getattr(self, "_run_mark", None)
+        if mark is not None:
+            out.update(run_cpu_s=cpu_seconds() - mark[0], run_wall_s=time.monotonic() - mark[1])
+        return out
 
     def refused_sentence(self) -> str | None:
         r = self.counts["refused"]

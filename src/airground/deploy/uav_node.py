@@ -97,6 +97,7 @@ def _loop(node: Node, sc, lockstep: bool, log) -> int:
                 counts["skipped"] += 1
             pending = rec
 
+    node.mark_run()
     while not stopped:
         item = node.next(0.2)
         if item is None:

@@ -137,6 +137,7 @@ def _loop(node: Node, sc, i: int, n: int, seed: int, lockstep: bool, log) -> int
                     out.append(j)
         return out
 
+    node.mark_run()
     while not stopped:
         if pending is None:
             item = node.next(0.2)

@@ -552,6 +552,7 @@ class World:
 
     def run_mission(self) -> None:
         self.t_wall_start = time.monotonic()
+        self.node.mark_run()
         if self.lockstep:
             self._run_lockstep()
         else:
