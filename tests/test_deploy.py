@@ -265,12 +265,14 @@ def test_lockstep_paper_3_is_byte_identical_to_airground_run(tmp_path, paper3):
 
 
 @pytest.mark.slow
-def test_lockstep_lossy_links_is_byte_identical_to_airground_run(tmp_path):
-    """Loss, jitter, a range limit and an outage, applied at each receiver from the seeded draws: the whole
-    run (not shortened)."""
-    r = launch("lossy-links", tmp_path / "deployed", "--clock", "lockstep")
+@pytest.mark.parametrize("name", ["lossy-links", "failure"])
+def test_lockstep_lossy_links_and_a_failure_are_byte_identical_to_airground_run(tmp_path, name):
+    """lossy-links: loss, jitter, a range limit and an outage, applied at each receiver from the seeded draws,
+    over the whole run (not shortened). failure: R2 fails at 20 s (the world tells its node, which falls
+    silent), the others notice and space for five."""
+    r = launch(name, tmp_path / "deployed", "--clock", "lockstep")
     assert r.returncode == 0, r.stderr
-    assert_same_files(in_process("lossy-links", tmp_path / "in-process"), tmp_path / "deployed")
+    assert_same_files(in_process(name, tmp_path / "in-process"), tmp_path / "deployed")
 
 
 # Wall clock.

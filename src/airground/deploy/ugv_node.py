@@ -150,8 +150,9 @@ def _loop(node: Node, sc, i: int, n: int, seed: int, lockstep: bool, log) -> int
         rec, talking, rows = pending
         pending = None
         k, t = int(rec["k"]), rec["t"]
-        masks[k] = talking
-        masks.pop(k - rx.n_slots - 2, None)
+        if lockstep:  # who talked at each step, for the steps a status may still be due from
+            masks[k] = talking
+            masks.pop(k - rx.n_slots - 2, None)
         if int(rec["flags"]) & wire.FLAG_FAILED:
             if not failed:
                 ugv_fail(mem)

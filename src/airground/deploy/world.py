@@ -77,7 +77,7 @@ class World:
         self.uav_arrival = -math.inf
         self.bcasts: dict[int, np.void] = {}
         self.node_stats: dict[str, dict] = {}
-        self.detected: list[dict] = []  # failures the world detected: {"ugv", "at", "how"}
+        self.detected: list[dict] = []  # failures the world detected: {"ugv", "at", "how", "detected_at"}
         self.sent_at_ugv = np.zeros(self.n)  # wall time each UGV's sensed message of the step went out
         self.sent_at_uav = {}
         self.rtt_ugv: list[float] = []
@@ -165,7 +165,9 @@ class World:
                 if int(rec["k"]) == int(self.st["k"]) and len(self.rtt_ugv) < MAX_SAMPLES:
                     self.rtt_ugv.append(item[3] - self.sent_at_ugv[j])
         elif key == keys.broadcast:
-            if kind == wire.KIND_BROADCAST:
+            if kind != wire.KIND_BROADCAST or sender != -1:
+                self.node.refuse_sender()
+            else:
                 a = item[2]
                 number = int.from_bytes(a, "little") if a is not None and len(a) == 8 else len(self.bcasts)
                 self.bcasts[number] = rec
