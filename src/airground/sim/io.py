@@ -42,6 +42,7 @@ class ResultsFolderError(ValueError):
 # <name>.png). Temporary files are hidden: ".<name>.<random>.tmp" and ".<stem>.<random>.part.<suffix>".
 RUN_FILES = ("summary.json", "ugv.csv", "uav.csv", "broadcasts.csv", "tracking.csv", "scenario.toml")
 VIEW_FILES = ("index.html", "mission.mp4", "mission.gif", "mission.mcap", "mission.rrd")
+DEPLOY_FILES = ("deploy.json",)  # a deployed run's clock, latencies and counters (airground.deploy.world)
 _TEMPORARY = re.compile(r"\..+\.(tmp|part\.[A-Za-z0-9]+)\Z")
 MAX_FOLDER_NAME = 200  # bytes: a results folder's name, leaving room for its hidden siblings' suffixes
 
@@ -49,7 +50,7 @@ MAX_FOLDER_NAME = 200  # bytes: a results folder's name, leaving room for its hi
 def _airground_names() -> set:
     from ..report.figures import FIGURES
 
-    return {*RUN_FILES, *VIEW_FILES, *(f"{name}.png" for name in FIGURES)}
+    return {*RUN_FILES, *VIEW_FILES, *DEPLOY_FILES, *(f"{name}.png" for name in FIGURES)}
 
 
 def foreign_entries(folder: Path) -> list[str]:
