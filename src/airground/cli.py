@@ -245,7 +245,6 @@ def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
 
 
 def _cmd_run(args) -> int:
-    from .metrics import summary
     from .report.progress import RunProgress
     from .sim.engine import simulate
     from .sim.io import DamagedRunError, ResultsWriter, drawable, save_files
@@ -275,14 +274,7 @@ def _cmd_run(args) -> int:
             if saving is not None:
                 saving.done()
             held = signals.release()
-        s = summary(result)
-        tf = f"formation at {s['t_formation']:.2f} s" if s["t_formation"] is not None else "no formation"
-        print(f"{sc.name}: {s['status']} at t = {s['t_end']:.2f} s ({tf}), {s['n_ugv']} UGVs, seed {s['seed']}")
-        if result.diverged_vehicle:
-            print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
-        if result.stall:
-            print(f"stalled: {result.stall}")
-        print(format_table(s, sc.paper))
+        s = _print_outcome(result)
         if held:
             print(f"airground: stopped by a signal while saving; the run is whole in {out}/, its figures and "
                   f"logs were not drawn ('airground figures {out}' draws them).", file=sys.stderr)
@@ -309,8 +301,8 @@ def _cmd_run(args) -> int:
     return 0 if s["status"] == "done" else 1
 
 
-def _print_run(result, out: Path, args) -> int:
-    """The outcome line and the table of a saved run, its views, and the exit code of run and launch."""
+def _print_outcome(result) -> dict:
+    """Print a run's outcome line (with why it diverged or stalled) and its table; returns its summary."""
     from .metrics import summary
 
     sc = result.scenario
@@ -322,6 +314,12 @@ def _print_run(result, out: Path, args) -> int:
     if result.stall:
         print(f"stalled: {result.stall}")
     print(format_table(s, sc.paper))
+    return s
+
+
+def _print_run(result, out: Path, args) -> int:
+    """The outcome line and the table of a saved run, its views, and the exit code of launch."""
+    s = _print_outcome(result)
     _write_views(result, out, figures=not args.no_figures, animate=args.animate, gif=args.gif, mcap=args.mcap,
                  rerun=args.rerun, quiet=getattr(args, "quiet", False))
     print(f"wrote {out}/")
@@ -839,7 +837,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("node", help="run one robot's brain, or the world, as a process on a Zenoh network "
                                     "(docs/deploy.md; extra 'deploy')")
-    roles = p.add_subparsers(dest="role", required=True, parser_class=_Parser)
+    roles = p.add_subparsers(dest="role", required=True, parser_class=_Parser,
+                             help="which node: ugv (one UGV's brain), uav (the UAV's) or world (the bodies)")
     for role, text in (("ugv", "one UGV's brain"), ("uav", "the UAV's brain (mission side and controller)"),
                        ("world", "the stand-in for the robots' bodies: plants, sensing, the medium's failures, "
                                  "the results folder")):
@@ -871,10 +870,10 @@ def build_parser() -> argparse.ArgumentParser:
         r.set_defaults(func=_cmd_node)
     p = sub.add_parser("launch", help="run a scenario with every robot in its own process over Zenoh on loopback, "
                                       "print the table of final errors and write the results (extra 'deploy')")
-    p.add_argument("scenario", help="a built-in scenario name (see 'airground list') or a scenario file")
-    p.add_argument("--out", help="results directory (default results/<scenario name>/)")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--force", action="store_true", help="replace an existing results directory")
+    p.add_argument("scenario", help="a built-in scenario name (see 'airground list') or a scenario file (.toml)")
+    p.add_argument("--out", metavar="DIR", help="results folder (default: results/<scenario name>/)")
+    p.add_argument("--seed", type=int, help="random seed, an integer from 0 to 2^63 - 1 (default: the scenario's)")
+    p.add_argument("--force", action="store_true", help="replace a results folder that already holds a run")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     p.add_argument("--animate", action="store_true", help="also write mission.mp4")
     p.add_argument("--gif", action="store_true", help="with --animate: a GIF instead of an MP4")
@@ -883,10 +882,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
                    help="wall: every node in real time; lockstep: the world waits for every command of each step, "
                         "and the results are airground run's, byte for byte (default wall)")
-    p.add_argument("--speed", type=float, default=1.0, help="wall clock: run this many times faster than real time")
-    p.add_argument("--prefix", default="airground", help="the team's key-expression prefix (default airground)")
-    p.add_argument("--port", type=int, help="the world's loopback port (default: a free one)")
-    p.add_argument("--wait", type=float, default=120.0, help="how long the world waits for the nodes to come up, s")
+    p.add_argument("--speed", type=float, default=1.0, help="wall clock: run this many times faster than real time (default: 1)")
+    p.add_argument("--prefix", default="airground", help="the team's Zenoh key-expression prefix (default: airground)")
+    p.add_argument("--port", type=int, help="the world's loopback TCP port (default: a free one)")
+    p.add_argument("--wait", type=float, default=120.0, help="how long the world waits for the nodes to come up, s (default: 120)")
     p.add_argument("--patience", type=float, default=0.1,
                    help="wall clock: how long the world waits for a late UGV command, s of wall time (default 0.1)")
     p.set_defaults(func=_cmd_launch)
