@@ -882,10 +882,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
                    help="wall: every node in real time; lockstep: the world waits for every command of each step, "
                         "and the results are airground run's, byte for byte (default wall)")
-    p.add_argument("--speed", type=float, default=1.0, help="wall clock: run this many times faster than real time (default: 1)")
-    p.add_argument("--prefix", default="airground", help="the team's Zenoh key-expression prefix (default: airground)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="wall clock: run this many times faster than real time (default: 1)")
+    p.add_argument("--prefix", default="airground",
+                   help="the team's Zenoh key-expression prefix (default: airground)")
     p.add_argument("--port", type=int, help="the world's loopback TCP port (default: a free one)")
-    p.add_argument("--wait", type=float, default=120.0, help="how long the world waits for the nodes to come up, s (default: 120)")
+    p.add_argument("--wait", type=float, default=120.0,
+                   help="how long the world waits for the nodes to come up, s (default: 120)")
     p.add_argument("--patience", type=float, default=0.1,
                    help="wall clock: how long the world waits for a late UGV command, s of wall time (default 0.1)")
     p.set_defaults(func=_cmd_launch)
