@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 
 FRONT_END = {"cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swarm.py", "sim/io.py", "env/__init__.py",
-             "env/core.py", "env/expert.py", "env/formation.py", "env/parallel.py", "env/render.py"}
+             "env/core.py", "env/expert.py", "env/formation.py", "env/parallel.py", "env/render.py", "env/views.py"}
 
 
 def configure() -> None:

@@ -14,7 +14,7 @@ from ..sim.result import Status
 from . import kernels
 from .core import MAX_SEED, TeamRun, as_scenario, copy_state, env_params, start_poses
 from .kernels import new_extras, obs_size, team_of
-from .render import Renderer
+from .views import RunViews
 
 _ENDED = (int(Status.DONE), int(Status.COLLISION), int(Status.DIVERGED), int(Status.INTERRUPTED))
 
@@ -26,7 +26,7 @@ def _spaces(sc, action: str, obs_dim: int):
     return (spaces.Box(-np.inf, np.inf, (n, obs_dim), np.float32), spaces.Box(-lim, lim, dtype=np.float64))
 
 
-class FormationEnv(gym.Env):
+class FormationEnv(RunViews, gym.Env):
     """One airground team as a Gymnasium environment: observation (N, D) float32, one row per UGV; action
     (N, 2) float64, a command (u1, u2) per UGV (or a desired velocity, action="velocity"; a NaN row lets
     that UGV's brain drive); reward the sum of the UGVs' rewards. Terminated on DONE, a collision, a
@@ -63,30 +63,6 @@ class FormationEnv(gym.Env):
     def _info(self):
         run = self.run
         return {"status": run.status.label, "t": run.t, "phase": run.phases(), "agent_rewards": run.rew.copy()}
-
-    def state(self):
-        """The global state (TeamRun.global_state)."""
-        return self.run.global_state()
-
-    def result(self):
-        """The episode's SimResult (TeamRun.result)."""
-        return self.run.result()
-
-    @property
-    def engine_state(self):
-        return self.run.state
-
-    def render(self):
-        if self.render_mode is None:
-            return None
-        if self._renderer is None:
-            self._renderer = Renderer(self.scenario)
-        return self._renderer.draw(self.run)
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
 
 class FormationVectorEnv(VectorEnv):

@@ -10,10 +10,10 @@ except ImportError as e:  # pragma: no cover - the rl extra brings it
     raise ImportError("airground.env.parallel_env needs PettingZoo: pip install 'airground[rl]'") from e
 
 from .core import TeamRun
-from .render import Renderer
+from .views import RunViews
 
 
-class AirGroundParallelEnv(ParallelEnv):
+class AirGroundParallelEnv(RunViews, ParallelEnv):
     """A PettingZoo ParallelEnv of one airground team: the agents R1..Rn are the UGVs (see airground.env for
     observations, actions, rewards and endings)."""
 
@@ -87,28 +87,3 @@ class AirGroundParallelEnv(ParallelEnv):
         phases = run.phases()
         idx = self._index
         return {ag: {"phase": phases[idx[ag]], "status": status, "t": t} for ag in agents}
-
-    def state(self):
-        """The global state (for centralised critics): TeamRun.global_state."""
-        return self.run.global_state()
-
-    def result(self):
-        """The episode's SimResult (TeamRun.result): airground's metrics, figures and reports work on it."""
-        return self.run.result()
-
-    @property
-    def engine_state(self):
-        """The engine's state of the current episode (sim.engine.State)."""
-        return self.run.state
-
-    def render(self):
-        if self.render_mode is None:
-            return None
-        if self._renderer is None:
-            self._renderer = Renderer(self.scenario)
-        return self._renderer.draw(self.run)
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
