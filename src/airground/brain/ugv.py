@@ -83,7 +83,7 @@ def ugv_step(t, mem, uav, inbox, sensed, c):
     return ugv_decide(t, mem, inbox, team, parked, sensed, c)
 
 
-@kernel
+@kernel(inline="always")
 def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     """ugv_step after receiving: team is how many UGVs it counts in the team, parked how many messages of
     the inbox say parked with that team (brain.inbox.receive). Phase transition, commands and the reference

@@ -298,14 +298,17 @@ def closest_pair_below(pos, radius, grid):
     return best if best < radius else math.inf
 
 
-@kernel
+@kernel(_nrt=False)
 def gather(i, px, py, radius, pos, grid, out):
     """The one walk of the grid that every sensing query filters: [dx, dy, distance, index, vx, vy] of every
     other robot closer than radius to (px, py), into out (K, 6) (vx, vy from pos[:, 2:4] when pos has
     them, else 0), in the grid's order.
 
     Returns (m, nearest): how many there are (when m > K only the first K rows were written: gather again
-    into K >= m rows) and the distance to the nearest of them (inf if none)."""
+    into K >= m rows) and the distance to the nearest of them (inf if none).
+
+    Compiled without reference counting (it allocates nothing, nor may what it calls): it runs for every
+    robot at every step, and counting the references of its six arrays cost more than the walk itself."""
     keys, order, meta, table = grid
     lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, radius, meta)
     velocities = pos.shape[1] >= 4

@@ -111,9 +111,11 @@ def _log_uav(st, t, x, m, logs):
 
 
 @kernel
-def _uav_mission(st, t, uav, cu, medium):
-    """The UAV's mission side at t; a broadcast it sends goes into the log the medium delivers from."""
-    if uav_mission(t, uav.mem[0], uav.x, uav.path, cu, medium.bcast[st.n_bcast:]):
+def _uav_mission(st, t, uav, cu, bcast):
+    """The UAV's mission side at t; a broadcast it sends goes into the log the medium delivers from (bcast,
+    passed alone: it runs at every UAV step, and a compiled call counts a reference to each array it is
+    passed)."""
+    if uav_mission(t, uav.mem[0], uav.x, uav.path, cu, bcast[st.n_bcast:]):
         st.n_bcast += 1
 
 
@@ -163,13 +165,12 @@ def _grid_of_positions(world, c):
                    meta, table)
 
 
-@kernel
+@kernel(inline="always")
 def _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, override, command, near,
                       obstacles, c):
     """UGV i senses the others (the world's sensor: every UGV within its sensing radius, in near, or in a
     larger buffer for a crowd) and its brain decides; the command applied is the brain's unless a host
-    replaced it. (The world's arrays come one by one: a call that takes the whole World costs more than the
-    decision of a small team.)"""
+    replaced it."""
     m, near_d = gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, sgrid, near)
     if m > near.shape[0]:
         near = np.empty((m, 6))
@@ -184,17 +185,32 @@ def _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nea
     u[i, 1] = u2
 
 
+@kernel
+def _decide_range(lo, hi, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, talking, override, command,
+                  near, obstacles, c):
+    """The working UGVs lo .. hi - 1 sense and decide from the same inbox. (One call for a range of UGVs: a
+    compiled call costs two atomic reference counts per array it is passed, more than a small team's
+    decision, so the per-UGV step is inlined here and called once per range.)"""
+    for i in range(lo, hi):
+        if talking[i]:
+            _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, override, command,
+                              near, obstacles, c)
+
+
+RANGE = 32  # UGVs a thread takes at a time when they decide in parallel
+
+
 @kernel(parallel=True)
 def _decide_in_parallel(t, mem, pos, phase, team_of, sent, valid, rgrid, slots, team, parked, pose, u, nearest, fail_t,
                         talking, sensed, sgrid, near, override, command, snapshot, obstacles, cs):
     # numba's parallel loops take flat tuples and arrays only: the inbox and the world are put together again
     # inside, and the parameter record comes as an array of one.
-    for i in prange(mem.shape[0]):
-        if talking[i]:
-            c = cs[0]
-            inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots)
-            _sense_and_decide(i, t, mem, inbox, team, parked, pose, sensed, sgrid, nearest, u, override, command,
-                              near[get_thread_id()], obstacles, c)
+    n = mem.shape[0]
+    for r in prange((n + RANGE - 1) // RANGE):
+        c = cs[0]
+        inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots)
+        _decide_range(r * RANGE, min(n, (r + 1) * RANGE), t, mem, inbox, team, parked, pose, sensed, sgrid, nearest,
+                      u, talking, override, command, near[get_thread_id()], obstacles, c)
 
 
 @kernel
@@ -221,8 +237,9 @@ def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
             if world.talking[i]:
                 inbox = Inbox(ib.pos[i], ib.phase[i], ib.team[i], ib.t[i], medium.valid, medium.rgrid, medium.slots)
                 team, parked = ugv_receive(t, mem[i], inbox, c)
-                _sense_and_decide(i, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest,
-                                  world.u, world.override, world.command, world.near[0], obstacles, c)
+                _decide_range(i, i + 1, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid,
+                              world.nearest, world.u, world.talking, world.override, world.command, world.near[0],
+                              obstacles, c)
         return
     # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
     slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
@@ -236,10 +253,8 @@ def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
     if cw.parallel:
         decide_all(t, mem, inbox, team, parked, world, obstacles, cs)
     else:
-        for i in range(n):
-            if world.talking[i]:
-                _sense_and_decide(i, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest,
-                                  world.u, world.override, world.command, world.near[0], obstacles, c)
+        _decide_range(0, n, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest, world.u,
+                      world.talking, world.override, world.command, world.near[0], obstacles, c)
 
 
 @kernel
@@ -328,7 +343,7 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
         t = k * dt
         for i in range(n):
             world.talking[i] = t < world.fail_t[i]
-        _uav_mission(st, t, uav, cu, medium)
+        _uav_mission(st, t, uav, cu, medium.bcast)
         # The UAV's broadcasts that have reached each working UGV.
         newest_broadcasts(medium.bcast, st.n_bcast, t, medium.last, medium.got, medium.seed, medium.outages, cl)
         for i in range(n):
@@ -364,7 +379,7 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
         for sub in range(n_sub):
             tu = (k * n_sub + sub) * uav_dt
             if sub > 0:
-                _uav_mission(st, tu, uav, cu, medium)
+                _uav_mission(st, tu, uav, cu, medium.bcast)
             st.sat_steps += uav_control(tu, uav.mem[0], uav.x, uav.path, cu) > 0
             if sub == 0 and k % logs.uav_every == 0:
                 _log_uav(st, t, uav.x, uav.mem[0], logs)
