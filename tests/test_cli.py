@@ -73,6 +73,7 @@ def test_a_quick_job_shows_no_bar(monkeypatch):
     assert term.getvalue() == ""
 
 
+@pytest.mark.slow
 def test_figures_and_animation_bars(no_delay, paper3, tmp_path, monkeypatch):
     from airground.report import write_animation, write_figures
 
@@ -109,6 +110,7 @@ def test_compile_notice_whenever_numba_compiles(capsys):
     assert capsys.readouterr().err.splitlines() == [COMPILING]
 
 
+@pytest.mark.slow
 def test_no_compile_notice_from_a_warm_cache(tmp_path):
     """A fresh process that loads every kernel from the cache says nothing about compiling."""
     for k in range(2):  # the first may compile (a cold cache), the second must not
@@ -174,6 +176,7 @@ def test_readme_commands_parse_and_say_how_to_reach_them():
     assert ". .venv/bin/activate" in text and ".venv/bin/airground" in text
 
 
+@pytest.mark.slow
 def test_readme_first_steps_in_a_fresh_shell(tmp_path):
     """In a fresh shell with a bare PATH, activating the venv gives 'airground'; the README's own scenario
     file comes from 'airground new' and runs."""

@@ -165,6 +165,7 @@ def test_a_timeout_edited_to_done_fails_the_check(run, capsys):
     ({"status": "diverged"}, ["status diverged but the final logged state is finite"]),
     ({"status": "interrupted"}, ["status interrupted but the logs reach duration"]),
 ])
+@pytest.mark.slow
 def test_check_recomputes_the_summary_from_the_logs(run, capsys, changes, words):
     assert run_cli(["check", str(run)], capsys)[1].out.count("PASS  summary") == 1  # the honest run agrees
     edit_summary(run / "summary.json", **changes)
@@ -221,6 +222,7 @@ def test_a_diverged_run_breaks_a_rule_and_has_nothing_to_draw(diverged, capsys):
         refused(capsys, [argv[0], str(diverged), *argv[1:]], "ugv.csv", "diverged", "nothing to draw")
 
 
+@pytest.mark.slow
 def test_a_run_that_diverged_late_is_drawn_up_to_its_last_finite_state(run, capsys):
     # The last logged time of R1 (and the UAV) become NaN, as a run that diverged there ends.
     edit_summary(run / "summary.json", status="diverged", diverged_vehicle="R1")
@@ -244,6 +246,7 @@ def test_a_run_that_diverges_at_once_is_saved_without_figures(tmp_path, monkeypa
     assert not list(out.glob("*.png")) and not list(out.glob("mission.*"))
 
 
+@pytest.mark.slow
 def test_a_view_that_cannot_be_written_is_one_sentence(run, capsys):
     (run / "distances.png").mkdir()  # a folder where a figure goes
     (run / "mission.gif").mkdir()

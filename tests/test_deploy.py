@@ -208,6 +208,7 @@ def test_lockstep_world_undoes_the_uav_steps_of_a_step_that_ends_in_a_collision(
     assert np.array_equal(got, want) and int(w.st["sat_steps"]) == int(ref.st[0]["sat_steps"])
 
 
+@pytest.mark.slow
 def test_lockstep_matches_in_process_and_refuses_messages_of_another_run_or_version(tmp_path):
     """A short paper-3 while a stranger on the network sends status messages and broadcasts of another run,
     of another wire version and damaged ones: they are counted, not applied."""
@@ -334,6 +335,7 @@ def test_a_ugv_node_killed_mid_run_is_a_failure_and_the_others_respace(tmp_path)
     assert np.all(r.ugv_phase[r.ugv_t >= d["detected_at"], 1] == FAILED)
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_path):
     port = free_port()
     out = tmp_path / "deployed"
@@ -367,6 +369,7 @@ def _node(*args):
     return subprocess.Popen([*CLI, "node", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+@pytest.mark.slow
 def test_every_node_ends_within_2_s_of_the_world_going_away(tmp_path):
     path = scenario_file(tmp_path, "paper-3", duration=120.0)
     port = free_port()
@@ -401,6 +404,7 @@ def test_every_node_ends_within_2_s_of_the_world_going_away(tmp_path):
         assert one_sentence(p.stderr.read()) == f"{name}: the world went away; stopping."
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_sentence_and_exit_2(tmp_path):
     r = subprocess.run([*CLI, "node", "ugv", "R9", "paper-3", "--connect", "tcp/127.0.0.1:1"],
                        capture_output=True, text=True, timeout=60)
@@ -414,6 +418,7 @@ def test_bad_input_is_one_sentence_and_exit_2(tmp_path):
     assert r.returncode == 2 and "--speed" in one_sentence(r.stderr)
 
 
+@pytest.mark.slow
 def test_a_node_that_cannot_reach_the_world_says_so_within_10_s():
     port = free_port()  # nobody listens there
     t0 = time.monotonic()
@@ -424,6 +429,7 @@ def test_a_node_that_cannot_reach_the_world_says_so_within_10_s():
     assert one_sentence(r.stderr).startswith(f"airground: nothing answers at tcp/127.0.0.1:{port}")
 
 
+@pytest.mark.slow
 def test_a_second_node_of_a_running_name_or_of_another_run_is_refused(tmp_path):
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"

@@ -47,6 +47,7 @@ def _random_actions(env, rng, agents):
     return {a: rng.uniform(env.action_space(a).low, env.action_space(a).high) for a in agents}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("action", ["command", "velocity"])
 def test_the_parallel_env_passes_the_pettingzoo_api_test(action):
     parallel_api_test(parallel_env("paper-3", action=action), num_cycles=300)
@@ -74,6 +75,7 @@ def test_the_gymnasium_env_passes_check_env(action):
         check_env(gym.make(ENV_ID, scenario="paper-3", action=action).unwrapped)
 
 
+@pytest.mark.slow
 def test_gym_make_takes_a_builtin_name_a_file_or_a_scenario(tmp_path):
     import tomli_w
 

@@ -57,6 +57,7 @@ def _assert_interrupted_run(out, sc, stderr):
     assert not [f for f in os.listdir(out.parent) if f.startswith(".")]  # no lock, no fresh or old folder
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_leaves_a_valid_partial_result(tmp_path, signum):
     p, out, sc = _slow_run(tmp_path, extra=["--no-figures"] if signum == signal.SIGTERM else [])

@@ -40,6 +40,7 @@ def run(tmp_path_factory):
 
 # ---- figures ----------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_every_figure_is_a_readable_nonblank_png(run):
     assert [p.name for p in run["figures"]] == [f"{name}.png" for name in FIGURES]
     for path in run["figures"]:
@@ -307,6 +308,7 @@ def _drawn(fig):
     return fig
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper-5", "even-50"])
 def test_figures_and_animation_draw_without_a_matplotlib_warning(name, tmp_path, request):
     import warnings
@@ -318,6 +320,7 @@ def test_figures_and_animation_draw_without_a_matplotlib_warning(name, tmp_path,
         write_animation(result, tmp_path / "a.gif", max_frames=3)
 
 
+@pytest.mark.slow
 def test_a_big_team_has_a_colour_bar_and_no_legend_entry_per_ugv(even50):
     from matplotlib.collections import LineCollection
 
@@ -406,6 +409,7 @@ def test_snapshots_of_a_team_that_starts_near_the_target_are_spread_in_time(even
     assert times[2] > 10.0
 
 
+@pytest.mark.slow
 def test_report_of_a_big_team_folds_the_rows_per_ugv(even50, tmp_path):
     out = save_result(even50, tmp_path / "even-50")
     page = write_report(out).read_text()

@@ -66,6 +66,7 @@ def test_the_lock_is_held_from_before_the_run_to_the_last_file(tmp_path, monkeyp
     assert hidden(tmp_path) == []  # no lock, fresh or old folder left beside the run
 
 
+@pytest.mark.slow
 def test_two_concurrent_runs_one_wins_the_other_refuses(tmp_path):
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
@@ -192,6 +193,7 @@ def test_a_missing_extra_is_refused_before_the_run(tmp_path, capsys, monkeypatch
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_views_of_a_folder_a_run_is_writing_are_refused(paper3, tmp_path, capsys):
     out = save_result(paper3, tmp_path / "run")
     with ResultsWriter(out, force=True):

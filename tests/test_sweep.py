@@ -319,6 +319,7 @@ def test_every_metric_column_has_a_label_with_its_unit():
     assert key_unit("network.uav_delay_s") == "s" and key_unit("duration") == "s" and key_unit("nope.x") == ""
 
 
+@pytest.mark.slow
 def test_the_numbers_of_docs_sweep_md_are_current():
     """docs/sweep.md's measured part is what tools/sweep_doc.py makes from a run of delay-vs-team (300
     deterministic runs, in this process)."""
@@ -369,6 +370,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
 def test_the_workers_of_a_sweep_end_with_their_parent(tmp_path, how):
     import signal

@@ -102,6 +102,7 @@ def test_the_cli_table_sets_the_papers_pairs_beside_ours_by_label():
     assert ["R1", "R3"] not in ours and "R1-R3" in only  # the paper lists R1-R3; they are not our neighbours
 
 
+@pytest.mark.slow
 def test_summary_is_linear_in_the_team_size():
     from airground.scenario import scenario_from_dict
 
@@ -204,6 +205,7 @@ def test_huge_options_are_one_sentence(capsys, argv, words):
 
 # ---- memory and output size, before the run -----------------------------------------------------------------
 
+@pytest.mark.slow
 def test_the_estimate_bounds_what_a_run_takes(tmp_path):
     import subprocess
     import sys
@@ -235,6 +237,7 @@ def test_the_estimate_bounds_what_a_run_takes(tmp_path):
     ({"ugv.poses": circle(2000, 0.35 * 2000 / math.pi).tolist(), "formation.d_targ": 0.35 * 2000 / math.pi,
       "network.jitter_s": 3000.0, "network.ugv_timeout_s": 3001.0}, ["the ring of UGV messages"]),
 ])
+@pytest.mark.slow
 def test_a_run_too_big_for_the_machine_is_refused_before_it_starts(capsys, monkeypatch, tmp_path, change, words):
     import tomli_w
 
