@@ -243,6 +243,18 @@ class Node:
         except Exception:
             pass
 
+    def finish(self, stopped: str, counts: dict, log) -> int:
+        """A brain node's end: say why it stopped (the world went away) or send its counters, say what it
+        refused, and return the exit code (0 when the world told it to stop)."""
+        if stopped == "gone":
+            log(f"{self.name}: the world went away; stopping.")
+        else:
+            self.send_stats(counts)
+        sentence = self.refused_sentence()
+        if sentence:
+            log(sentence)
+        return 0 if stopped == "stop" else 1
+
     def close(self) -> None:
         try:
             for t in self._tokens:

@@ -118,11 +118,4 @@ def _loop(node: Node, sc, lockstep: bool, log) -> int:
         clipped = uav_control(rec["t"], m, x, path, p)
         node.put(keys.uav_cmd, wire.pack_uav_command(node.run, rec["t"], rec["n"], m, clipped))
         counts["steps"] += 1
-    if stopped == "gone":
-        log("uav: the world went away; stopping.")
-    else:
-        node.send_stats(counts)
-    sentence = node.refused_sentence()
-    if sentence:
-        log(sentence)
-    return 0 if stopped == "stop" else 1
+    return node.finish(stopped, counts, log)

@@ -189,14 +189,7 @@ def _loop(node: Node, sc, i: int, n: int, seed: int, lockstep: bool, log) -> int
         u1, u2 = ugv_step(t, mem, uav, inbox, sensed, c)
         node.put(cmd_key, wire.pack_ugv_command(i, node.run, t, k, u1, u2, mem["phase"], mem["team"]))
         counts["steps"] += 1
-    if stopped == "gone":
-        log(f"{name}: the world went away; stopping.")
-    else:
-        node.send_stats(counts)
-    sentence = node.refused_sentence()
-    if sentence:
-        log(sentence)
-    return 0 if stopped == "stop" else 1
+    return node.finish(stopped, counts, log)
 
 
 def _index(name: str, names: list[str]):
