@@ -43,6 +43,13 @@ def _engine_run(sc, seed):
     return state
 
 
+def _received_times(state):
+    """The send time of what each UGV last received from each (N, N), -1: nothing."""
+    from airground.sim import engine
+
+    return np.array([engine.received(state, i)[3] for i in range(state.scenario.n_ugv)])
+
+
 def _random_actions(env, rng, agents):
     return {a: rng.uniform(env.action_space(a).low, env.action_space(a).high) for a in agents}
 
@@ -108,7 +115,7 @@ def test_the_same_seed_gives_the_same_episode_and_another_seed_another_on_lossy_
             obs, rew, *_ = env.step(acts)
             trace.append(np.stack([obs[a] for a in env.possible_agents]))
             rewards.append(list(rew.values()))
-        return trace + [np.array(rewards)], env.engine_state.medium.inboxes.t.copy()
+        return trace + [np.array(rewards)], _received_times(env.engine_state)
 
     a, ia = episode(5)
     b, ib = episode(5)
@@ -303,7 +310,7 @@ def test_the_batch_resets_teams_that_ended_at_the_next_step():
         assert trunc.all()
         for b in range(2):
             assert np.array_equal(vec.states[b].world.pose, simulate(sc, seed=seeds[b]).final_poses)
-            assert np.array_equal(vec.states[b].medium.inboxes.t, _engine_run(sc, seeds[b]).medium.inboxes.t)
+            assert np.array_equal(_received_times(vec.states[b]), _received_times(_engine_run(sc, seeds[b])))
         vec.step(np.full((2, 5, 2), np.nan))  # the reset
     assert [s.seed for s in vec.states] != seeds
 

@@ -8,35 +8,123 @@ import pytest
 from airground import load_scenario, simulate
 from airground.brain.records import new_record
 from airground.metrics import summary, tracking
-from airground.network.links import LINK_PARAMS, deliver, new_inboxes, new_ring, publish
+from airground.network.links import (
+    LINK_PARAMS,
+    keep_silent,
+    link_delay,
+    lost,
+    new_ring,
+    publish,
+    receive_links,
+    track_moves,
+)
 from airground.scenario import delay_steps
 from helpers import final_formation, random_scenario
 
+DT = 0.01
 
-def _deliver_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, seed=0):
-    """Drive links.deliver for steps, UGVs 10 m apart in a row sending every step; return the step each
-    receiver's newest message from each sender was sent at, after every step (steps, n, n)."""
-    c = new_record(LINK_PARAMS, dt=0.01, ugv_delay=delay, loss=loss, jitter=jitter, ugv_range=reach,
-                   ugv_delay_steps=delay_steps(delay, 0.01))
-    n_slots = int(math.ceil((delay + jitter) / 0.01 - 1e-9)) + 1
-    ring, inboxes = new_ring(n_slots, n), new_inboxes(n)
+
+def _row(j, k, moving):
+    """Where UGV j is at step k: 10 m apart in a row, or (moving) swinging towards and away from the others."""
+    if not moving:
+        return j * 10.0, 0.0
+    return j * 10.0 + 6.0 * math.sin(0.01 * k * (j + 1)), 2.0 * math.cos(0.013 * k * (j + 2))
+
+
+def _received_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, seed=0, timeout=1.0, moving=False,
+                  silent=lambda j, k: False):
+    """Drive links.receive_links for steps, UGVs sending every step (but when silent(j, k)), with the ring the
+    engine keeps (it covers the timeout); return the step each receiver's newest message from each sender was
+    sent at, -1 none, at every step (steps, n, n)."""
+    c = new_record(LINK_PARAMS, dt=DT, ugv_delay=delay, loss=loss, jitter=jitter, ugv_range=reach,
+                   ugv_delay_steps=delay_steps(delay, DT))
+    n_slots = max(delay_steps(delay + jitter, DT) + 1, delay_steps(timeout, DT) + 2)
+    ring, moved = new_ring(n_slots, n), np.zeros(n_slots)
+    pos, phase, team, sent = np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
     out = np.empty((steps, n, n), dtype=np.int64)
     for k in range(steps):
         for j in range(n):
-            publish(ring, k, k * 0.01, j, j * 10.0, 0.0, 0, n)
-        deliver(k, ring, inboxes, seed, c)
-        out[k] = inboxes.step
+            if silent(j, k):
+                keep_silent(ring, k, j)
+            else:
+                publish(ring, k, k * DT, j, *_row(j, k, moving), 0, n)
+        track_moves(k, ring.pos, moved)
+        for i in range(n):
+            receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, moved, seed, DT, c.ugv_delay_steps, loss,
+                          delay, jitter, reach, pos, phase, team, sent)
+            out[k, i] = np.where(sent >= 0, np.round(sent / DT), -1)
     return out
 
 
+def _stateful_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, seed=0, moving=False,
+                  silent=lambda j, k: False):
+    """The per-link inboxes as the engine kept them before (N x N, updated step by step from a ring of the
+    longest delay only): each receiver swaps the message it holds from a sender for a newer one that has
+    arrived. The reference the stateless receive_links must agree with."""
+    n_slots = delay_steps(delay + jitter, DT) + 1
+    d = delay_steps(delay, DT)
+    sent_at = {}  # (j, s) -> (x, y) for the messages sent
+    held = np.full((n, n), -1, dtype=np.int64)
+    out = np.empty((steps, n, n), dtype=np.int64)
+    last = [None] * n
+    for k in range(steps):
+        for j in range(n):
+            if not silent(j, k):
+                sent_at[j, k] = _row(j, k, moving)
+                last[j] = sent_at[j, k]
+            elif last[j] is not None:
+                sent_at.setdefault(("last", j, k), last[j])
+        for i in range(n):
+            for j in range(n):
+                for s in range(k - d, max(int(held[i, j]), k - n_slots, -1), -1):
+                    if (j, s) not in sent_at:
+                        continue
+                    if i != j:
+                        if lost(seed, i, j, s, loss):
+                            continue
+                        pi = sent_at.get((i, s)) or sent_at.get(("last", i, s)) or (0.0, 0.0)
+                        pj = sent_at[j, s]
+                        if math.hypot(pi[0] - pj[0], pi[1] - pj[1]) > reach:
+                            continue
+                        if s * DT + link_delay(seed, i, j, s, delay, jitter) > k * DT + 1e-9:
+                            continue
+                    held[i, j] = s
+                    break
+        out[k] = held
+    return out
+
+
+def test_stateless_inboxes_are_the_stateful_ones_wherever_a_receiver_counts_a_sender():
+    """The newest arrival, made again at every step from a ring that covers the timeout, is the message a
+    receiver kept step by step, for every sender it counts (brain.inbox.heard); the others (a message older
+    than the timeout, or none) count for nothing either way. Moving UGVs in and out of range, silences of
+    one step and of a whole second (longer than the timeout), loss and jitter."""
+    def silent(j, k):
+        return (j == 1 and 150 <= k < 290) or (j == 2 and k % 7 == 0) or (j == 3 and k >= 400)
+
+    timeout = 1.0
+    for kw in (dict(loss=0.3, jitter=0.2, reach=9.0), dict(loss=0.95, jitter=0.05), dict(jitter=0.3, reach=12.0),
+               dict(loss=0.5, reach=10.0, delay=0.0)):
+        args = dict(kw, moving=True, silent=silent, seed=3)
+        new, old = _received_run(5, 600, timeout=timeout, **args), _stateful_run(5, 600, **args)
+        k = np.arange(600)[:, None, None]
+        counted = (old >= 0) & ((k - old) * DT <= timeout + 1e-9)
+        assert np.array_equal(new[counted], old[counted]), kw
+        # Nothing where the stateful inbox had nothing counted, once the start (everybody counts) is over.
+        late = (k * DT > timeout + 1e-9) & ~counted
+        assert np.all((new[np.broadcast_to(late, new.shape)] == -1)
+                      | ((k - new) * DT > timeout + 1e-9)[np.broadcast_to(late, new.shape)]), kw
+        assert counted.any() and (~counted[k[:, 0, 0] * DT > timeout]).any(), kw
+
+
 def test_fault_free_links_deliver_exactly_the_delay_late():
-    got = _deliver_run(3, 50)
+    got = _received_run(3, 50)
     for k in range(50):
         assert np.all(got[k] == (k - 10 if k >= 10 else -1))
 
 
 def test_jitter_keeps_the_newest_arrival_and_never_goes_back():
-    got = _deliver_run(4, 400, jitter=0.2)
+    got = _received_run(4, 400, jitter=0.2)
     age = np.arange(400)[:, None, None] - got
     off = ~np.eye(4, dtype=bool)
     later = age[40:][:, off]
@@ -46,11 +134,11 @@ def test_jitter_keeps_the_newest_arrival_and_never_goes_back():
 
 
 def test_loss_rate_and_range():
-    got = _deliver_run(3, 2000, loss=0.3)
+    got = _received_run(3, 2000, loss=0.3)
     fresh = np.diff(got, axis=0)[100:][:, ~np.eye(3, dtype=bool)]
     # Each step one new message per link; with 30 % loss about 70 % of steps bring a new one.
     assert abs((fresh > 0).mean() - 0.7) < 0.03
-    far = _deliver_run(3, 50, reach=15.0)  # UGVs 10 m apart: neighbours hear each other, the ends do not
+    far = _received_run(3, 50, reach=15.0)  # UGVs 10 m apart: neighbours hear each other, the ends do not
     assert far[-1, 0, 1] >= 0 and far[-1, 0, 2] == -1 and far[-1, 2, 0] == -1 and far[-1, 1, 2] >= 0
 
 

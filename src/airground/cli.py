@@ -159,7 +159,8 @@ def _log_rows(duration: float, dt: float, rate_hz: float) -> int:
 def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = False, rerun: bool = False) -> dict:
     """What a run of scenario sc will take at most (it may end before its duration): {"memory": bytes,
     "output": bytes, "parts": {what: memory bytes}}, from the duration, the log rates, the team size and the
-    network's ring of messages and per-link inboxes (N x N when loss, jitter or range make links differ)."""
+    network's ring of messages (longer, to cover network.ugv_timeout_s, when loss, jitter or range make links
+    differ)."""
     from .brain.records import BROADCAST
     from .scenario import delay_steps
 
@@ -177,7 +178,9 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
         "the UAV broadcasts (duration x network.uav_rate_hz)": n_bcast * BROADCAST.itemsize * 2,
     }
     if sc.network.per_link:
-        parts["per-link inboxes (team size squared, as network.loss, jitter_s or ugv_range is set)"] = n * n * 6 * 8
+        held = max(ring, delay_steps(sc.network.ugv_timeout_s, dt) + 2) - ring
+        parts["the ring's messages kept for network.ugv_timeout_s (as network.loss, jitter_s or ugv_range is set)"] = (
+            held * n * 5 * 8)
     if sc.target.moves:
         parts["the tracking errors of a moving target (duration x log.ugv_rate_hz x team size)"] = (
             t_ugv * n * TRACKING_MEMORY)

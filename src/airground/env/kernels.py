@@ -20,7 +20,7 @@ from ..coordination.index import build_slots, empty_slots, gather
 from ..coordination.obstacles import n_obstacles, obstacle_nearest
 from ..geometry import chord, robot_frame_errors, wrap
 from ..jit import kernel
-from ..network.links import received_slot
+from ..network.links import receive_links, received_slot
 from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, Medium, run_steps
 from ..uav.path import target_at
 from ..ugv.control import reference_inputs, tracking_law
@@ -101,14 +101,18 @@ def _frame(dx, dy, c, s):
 
 
 @kernel
-def _received(medium, per_link, delay_steps, k, i):
+def _received(medium, per_link, cl, k, i):
     """What UGV i received at its last decision (control step k - 1): the newest status message of each
-    sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none)."""
-    if per_link:
-        ib = medium.inboxes
-        return ib.pos[i], ib.phase[i], ib.t[i]
+    sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none). Per-link: made again from the ring,
+    into the first scratch row (valid until the next call). cl: the link parameters (network.links)."""
     ring = medium.ring
-    slot = received_slot(k - 1, delay_steps, ring.t.shape[0]) if k > 0 else -1
+    if per_link:
+        lk = medium.links
+        receive_links(k - 1, i, ring.pos, ring.phase, ring.team, ring.t, lk.moved, medium.seed, cl.dt,
+                      cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.pos[0], lk.phase[0],
+                      lk.team[0], lk.t[0])
+        return lk.pos[0], lk.phase[0], lk.t[0]
+    slot = received_slot(k - 1, cl.ugv_delay_steps, ring.t.shape[0]) if k > 0 else -1
     if slot < 0:
         return ring.pos[0], ring.phase[0], medium.not_heard
     return ring.pos[slot], ring.phase[slot], ring.t[slot]
@@ -290,7 +294,7 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
     mem = team.mem
     medium = team.medium
     per_link = team.cw[0].per_link
-    delay_steps = team.cl[0].ugv_delay_steps
+    cl = team.cl[0]
     obstacles = team.obstacles
     sensed = ex.sensed
     sgrid = world.sgrid
@@ -310,10 +314,10 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
         sensed[j, 1] = pose[j, 1]
         sensed[j, 2] = u[j, 0] * math.cos(pose[j, 2])
         sensed[j, 3] = u[j, 0] * math.sin(pose[j, 2])
-    pos, phase, sent = _received(medium, per_link, delay_steps, k, 0)
+    pos, phase, sent = _received(medium, per_link, cl, k, 0)
     for i in range(n):
         if per_link:
-            pos, phase, sent = _received(medium, per_link, delay_steps, k, i)
+            pos, phase, sent = _received(medium, per_link, cl, k, i)
         nearest[i] = _observe_agent(i, t, t_decided, pose, u, mem[i], c, pos, phase, sent, sensed, sgrid, near, valid,
                                     obstacles, p, obs[i])
     dist = np.empty(n)
@@ -434,7 +438,7 @@ def command(world, u):
 @kernel
 def _with_seed(m, seed):
     """The medium m with another seed for its link draws (the same arrays)."""
-    return Medium(m.ring, m.inboxes, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard)
+    return Medium(m.ring, m.links, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard)
 
 
 @kernel

@@ -6,7 +6,9 @@ uniform jitter, and is dropped when the UGVs are farther apart than ugv_range wh
 sent during an outage of the UAV link are lost. Each receiver keeps the newest message of each sender
 (by send time). The draws are a hash of (seed, link, message), so a run repeats bit for bit whatever the
 order the links are visited in. Without loss, jitter and range limit every receiver gets the same
-messages, and the engine keeps one shared copy (the ring of sent messages) instead of one per receiver.
+messages, and the engine keeps one shared copy (the ring of sent messages) instead of one per receiver;
+with them, each receiver's inbox is made when it decides from the ring alone (receive_links), which then
+holds every message younger than ugv_timeout (sim.build.held_steps): memory N x ring length, not N x N.
 """
 
 import math
@@ -14,6 +16,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from ..coordination.index import empty_grid, empty_slots
 from ..jit import kernel
 
 LINK_PARAMS = np.dtype([
@@ -38,12 +41,28 @@ def _mix(z):
 
 
 @kernel
+def _fold(z, v):
+    """One step of the draws' hash: z with the value v folded in."""
+    return _mix(z + np.uint64(0x9E3779B97F4A7C15) + np.uint64(v))
+
+
+@kernel
+def _uniform(z):
+    """The hash z as a uniform value in [0, 1)."""
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@kernel
+def link_hash(seed, kind, receiver, sender):
+    """The draws' hash of one link before the message is folded in: the same for every message of the link,
+    so that a receiver visiting many messages of one sender computes it once."""
+    return _fold(_fold(_fold(np.uint64(seed), kind), receiver + 2), sender + 2)
+
+
+@kernel
 def draw(seed, kind, receiver, sender, message):
     """Uniform draw in [0, 1) for one message on one link: the same arguments always give the same value."""
-    z = np.uint64(seed)
-    for v in (kind, receiver + 2, sender + 2, message):
-        z = _mix(z + np.uint64(0x9E3779B97F4A7C15) + np.uint64(v))
-    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    return _uniform(_fold(link_hash(seed, kind, receiver, sender), message))
 
 
 @kernel
@@ -128,48 +147,90 @@ def received_slot(k, delay_steps, n_slots):
 
 
 @kernel
-def deliver(k, ring, inboxes, seed, c):
-    """Per-link delivery at control step k: each receiver's inbox (Inboxes, N x N) takes, from each sender,
-    the newest message of the ring that has arrived (sent at most ring length - 1 steps before) and is
-    newer than the one it holds. A receiver always hears itself, without loss or jitter. c: LINK_PARAMS."""
-    hist = ring.pos
-    n = hist.shape[1]
-    n_slots = hist.shape[0]
-    hist_t = ring.t
-    dt = c.dt
-    base = c.ugv_delay
-    jitter = c.jitter
-    reach = c.ugv_range
-    inbox_step = inboxes.step
-    newest_sent = k - c.ugv_delay_steps
-    for i in range(n):
-        for j in range(n):
-            self_link = i == j
-            for s in range(newest_sent, max(int(inbox_step[i, j]), k - n_slots, -1), -1):
-                slot = s % n_slots
-                if hist_t[slot, j] != s * dt:
-                    continue  # j sent nothing at step s
-                if not self_link:
-                    if lost(seed, i, j, s, c.loss):
-                        continue
-                    if math.hypot(hist[slot, i, 0] - hist[slot, j, 0], hist[slot, i, 1] - hist[slot, j, 1]) > reach:
-                        continue
-                    if s * dt + link_delay(seed, i, j, s, base, jitter) > k * dt + 1e-9:
-                        continue
-                inboxes.pos[i, j, 0] = hist[slot, j, 0]
-                inboxes.pos[i, j, 1] = hist[slot, j, 1]
-                inboxes.phase[i, j] = ring.phase[slot, j]
-                inboxes.team[i, j] = ring.team[slot, j]
-                inboxes.t[i, j] = hist_t[slot, j]
-                inbox_step[i, j] = s
-                break
+def newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach):
+    """The step at which j sent the newest of its messages in the ring (ring_pos, ring_t: Ring columns) that
+    has reached receiver i by control step k, or -1. A message reaches i unless it was lost on the link or
+    i and j were farther apart than reach when it was sent, at its send time + base + a jitter draw; a
+    receiver always hears itself, without loss or jitter. loss_hash, delay_hash: link_hash of the link's two
+    kinds of draw.
+
+    This is the whole per-link state: keeping, step after step, the newest arrival that is newer than the one
+    held gives the same message, since every message arrives within the ring's length of its sending and is
+    visited at its arrival step. The ring (held_steps) also covers ugv_timeout, so that a message older than
+    it, which a stateful inbox could still hold, counts neither as valid nor in the team (brain.inbox.heard),
+    as none at all does then."""
+    n_slots = ring_t.shape[0]
+    for s in range(k - delay_steps, max(k - n_slots, -1), -1):
+        slot = s % n_slots
+        if ring_t[slot, j] != s * dt:
+            continue  # j sent nothing at step s
+        if i != j:
+            if loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss:
+                continue
+            if math.hypot(ring_pos[slot, i, 0] - ring_pos[slot, j, 0], ring_pos[slot, i, 1] - ring_pos[slot, j, 1]) > reach:
+                continue
+            delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
+            if s * dt + delay > k * dt + 1e-9:
+                continue
+        return s
+    return -1
+
+
+@kernel
+def track_moves(k, ring_pos, moved):
+    """moved[k % R]: the farthest any UGV's message of step k lies from its message of step k - 1, m (0 at
+    k = 0). Their sum over the ring bounds how far a UGV has moved since any message the ring holds."""
+    slot = k % moved.shape[0]
+    best = 0.0
+    if k > 0:
+        prev = (k - 1) % ring_pos.shape[0]
+        cur = k % ring_pos.shape[0]
+        for j in range(ring_pos.shape[1]):
+            d = math.hypot(ring_pos[cur, j, 0] - ring_pos[prev, j, 0], ring_pos[cur, j, 1] - ring_pos[prev, j, 1])
+            if d > best:
+                best = d
+    moved[slot] = best
+
+
+@kernel
+def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, seed, dt, delay_steps, loss, base, jitter,
+                  reach, pos, phase, team, sent):
+    """Receiver i's inbox at control step k on per-link delivery (brain.inbox.Inbox columns pos, phase, team,
+    sent; sent -1: nothing held): from each sender, its newest message that has reached i (newest_arrived).
+    With a range limit a sender farther from i now than reach plus twice the farthest anyone moved since the
+    oldest message of the ring (moved, track_moves) cannot have been in range for any of them, and is not
+    visited message by message."""
+    n_slots = ring_t.shape[0]
+    cur = k % n_slots
+    px = ring_pos[cur, i, 0]
+    py = ring_pos[cur, i, 1]
+    far = math.inf
+    if reach < math.inf:
+        far = reach + 2.0 * moved.sum()
+        far += 1e-9 * (1.0 + far)
+    loss_i = _fold(_fold(np.uint64(seed), _LOSS_DRAW), i + 2)
+    delay_i = _fold(_fold(np.uint64(seed), _DELAY_DRAW), i + 2)
+    for j in range(ring_t.shape[1]):
+        sent[j] = -1.0
+        if far < math.inf and math.hypot(ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) > far:
+            continue
+        s = newest_arrived(k, i, j, ring_pos, ring_t, _fold(loss_i, j + 2), _fold(delay_i, j + 2), dt, delay_steps,
+                           loss, base, jitter, reach)
+        if s >= 0:
+            slot = s % n_slots
+            pos[j, 0] = ring_pos[slot, j, 0]
+            pos[j, 1] = ring_pos[slot, j, 1]
+            phase[j] = ring_phase[slot, j]
+            team[j] = ring_team[slot, j]
+            sent[j] = ring_t[slot, j]
 
 
 # The stored messages, as columns: the ring of sent status messages, slot k % R holding those of step k
-# (R, N); and the per-link inboxes (N, N), receiver i's row holding the newest from each sender, with the
-# step it was sent at (step, -1: none yet).
+# (R, N). Per-link delivery adds, per thread w, the scratch of one receiver's inbox at a time (row w of
+# LinkScratch: pos (W, N, 2), phase, team, t (W, N), valid (W, N), a grid and the even slots as columns
+# with a leading W; coordination.index), and moved (R,) (track_moves).
 Ring = namedtuple("Ring", "pos phase team t")
-Inboxes = namedtuple("Inboxes", "pos phase team t step")
+LinkScratch = namedtuple("LinkScratch", "pos phase team t valid grid slots moved")
 
 
 def new_ring(n_slots: int, n: int) -> Ring:
@@ -177,6 +238,10 @@ def new_ring(n_slots: int, n: int) -> Ring:
                 np.full((n_slots, n), -1.0))
 
 
-def new_inboxes(m: int) -> Inboxes:
-    return Inboxes(np.zeros((m, m, 2)), np.zeros((m, m), np.int64), np.zeros((m, m), np.int64),
-                   np.full((m, m), -1.0), np.full((m, m), -1, dtype=np.int64))
+def new_link_scratch(workers: int, n: int, n_slots: int) -> LinkScratch:
+    """Scratch for workers receivers at a time in a team of n (n = 0: none, when every link is the same)."""
+    grid = [np.stack([g] * workers) for g in empty_grid(max(n, 1))]
+    slots = [np.stack([s] * workers) for s in empty_slots(max(n, 1))]
+    return LinkScratch(np.zeros((workers, n, 2)), np.zeros((workers, n), np.int64), np.zeros((workers, n), np.int64),
+                       np.full((workers, n), -1.0), np.zeros((workers, n), dtype=np.bool_), tuple(grid), tuple(slots),
+                       np.zeros(max(n_slots, 1)))

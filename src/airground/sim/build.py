@@ -67,6 +67,15 @@ def ring_steps(sc: Scenario) -> int:
     return delay_steps(sc.network.ugv_delay_s + sc.network.jitter_s, sc.sim.ugv_dt) + 1
 
 
+def held_steps(sc: Scenario) -> int:
+    """Length of the ring of sent UGV messages the engine keeps: ring_steps, and with per-link delivery
+    (network.per_link) long enough to hold every message younger than network.ugv_timeout_s, since each
+    receiver's inbox is made from it (network.links.newest_arrived)."""
+    if not sc.network.per_link:
+        return ring_steps(sc)
+    return max(ring_steps(sc), delay_steps(sc.network.ugv_timeout_s, sc.sim.ugv_dt) + 2)
+
+
 def _record(dtype: np.dtype, values: dict) -> np.void:
     missing = set(dtype.names) ^ set(values)
     assert not missing, f"every field of the record is filled once: {sorted(missing)}"

@@ -35,14 +35,23 @@ from ..coordination.obstacles import clearance, n_obstacles
 from ..geometry import chord, wrap
 from ..jit import kernel
 from ..metrics import tracking
-from ..network.links import deliver, keep_silent, new_inboxes, new_ring, newest_broadcasts, publish, received_slot
+from ..network.links import (
+    keep_silent,
+    new_link_scratch,
+    new_ring,
+    newest_broadcasts,
+    publish,
+    receive_links,
+    received_slot,
+    track_moves,
+)
 from ..scenario import Scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.flight import transfer_path
 from ..uav.path import target_at, waypoints
 from ..ugv.kinematics import unicycle_step
-from .build import STALL_S, link_params, pack_obstacles, ring_steps, uav_params, ugv_params, world_params
+from .build import STALL_S, held_steps, link_params, pack_obstacles, uav_params, ugv_params, world_params
 from .result import SimResult, Status
 
 # The engine's own counters and outcome, one record.
@@ -76,10 +85,10 @@ SENSED_NEIGHBOURS = 64  # rows of the buffer a UGV's sensed neighbours go into (
 # [x, y, vx, vy] and its grid, per-thread scratch for the sensed neighbours, the hosts' command overrides,
 # and the poses at the start of the stall window.
 World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command snapshot")
-# The medium's state: the ring of sent status messages, per-link inboxes (only when links differ), the
-# broadcast log and what each UGV last received of it, the UAV link's outages, the seed of the link draws;
-# and the shared inbox's scratch.
-Medium = namedtuple("Medium", "ring inboxes bcast last got outages seed valid rgrid slots not_heard")
+# The medium's state: the ring of sent status messages, the per-link scratch (network.links.LinkScratch: one
+# receiver's inbox per thread, only when links differ), the broadcast log and what each UGV last received of
+# it, the UAV link's outages, the seed of the link draws; and the shared inbox's scratch.
+Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard")
 # The UAV: its plant state (12,), its memory (UAV_MEMORY array of one) and its reference path.
 Uav = namedtuple("Uav", "x mem path")
 Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
@@ -208,6 +217,33 @@ def decide_all(t, mem, inbox, team, parked, world, obstacles, cs):
 
 
 @kernel
+def _hear_and_decide(i, w, k, t, mem, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps, loss, base, jitter, reach,
+                     pos, phase, team_of, sent, valid, lgrid, lslots, pose, sensed, sgrid, nearest, u, override,
+                     command, near, obstacles, c):
+    """Per-link delivery: UGV i's inbox at step k, made from the ring in the scratch row w (its thread's), then
+    its receive rules, what it senses and its decision (_sense_and_decide)."""
+    receive_links(k, i, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps, loss, base, jitter, reach, pos[w],
+                  phase[w], team_of[w], sent[w])
+    inbox = Inbox(pos[w], phase[w], team_of[w], sent[w], valid[w], (lgrid[0][w], lgrid[1][w], lgrid[2][w], lgrid[3][w]),
+                  (lslots[0][w], lslots[1][w], lslots[2][w], lslots[3][w]))
+    team, parked = ugv_receive(t, mem[i], inbox, c)
+    _sense_and_decide(i, t, mem, inbox, team, parked, pose, sensed, sgrid, nearest, u, override, command, near[w],
+                      obstacles, c)
+
+
+@kernel(parallel=True)
+def _hear_and_decide_in_parallel(k, t, mem, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps, loss, base, jitter,
+                                 reach, pos, phase, team_of, sent, valid, lgrid, lslots, pose, u, nearest, talking,
+                                 sensed, sgrid, near, override, command, obstacles, cs):
+    # Flat tuples and arrays only, as _decide_in_parallel: each thread fills and reads its own scratch row.
+    for i in prange(mem.shape[0]):
+        if talking[i]:
+            _hear_and_decide(i, get_thread_id(), k, t, mem, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps,
+                             loss, base, jitter, reach, pos, phase, team_of, sent, valid, lgrid, lslots, pose, sensed,
+                             sgrid, nearest, u, override, command, near, obstacles, cs[0])
+
+
+@kernel
 def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
     """Deliver the UGV messages of step k and let every working UGV decide (cs: the UGV parameter record, an
     array of one)."""
@@ -215,14 +251,24 @@ def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
     n = mem.shape[0]
     ring = medium.ring
     if cw.per_link:
-        ib = medium.inboxes
-        deliver(k, ring, ib, medium.seed, cl)
-        for i in range(n):
-            if world.talking[i]:
-                inbox = Inbox(ib.pos[i], ib.phase[i], ib.team[i], ib.t[i], medium.valid, medium.rgrid, medium.slots)
-                team, parked = ugv_receive(t, mem[i], inbox, c)
-                _sense_and_decide(i, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest,
-                                  world.u, world.override, world.command, world.near[0], obstacles, c)
+        # Each receiver's inbox is its own: made from the ring when it decides, on its thread's scratch. The
+        # draws are hashes of (seed, link, message), so the order and the threads do not matter.
+        lk = medium.links
+        track_moves(k, ring.pos, lk.moved)
+        if cw.parallel:
+            _hear_and_decide_in_parallel(k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, medium.seed,
+                                         cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range,
+                                         lk.pos, lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots, world.pose,
+                                         world.u, world.nearest, world.talking, world.sensed, world.sgrid, world.near,
+                                         world.override, world.command, obstacles, cs)
+        else:
+            for i in range(n):
+                if world.talking[i]:
+                    _hear_and_decide(i, 0, k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, medium.seed,
+                                     cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.pos,
+                                     lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots, world.pose, world.sensed,
+                                     world.sgrid, world.nearest, world.u, world.override, world.command, world.near,
+                                     obstacles, c)
         return
     # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
     slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
@@ -437,7 +483,9 @@ class State:
                            np.empty((n, 4)), empty_grid(n), np.empty((get_num_threads(), SENSED_NEIGHBOURS, 6)),
                            np.zeros(n, dtype=np.bool_), np.zeros((n, 2)), pose.copy())
         n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
-        self.medium = Medium(new_ring(ring_steps(sc), n), new_inboxes(n if sc.network.per_link else 1),
+        workers = get_num_threads()
+        self.medium = Medium(new_ring(held_steps(sc), n),
+                             new_link_scratch(workers, n if sc.network.per_link else 0, held_steps(sc)),
                              np.zeros(n_bcast, BROADCAST), np.full(n, -1, dtype=np.int64),
                              np.full(n, -1, dtype=np.int64),
                              np.array(sc.network.outages, dtype=np.float64).reshape(-1, 2), np.int64(seed),
@@ -525,6 +573,24 @@ def set_command(state: State, i: int, u1: float | None, u2: float | None = None)
         return
     state.world.override[i] = True
     state.world.command[i] = (u1, u2)
+
+
+def received(state: State, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What UGV i received at its last decision (control step k - 1): copies of its inbox's columns pos (N, 2),
+    phase, team and send time (N,), -1 for nothing held."""
+    k = int(state.st[0]["k"]) - 1
+    ring, cl = state.medium.ring, state.cl
+    n = state.scenario.n_ugv
+    if state.scenario.network.per_link:
+        pos, phase, team, sent = np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+        receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, state.medium.links.moved, state.medium.seed,
+                      cl["dt"], cl["ugv_delay_steps"], cl["loss"], cl["ugv_delay"], cl["jitter"], cl["ugv_range"],
+                      pos, phase, team, sent)
+        return pos, phase, team, sent
+    slot = received_slot(k, int(cl["ugv_delay_steps"]), ring.t.shape[0]) if k >= 0 else -1
+    if slot < 0:
+        return np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64), np.full(n, -1.0)
+    return ring.pos[slot].copy(), ring.phase[slot].copy(), ring.team[slot].copy(), ring.t[slot].copy()
 
 
 def interrupt(state: State) -> None:
