@@ -50,7 +50,7 @@ def _received_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, see
                 publish(ring, k, k * DT, j, *_row(j, k, moving), 0, n)
         track_moves(k, ring.pos, moved)
         for i in range(n):
-            receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, moved, seed, DT, c.ugv_delay_steps, loss,
+            receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, moved, seed, DT, c["ugv_delay_steps"], loss,
                           delay, jitter, reach, pos, phase, team, sent)
             out[k, i] = np.where(sent >= 0, np.round(sent / DT), -1)
     return out

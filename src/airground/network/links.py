@@ -160,19 +160,24 @@ def newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_s
     it, which a stateful inbox could still hold, counts neither as valid nor in the team (brain.inbox.heard),
     as none at all does then."""
     n_slots = ring_t.shape[0]
-    for s in range(k - delay_steps, max(k - n_slots, -1), -1):
-        slot = s % n_slots
-        if ring_t[slot, j] != s * dt:
-            continue  # j sent nothing at step s
-        if i != j:
-            if loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss:
-                continue
-            if math.hypot(ring_pos[slot, i, 0] - ring_pos[slot, j, 0], ring_pos[slot, i, 1] - ring_pos[slot, j, 1]) > reach:
-                continue
-            delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
-            if s * dt + delay > k * dt + 1e-9:
-                continue
-        return s
+    newest = k - delay_steps
+    oldest = max(k - n_slots, -1)
+    if newest <= oldest:
+        return -1
+    slot = newest % n_slots
+    now = k * dt + 1e-9
+    for s in range(newest, oldest, -1):
+        if ring_t[slot, j] == s * dt:  # else j sent nothing at step s
+            if i == j:
+                return s
+            if not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
+                # (a range check against an unlimited range can only fail on NaN, which it lets through)
+                if reach == math.inf or not (math.hypot(ring_pos[slot, i, 0] - ring_pos[slot, j, 0],
+                                                        ring_pos[slot, i, 1] - ring_pos[slot, j, 1]) > reach):
+                    delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
+                    if not (s * dt + delay > now):
+                        return s
+        slot = slot - 1 if slot > 0 else n_slots - 1
     return -1
 
 
@@ -214,8 +219,9 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, seed, dt
         sent[j] = -1.0
         if far < math.inf and math.hypot(ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) > far:
             continue
-        s = newest_arrived(k, i, j, ring_pos, ring_t, _fold(loss_i, j + 2), _fold(delay_i, j + 2), dt, delay_steps,
-                           loss, base, jitter, reach)
+        loss_hash = _fold(loss_i, j + 2) if loss > 0.0 else np.uint64(0)
+        delay_hash = _fold(delay_i, j + 2) if jitter > 0.0 else np.uint64(0)
+        s = newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach)
         if s >= 0:
             slot = s % n_slots
             pos[j, 0] = ring_pos[slot, j, 0]
