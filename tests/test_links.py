@@ -195,3 +195,53 @@ def test_a_range_limited_team_still_ends_done():
     r = simulate(load_scenario("paper-5").replace(**{"formation.spacing": "even", "network.ugv_range": 12.0,
                                                      "avoidance.method": "region-nearest"}))
     assert r.status.label == "done" and final_formation(r)[0] <= 0.1
+
+
+def _faulty_swarm(n, duration, **more):
+    from airground.swarm import swarm_scenario
+
+    return swarm_scenario(n).replace(**{"network.loss": 0.1, "network.jitter_s": 0.1, "duration": duration, **more})
+
+
+def test_per_link_runs_are_the_same_in_parallel_or_not_and_on_any_number_of_threads():
+    """Each receiver's inbox is made on its thread's scratch from the ring and hash draws: the visiting order
+    and the threads change nothing (sim.parallel on and off; 1 and 2 threads)."""
+    from numba import get_num_threads, set_num_threads
+
+    for more in ({}, {"network.ugv_range": 4.0}):
+        sc = _faulty_swarm(40, 2.0, **more)
+        off = simulate(sc.replace(**{"sim.parallel": "off"}))
+        on = simulate(sc.replace(**{"sim.parallel": "on"}))
+        threads = get_num_threads()
+        try:
+            set_num_threads(1)
+            one = simulate(sc.replace(**{"sim.parallel": "on"}))
+        finally:
+            set_num_threads(threads)
+        for r in (on, one):
+            assert np.array_equal(r.ugv_pose, off.ugv_pose) and np.array_equal(r.ugv_phase, off.ugv_phase)
+            assert np.array_equal(r.ugv_u, off.ugv_u)
+
+
+@pytest.mark.slow
+def test_a_large_per_link_team_is_accepted_and_runs():
+    """No cap on the team size with faulty links: memory is the ring (team x timeout), not team squared."""
+    from airground.sim import engine
+
+    sc = _faulty_swarm(2500, 1.0, **{"network.ugv_range": 5.0})
+    state = engine.init(sc)
+    assert state.medium.ring.t.size < 2500 * 200
+    engine.step(state, 3)
+    assert state.status.label == "running" and state.t == pytest.approx(0.03)
+    _, _, _, sent = engine.received(state, 0)
+    assert (sent == -1.0).all()  # nothing has arrived yet (0.1 s delay), not even its own
+    engine.step(state, 10)
+    _, _, _, sent = engine.received(state, 0)
+    assert sent[0] == pytest.approx(0.02) and 0 < (sent >= 0).sum() < 100  # itself, and a few in range
+
+
+def test_the_ring_of_a_per_link_team_is_bounded_by_the_timeout():
+    from airground import ScenarioError
+
+    with pytest.raises(ScenarioError, match="network.ugv_timeout_s"):
+        _faulty_swarm(2500, 1.0, **{"network.ugv_timeout_s": 300.0})
