@@ -240,8 +240,12 @@ def test_a_large_per_link_team_is_accepted_and_runs():
     assert sent[0] == pytest.approx(0.02) and 0 < (sent >= 0).sum() < 100  # itself, and a few in range
 
 
-def test_the_ring_of_a_per_link_team_is_bounded_by_the_timeout():
-    from airground import ScenarioError
+def test_the_memory_of_a_per_link_team_grows_with_the_timeout_not_the_team_squared():
+    """Per-link delivery keeps the messages of ugv_timeout_s; a run that would not fit is refused before it
+    starts (cli.estimate_run), naming that key as the largest part."""
+    from airground.cli import estimate_run
 
-    with pytest.raises(ScenarioError, match="network.ugv_timeout_s"):
-        _faulty_swarm(2500, 1.0, **{"network.ugv_timeout_s": 300.0})
+    small, long = _faulty_swarm(2500, 1.0), _faulty_swarm(2500, 1.0, **{"network.ugv_timeout_s": 300.0})
+    assert estimate_run(small, figures=False)["memory"] < 1e9
+    parts = estimate_run(long, figures=False)["parts"]
+    assert "network.ugv_timeout_s" in max(parts, key=parts.get)

@@ -667,12 +667,6 @@ def _check_consistency(sc: Scenario):
     if sc.tracking.approach_radius * sc.coordination.k_lin >= sc.ugv.v_max:
         _fail(src, "tracking.approach_radius", sc.tracking.approach_radius,
               f"it must be below ugv.v_max / coordination.k_lin = {sc.ugv.v_max / sc.coordination.k_lin:g} m")
-    held = max(delay_steps(nw.ugv_delay_s + nw.jitter_s, sc.sim.ugv_dt) + 1,
-               delay_steps(nw.ugv_timeout_s, sc.sim.ugv_dt) + 2)
-    if nw.per_link and held * sc.n_ugv > MAX_HELD_MESSAGES:
-        _fail(src, "network.ugv_timeout_s", nw.ugv_timeout_s,
-              f"with lossy, jittered or range-limited links the engine keeps every message younger than the timeout, "
-              f"{held} control steps x {sc.n_ugv} UGVs, and at most {MAX_HELD_MESSAGES:,} messages (2 GB)")
     seen = set()
     for i, f in enumerate(sc.failures):
         if f.ugv not in sc.ugv_names:
@@ -689,7 +683,6 @@ def _check_consistency(sc: Scenario):
     _check_obstacles(sc)
 
 
-MAX_HELD_MESSAGES = 50_000_000  # per-link delivery keeps N x (ugv_timeout_s / ugv_dt) messages, 40 bytes each
 
 # Units a key's meaning ends with (", m"), as docs/scenario.md shows them.
 UNITS = ("m", "s", "m/s", "m/s^2", "rad", "rad/s", "deg", "degrees", "Hz", "%", "1/s", "1/s^2", "1/s^3", "m s",
