@@ -34,7 +34,7 @@ Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # validity of received messages (N,) and who still works (N,), the target's way-points (K, 3) (none when
 # it is fixed) and the distance of each UGV to its nearest other one (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
-_MEDIUM = ("ring", "inboxes", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard")
+_MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard")
 assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
 Extras = namedtuple("Extras", "ref phi slots who sensed near valid alive waypoints nearest")
 
