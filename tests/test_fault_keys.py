@@ -24,7 +24,7 @@ from airground.scenario import ScenarioError, scenario_from_dict
     ({"sim.ugv_dt": 0.05, "sim.uav_dt": 0.005, "log.uav_rate_hz": 20.0, "network.ugv_delay_s": 0.11,
       "network.ugv_timeout_s": 0.14},
      ["network.ugv_timeout_s", "rounded up", "0.15"]),
-    ({"tracking.approach_radius": 3.0}, ["tracking.approach_radius", "v_max / coordination.k_lin"]),
+    ({"tracking.dock_gain": 0.0}, ["tracking.dock_gain"]),
     ({"seed": 2**63}, ["seed", "2^63 - 1"]),
     ({"target.waypoints": [[10.0, 5.0, 5.0]], "obstacles": [{"center": [5.0, 7.0], "radius": 0.5}]},
      ["obstacles[0].center", "last way-point"]),

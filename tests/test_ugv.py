@@ -115,17 +115,18 @@ def test_reference_inputs_follow_the_coordination_velocity():
     assert reference_inputs(0.0, 0.0, 1.0, 1.0, 1.0, 3.0, 0.9) == (0.0, 0.0)
 
 
-@pytest.mark.parametrize("offset,psi", [((0.0, 0.002), 0.0), ((-0.03, 0.01), 0.3), ((0.02, -0.04), 2.5)])
-def test_approach_law_reaches_a_nearby_point_even_sideways(offset, psi):
-    """A point 2 mm straight to the side (where eq 5 with a reference robot at rest stalls), behind, or
-    ahead: within 0.1 mm in 20 s, never driving away from it by more than it started."""
-    from airground.ugv.control import approach_law
+@pytest.mark.parametrize("offset,psi,psig", [((0.0, 0.002), 0.0, 0.0), ((-0.03, 0.01), 0.3, 1.0),
+                                             ((0.02, -0.04), 2.5, -2.0), ((0.5, 0.3), 0.0, math.pi),
+                                             ((-0.8, 0.0), 0.0, 0.0)])
+def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig):
+    """A pose 2 mm straight to the side, behind, ahead or 0.8 m behind facing away: within 0.24 mm and
+    0.5 mrad in 20 s at the unicycle's limits (closer than 0.24 mm it turns in place)."""
+    from airground.ugv.control import dock_law
 
     goal = np.array(offset)
     x, y, th = 0.0, 0.0, psi
-    start = float(np.hypot(*goal))
     for _ in range(2000):
-        u1, u2 = approach_law(goal[0] - x, goal[1] - y, th, 1.0, 2.0, 0.2)
-        x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
-        assert np.hypot(goal[0] - x, goal[1] - y) <= start + 1e-12
-    assert np.hypot(goal[0] - x, goal[1] - y) < 1e-4
+        u1, u2 = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4)
+        x, y, th = unicycle_step(x, y, th, float(np.clip(u1, -1, 1)), float(np.clip(u2, -1.047, 1.047)), 0.01)
+    assert np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4
+    assert abs(math.remainder(th - psig, 2 * math.pi)) < 5e-4

@@ -123,8 +123,10 @@ class Tracking:
     k2: float = key(2.0, "heading gain of eq 5, 1/s", gt=0)
     k_psi: float = key(3.0, "heading gain of the virtual reference robot, 1/s", gt=0)
     ref_fraction: float = key(0.9, "the reference robot uses this fraction of v_max and w_max", gt=0, le=1)
-    approach_radius: float = key(0.05, "even spacing: this close to its slot a UGV turns and drives straight to it "
-                                 "instead of tracking (eq 5 stalls sideways at low speed), m", ge=0, le=MAX_COORD)
+    dock_radius: float = key(1.0, "even spacing: this close to its slot (and within 0.3 of the polygon's side) a UGV "
+                             "docks onto it, arriving there facing the target (a pose law, forwards or backwards), "
+                             "instead of tracking, m", ge=0, le=MAX_COORD)
+    dock_gain: float = key(2.0, "even spacing: rate of the docking law, 1/s", gt=0, le=100)
 
 
 @dataclass(frozen=True)
@@ -664,9 +666,6 @@ def _check_consistency(sc: Scenario):
         _fail(src, "network.ugv_timeout_s", nw.ugv_timeout_s,
               f"it must exceed the longest delivery, network.ugv_delay_s + network.jitter_s rounded up to control "
               f"steps = {longest:g} s, or every UGV would count the others as gone")
-    if sc.tracking.approach_radius * sc.coordination.k_lin >= sc.ugv.v_max:
-        _fail(src, "tracking.approach_radius", sc.tracking.approach_radius,
-              f"it must be below ugv.v_max / coordination.k_lin = {sc.ugv.v_max / sc.coordination.k_lin:g} m")
     if nw.per_link and sc.n_ugv > MAX_PER_LINK:
         _fail(src, "network.loss" if nw.loss else ("network.jitter_s" if nw.jitter_s else "network.ugv_range"),
               nw.loss or nw.jitter_s or nw.ugv_range,

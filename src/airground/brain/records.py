@@ -43,7 +43,8 @@ UGV_PARAMS = np.dtype([
     ("k1", "f8"), ("k2", "f8"),  # gains of eq 5, 1/s
     ("k_psi", "f8"),             # heading gain of the virtual reference robot, 1/s
     ("ref_fraction", "f8"),      # the reference robot uses this fraction of v_max and w_max
-    ("approach_radius", "f8"),   # even spacing: drive straight to the slot within this distance, m
+    ("dock_radius", "f8"),       # even spacing: dock onto the slot, facing the target, within this distance, m
+    ("dock_gain", "f8"),         # even spacing: rate of the docking law (and of the approach before it), 1/s
     ("k3", "f8"), ("k4", "f8"),  # gains of eq 6, 1/s
     # Phase rules.
     ("radius_tol", "f8"),        # PARK when |d_i2VL - d_targ| is below this, m

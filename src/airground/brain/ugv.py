@@ -17,11 +17,11 @@ from collections import namedtuple
 
 from ..coordination.avoidance import avoid, brake, obstacle_standoff
 from ..coordination.obstacles import n_obstacles, obstacle_brake
-from ..coordination.velocity import coordination_velocity
-from ..geometry import robot_frame_errors, sat
+from ..coordination.velocity import coordination_velocity, even_slot
+from ..geometry import chord, robot_frame_errors, sat, wrap
 from ..jit import kernel
 from ..strategies import DOUBLE_TOLERANCES, EVEN, PAPER, RESTORE_SECOND_NEIGHBOUR, SETTLED
-from ..ugv.control import approach_law, parking_law, reference_inputs, tracking_law
+from ..ugv.control import dock_law, parking_law, reference_inputs, tracking_law
 from ..ugv.kinematics import unicycle_step
 from .inbox import parked_in_team, receive
 from .records import COORD, DONE, FAILED, ORIENT, PARK
@@ -124,6 +124,10 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
         # reference velocity is zero); a parked UGV whose neighbours drift out of tolerance coordinates again
         # (parking is not a trap for the others).
+        if c.spacing == EVEN and not c.moving:
+            # Even spacing parks only once it faces the target too (the dock law brings both at once), so
+            # that ORIENT has nothing left to turn.
+            spaced = spaced and abs(wrap(math.atan2(ty - py, tx - px) - psi)) < 0.5 * tol_scale * c.heading_tol
         ok = mem.park_flag and on_circle and spaced
         if c.moving:
             ok = ok and mem.vl_vx == 0.0 and mem.vl_vy == 0.0
@@ -135,10 +139,18 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         elif phase == PARK and not ok:
             phase = COORD
             mem.xr, mem.yr, mem.psir = px, py, psi
-        if phase == COORD and c.spacing == EVEN and not c.moving and math.hypot(vx, vy) < c.k_lin * c.approach_radius:
-            # Within approach_radius of its slot (the point p + v / k_lin the law steers to): drive straight
-            # there, and keep the reference robot on the robot for when tracking resumes.
-            u1, u2 = approach_law(vx / c.k_lin, vy / c.k_lin, psi, c.k1, c.k2, c.turn_tol)
+        dock = False
+        sx, sy, m_slots = px, py, 0
+        if c.spacing == EVEN and not c.moving and phase == COORD:
+            sx, sy, m_slots = even_slot(i, tx, ty, inbox.slots, c)
+            # Dock within dock_radius of the slot, and within 0.3 of a polygon side, so that two neighbours
+            # docking never meet (the dock law has no avoidance, only the brake below).
+            dock = m_slots > 0 and math.hypot(sx - px, sy - py) < min(c.dock_radius, 0.3 * chord(c.d_targ, m_slots))
+        if dock:
+            # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
+            # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.
+            close = 0.25 * c.gap_tol * c.d_targ * 2.0 * math.pi / m_slots  # a quarter of the spacing test's
+            u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close)
             mem.xr, mem.yr, mem.psir = px, py, psi
         elif phase == COORD:
             vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, near, m, sensed.obstacles, c)

@@ -35,16 +35,23 @@ def parking_law(e1, e2, e3, t, k3, k4):
 
 
 @kernel
-def approach_law(dx, dy, psi, k1, k2, turn_tol):
-    """Drive straight to a nearby point (dx, dy) away in the world frame, forwards or backwards, whichever
-    needs the smaller turn: turn in place until the point lies within turn_tol of the robot's axis, then
-    u1 = k1 (distance along the axis), still turning to keep it there. Unlike eq 5 with a reference robot
-    nearly at rest, a sideways offset does not stall it."""
-    e1 = dx * math.cos(psi) + dy * math.sin(psi)
-    e2 = -dx * math.sin(psi) + dy * math.cos(psi)
-    a = math.atan2(e2, e1)
-    if a > 0.5 * math.pi:
-        a -= math.pi
-    elif a < -0.5 * math.pi:
-        a += math.pi
-    return (k1 * e1 if abs(a) < turn_tol else 0.0), k2 * a
+def dock_law(dx, dy, psi, psig, k, near):
+    """Dock onto a pose: the point (dx, dy) away in the world frame, arriving with heading psig, forwards or
+    backwards, whichever faces the point (the polar-coordinates law of Aicardi et al. 1995, as in Siegwart and
+    Nourbakhsh). rho = |(dx, dy)|, alpha the angle of the point off the robot's axis (off its back when it is
+    behind), beta = psig - psi - alpha the angle of the line to it off the goal heading:
+    u1 = +-k rho cos(alpha), u2 = 3 k alpha - k beta. Linearised, (alpha, beta) obey
+    s^2 + 2 k s + k^2 = 0 and rho decays at k: every error at the one rate k, the robot meeting the goal
+    heading as it arrives instead of turning in place after. Closer than near (where the angles lose their
+    meaning, and where the turn-rate limit may have left the heading behind) it turns in place to psig at
+    3 k, correcting only the distance along its axis, which a turn does not change."""
+    rho = math.hypot(dx, dy)
+    if rho < near:
+        return k * (dx * math.cos(psi) + dy * math.sin(psi)), 3.0 * k * wrap(psig - psi)
+    a = wrap(math.atan2(dy, dx) - psi)
+    way = 1.0
+    if abs(a) > 0.5 * math.pi:
+        a = wrap(a + math.pi)
+        way = -1.0
+    b = wrap(psig - psi - a)
+    return way * k * rho * math.cos(a), 3.0 * k * a - k * b
