@@ -107,6 +107,30 @@ def tracking(result: SimResult, rows: slice = slice(None)) -> np.ndarray:
                             centroid])
 
 
+def t_bound(result: SimResult) -> float | None:
+    """The earliest any law could finish the formation, s (issue 16): the UGVs cannot know where the circle
+    settles before the UAV is over the target and its broadcast has arrived, none is faster than v_max, and a
+    failure is known only once its silence has lasted ugv_timeout_s:
+
+        t_bound = max(t_uav_on_target + uav_delay_s, max_i (|p_i(0) - T| - d_targ) / v_max,
+                      last failure time + ugv_timeout_s)
+
+    with T the target at t = 0. None when the UAV never came on target."""
+    return t_bound_of(result.scenario, result.t_on_target)
+
+
+def t_bound_of(sc, t_on_target: float | None) -> float | None:
+    """t_bound (above) of scenario sc whose UAV came on target at t_on_target, s (None: never)."""
+    if t_on_target is None:
+        return None
+    start = np.array([p[:2] for p in sc.ugv.poses], dtype=float)
+    reach = float(np.max(np.hypot(*(start - np.asarray(sc.target.position, dtype=float)).T))) - sc.formation.d_targ
+    bound = max(t_on_target + sc.network.uav_delay_s, reach / sc.ugv.v_max)
+    for f in sc.failures:
+        bound = max(bound, f.at + sc.network.ugv_timeout_s)
+    return float(bound)
+
+
 def summary(result: SimResult) -> dict:
     """The metrics of summary.json (see docs/outputs.md). With failures, the final errors are those of the
     survivors, around the even polygon of the survivors. Everything is measured against the target where it
@@ -139,6 +163,7 @@ def summary(result: SimResult) -> dict:
     uav_final = result.uav_x[-1, :3]
     goal = np.array([target[0], target[1], sc.uav.altitude])
     track = tracking(result) if sc.target.moves else None
+    bound = t_bound(result)
     return {
         "scenario": sc.name,
         "n_ugv": result.n_ugv,
@@ -147,6 +172,8 @@ def summary(result: SimResult) -> dict:
         "t_end": result.t_end,
         "t_formation": result.t_formation,
         "t_uav_on_target": result.t_on_target,
+        "t_bound": bound,
+        "t_done_over_t_bound": None if bound is None or result.t_formation is None else result.t_formation / bound,
         "d_targ": d_targ,
         "d_neigh": d_neigh,
         "target": [float(target[0]), float(target[1])],

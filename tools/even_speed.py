@@ -1,0 +1,105 @@
+"""Time to DONE / t_bound (metrics.t_bound, issue 16) of the even law on random teams of 3 to 50 UGVs
+(tests/helpers.py's random_scenario, team k of K: n = 3 + k % 48, seed 5000 + k), and the figure of the
+README comparing two laws.
+
+    python tools/even_speed.py --teams 100 --out results/even-speed-new.csv
+    PYTHONPATH=/path/to/old/src python tools/even_speed.py --teams 100 --out results/even-speed-old.csv
+    python tools/even_speed.py --plot results/even-speed-old.csv results/even-speed-new.csv --figure docs/even-speed.png
+
+A run writes one row per team: n, seed, status, t_formation, t_uav_on_target and the formation errors;
+the ratio is computed when plotting, by this checkout's metrics.t_bound_of, so that an older source tree
+(without t_bound) can be measured the same way.
+"""
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+
+def team(k: int):
+    from helpers import random_scenario
+
+    n = 3 + k % 48
+    return random_scenario(n, 5000 + k).replace(**{"log.ugv_rate_hz": 1.0, "log.uav_rate_hz": 1.0})
+
+
+def run(teams: int, out: Path) -> None:
+    from airground import simulate
+    from helpers import final_formation
+
+    rows = []
+    for k in range(teams):
+        sc = team(k)
+        r = simulate(sc)
+        neighbour, radius, heading = final_formation(r)
+        rows.append({"k": k, "n": sc.n_ugv, "seed": sc.seed, "status": r.status.label,
+                     "t_formation": "" if r.t_formation is None else r.t_formation,
+                     "t_uav_on_target": "" if r.t_on_target is None else r.t_on_target,
+                     "neighbour_pct": neighbour, "radius_m": radius, "heading_deg": heading,
+                     "collisions": r.collisions})
+        print(f"{k + 1}/{teams}: n={sc.n_ugv} {r.status.label} t={r.t_formation}", file=sys.stderr)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def ratios(path: Path) -> list[tuple[int, float]]:
+    """(n, t_formation / t_bound) of every team of a run's CSV, inf when it did not end done."""
+    from airground.metrics import t_bound_of
+
+    out = []
+    for row in csv.DictReader(open(path)):
+        sc = team(int(row["k"]))
+        bound = t_bound_of(sc, float(row["t_uav_on_target"]) if row["t_uav_on_target"] else None)
+        done = row["status"] == "done" and row["t_formation"] and bound
+        out.append((int(row["n"]), float(row["t_formation"]) / bound if done else math.inf))
+    return out
+
+
+def plot(old: Path, new: Path, figure: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for path, label, marker in ((old, "before (exponential approach, PARK, ORIENT turning in place)", "x"),
+                                (new, "after (docking onto the slot facing the target)", "o")):
+        rs = ratios(path)
+        finite = [r for _, r in rs if math.isfinite(r)]
+        ax.scatter([n for n, r in rs if math.isfinite(r)], finite, s=14, marker=marker,
+                   label=f"{label}: worst {max(finite):.2f}, {len(finite)}/{len(rs)} done")
+        print(f"{path}: {len(finite)}/{len(rs)} done, median {sorted(finite)[len(finite) // 2]:.2f}, "
+              f"worst {max(finite):.2f}")
+    ax.axhline(1.5, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("UGVs")
+    ax.set_ylabel("time to DONE / t_bound")
+    ax.set_ylim(bottom=1.0)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title("Even spacing on random teams (tools/even_speed.py)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(figure, dpi=120)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--teams", type=int, default=100)
+    ap.add_argument("--out", type=Path, default=Path("results/even-speed.csv"))
+    ap.add_argument("--plot", nargs=2, type=Path, metavar=("OLD", "NEW"))
+    ap.add_argument("--figure", type=Path, default=Path("docs/even-speed.png"))
+    args = ap.parse_args()
+    if args.plot:
+        plot(*args.plot, args.figure)
+    else:
+        run(args.teams, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
