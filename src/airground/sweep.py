@@ -65,7 +65,7 @@ COLUMNS = {
     "t_formation": ("formation reached", "s"),
     "t_uav_on_target": ("UAV on target", "s"),
     "t_bound": ("earliest possible formation", "s"),
-    "t_done_over_t_bound": ("formation time / earliest possible", ""),
+    "t_done_over_t_bound": ("formation time / earliest possible", "x t_bound"),
     "d_targ": ("circle radius", "m"),
     "d_neigh": ("neighbour distance", "m"),
     "max_distance_error_pct": ("largest distance error", "%"),
