@@ -162,14 +162,14 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
     network's ring of messages (longer, to cover network.ugv_timeout_s, when loss, jitter or range make links
     differ)."""
     from .brain.records import BROADCAST
-    from .scenario import delay_steps
+    from .sim.build import held_steps, ring_steps
 
     n = sc.n_ugv
     dt = sc.sim.ugv_dt
     t_ugv = _log_rows(sc.duration, dt, sc.log.ugv_rate_hz)
     t_uav = _log_rows(sc.duration, dt, sc.log.uav_rate_hz)
     n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
-    ring = delay_steps(sc.network.ugv_delay_s + sc.network.jitter_s, dt) + 1
+    ring = ring_steps(sc)
     parts = {
         "UGV logs (duration x log.ugv_rate_hz x team size)": t_ugv * n * UGV_ROW_MEMORY,
         "UAV logs (duration x log.uav_rate_hz)": t_uav * UAV_ROW_MEMORY,
@@ -178,7 +178,7 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
         "the UAV broadcasts (duration x network.uav_rate_hz)": n_bcast * BROADCAST.itemsize * 2,
     }
     if sc.network.per_link:
-        held = max(ring, delay_steps(sc.network.ugv_timeout_s, dt) + 2) - ring
+        held = held_steps(sc) - ring
         parts["the ring's messages kept for network.ugv_timeout_s (as network.loss, jitter_s or ugv_range is set)"] = (
             held * n * 5 * 8)
     if sc.target.moves:

@@ -70,10 +70,12 @@ def ring_steps(sc: Scenario) -> int:
 def held_steps(sc: Scenario) -> int:
     """Length of the ring of sent UGV messages the engine keeps: ring_steps, and with per-link delivery
     (network.per_link) long enough to hold every message younger than network.ugv_timeout_s, since each
-    receiver's inbox is made from it (network.links.newest_arrived)."""
+    receiver's inbox is made from it (network.links.newest_arrived); no message is older than the run, so a
+    timeout longer than the duration needs the whole run and no more."""
     if not sc.network.per_link:
         return ring_steps(sc)
-    return max(ring_steps(sc), delay_steps(sc.network.ugv_timeout_s, sc.sim.ugv_dt) + 2)
+    held_s = min(sc.network.ugv_timeout_s, sc.duration)
+    return max(ring_steps(sc), delay_steps(held_s, sc.sim.ugv_dt) + 2)
 
 
 def _record(dtype: np.dtype, values: dict) -> np.void:
