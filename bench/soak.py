@@ -2,6 +2,7 @@
 
     python bench/soak.py                      # 10,000 cases on every CPU
     python bench/soak.py --cases 500 --workers 1 --out results/soak-small
+    python bench/soak.py --faults             # 10,000 cases with faulty links, failures and obstacles
 
 Each case is a team of 3 to 12 UGVs at random start poses and headings in a 24 x 20 m region around the
 target (at least 0.8 m apart and 4.5 m from the target), drawn from the case's seed, run to the end.
@@ -9,6 +10,11 @@ A case passes when it ends `done` within its duration, no command exceeds the sp
 no state is NaN and no two UGVs come closer than 2 body radii. Prints the success rate, the worst minimum
 separation and the failing seeds; writes OUT/soak.csv and OUT/failures/seed-<seed>.toml, a scenario file
 that reproduces each failure with `airground run`.
+
+With --faults each case is harder (docs/design.md, "Failures"): 3 to 40 UGVs, links that lose up to 60 %
+of the messages, with jitter and, in a third of the cases, a range limit; two UGVs that fail at random
+times between 5 and 30 s; up to three round obstacles between the team and the target; and one of the
+avoidance methods (region, region-nearest, orca, cbf). It passes on the same terms: `done`, no collision.
 """
 
 import argparse
@@ -41,10 +47,56 @@ def case(seed: int):
     }, f"soak case {seed}")
 
 
-def run_case(seed: int) -> dict:
+AVOIDANCE = ("region", "region-nearest", "orca", "cbf")
+
+
+def faults_case(seed: int):
+    """The scenario of one soak case with faults (module docstring)."""
+    from airground.scenario import scenario_from_dict
+    from airground.swarm import random_poses
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 41))
+    d_targ = max(2.0, 0.35 * n)
+    half = 12.0 + 0.3 * n
+    poses = random_poses(rng, n, [-half, -half], [half, half], 0.8, keep_out=([0.0, 0.0], d_targ + 2.5))
+    obstacles = []
+    for _ in range(int(rng.integers(0, 4))):
+        # A disc between the circle and the starts, away from every start.
+        for _ in range(100):
+            r = float(rng.uniform(0.3, 1.0))
+            bearing = rng.uniform(-np.pi, np.pi)
+            dist = rng.uniform(d_targ + 1.5 + r, half)
+            c = np.array([dist * np.cos(bearing), dist * np.sin(bearing)])
+            if np.min(np.hypot(*(poses[:, :2] - c).T)) > r + 1.0 and all(
+                    np.hypot(*(c - np.array(o["center"]))) > r + o["radius"] + 1.0 for o in obstacles):
+                obstacles.append({"center": c.tolist(), "radius": r})
+                break
+    network = {"loss": float(rng.uniform(0.0, 0.6)), "jitter_s": float(rng.uniform(0.0, 0.2))}
+    if rng.random() < 1 / 3:
+        network["ugv_range"] = float(rng.uniform(2.5, 4.0) * d_targ)
+    failed = rng.choice(n, size=2, replace=False) if n >= 3 else []
+    return scenario_from_dict({
+        "name": f"soak-faults-{seed}", "seed": seed, "duration": 600.0,
+        "target": {"position": [0.0, 0.0]},
+        "formation": {"d_targ": d_targ},
+        "avoidance": {"method": AVOIDANCE[int(rng.integers(0, len(AVOIDANCE)))]},
+        "ugv": {"poses": poses.tolist()},
+        "uav": {"position": [-half, -half + 1.0, 3.0]},
+        "network": network,
+        "failures": [{"ugv": f"R{int(j) + 1}", "at": float(rng.uniform(5.0, 30.0))} for j in failed],
+        "obstacles": obstacles,
+    }, f"soak faults case {seed}")
+
+
+def scenario_of(seed: int, faults: bool):
+    return faults_case(seed) if faults else case(seed)
+
+
+def run_case(seed: int, faults: bool = False) -> dict:
     from airground import simulate
 
-    sc = case(seed)
+    sc = scenario_of(seed, faults)
     r = simulate(sc)
     finite = bool(np.all(np.isfinite(r.ugv_pose)) and np.all(np.isfinite(r.uav_x)))
     within = bool(np.max(np.abs(r.ugv_u[:, :, 0])) <= sc.ugv.v_max + 1e-12
@@ -60,18 +112,21 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", type=int, default=10_000)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=os.cpu_count())
-    ap.add_argument("--out", default="results/soak")
+    ap.add_argument("--out", default=None, help="folder of the results (default results/soak, results/soak-faults)")
+    ap.add_argument("--faults", action="store_true", help="faulty links, two failures, obstacles, every avoidance")
     args = ap.parse_args(argv)
+    args.out = args.out or ("results/soak-faults" if args.faults else "results/soak")
     out = Path(args.out)
     (out / "failures").mkdir(parents=True, exist_ok=True)
     seeds = range(args.first_seed, args.first_seed + args.cases)
     rows = []
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        for k, row in enumerate(pool.map(run_case, seeds, chunksize=20), 1):
+        for k, row in enumerate(pool.map(run_case, seeds, [args.faults] * len(seeds), chunksize=20), 1):
             rows.append(row)
             if not row["passed"]:
-                (out / "failures" / f"seed-{row['seed']}.toml").write_text(tomli_w.dumps(case(row["seed"]).to_dict()))
+                (out / "failures" / f"seed-{row['seed']}.toml").write_text(
+                    tomli_w.dumps(scenario_of(row["seed"], args.faults).to_dict()))
             if k % 500 == 0 or k == len(seeds):
                 print(f"{k}/{len(seeds)} cases, {sum(not r['passed'] for r in rows)} failed, "
                       f"{time.perf_counter() - start:.0f} s", file=sys.stderr)

@@ -65,3 +65,69 @@ def test_summary_reports_the_failures_and_the_survivors(failure_run):
     assert len(s["distance_to_target"]) == sc.n_ugv - 1
     assert s["d_neigh"] == pytest.approx(2 * sc.formation.d_targ * math.sin(math.pi / (sc.n_ugv - 1)))
     assert s["max_neighbour_error_pct"] <= 0.1
+
+
+def _slot_points(slots, d):
+    meta = slots[3]
+    m = int(meta[3])
+    return np.array([[meta[0] + d * math.cos(meta[2] + 2 * math.pi * k / m),
+                      meta[1] + d * math.sin(meta[2] + 2 * math.pi * k / m)] for k in range(m)])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_even_slots_turn_as_little_as_they_can_to_keep_clear_of_silent_ugvs(seed):
+    from airground.coordination.index import build_slots, empty_slots, keep_clear
+
+    rng = np.random.default_rng(seed)
+    d, clear, m = 2.0, 0.9, int(rng.integers(3, 7))  # up to 6: around 7 or more no turn clears 0.9 m
+    n_silent = 1 + seed % 2
+    pos = np.zeros((m + n_silent, 2))
+    bearings = np.sort(rng.uniform(-math.pi, math.pi, m))
+    pos[:m] = np.c_[10 * np.cos(bearings), 10 * np.sin(bearings)]
+    sent = np.full(m + n_silent, 5.0)
+    valid = np.r_[np.ones(m, bool), np.zeros(n_silent, bool)]
+    slots = empty_slots(m + n_silent)
+    build_slots(0.0, 0.0, pos, valid, slots)
+    phi = slots[3][2]
+    # Silent UGVs stopped just inside the circle, beside (the first within 0.1 rad of) a slot.
+    for q in range(n_silent):
+        a = phi + 2 * math.pi * (q * (m // 2)) / m + rng.uniform(-0.1, 0.1)
+        pos[m + q] = (d - 0.4) * math.cos(a), (d - 0.4) * math.sin(a)
+    before = _slot_points(slots, d)
+    assert min(np.hypot(*(before - pos[m]).T)) < clear  # the slots as built would hold a robot short
+    keep_clear(slots, pos, sent, valid, d, clear)
+    tau = slots[3][2] - phi
+    after = _slot_points(slots, d)
+    for q in range(n_silent):
+        assert min(np.hypot(*(after - pos[m + q]).T)) >= clear - 1e-9
+    # No smaller turn would do (a search over turns of either sign).
+    for t in np.linspace(-abs(tau), abs(tau), 2001)[1:-1]:
+        pts = _slot_points((None, None, None, np.array([0.0, 0.0, phi + t, m, 1.0])), d)
+        if all(min(np.hypot(*(pts - pos[m + q]).T)) >= clear for q in range(n_silent)):
+            assert abs(t) >= abs(tau) - 1e-6
+    # Nothing turns without a silent UGV, nor for one far from the circle.
+    slots2 = empty_slots(m + n_silent)
+    build_slots(0.0, 0.0, pos, valid, slots2)
+    pos[m:] = 20.0
+    keep_clear(slots2, pos, sent, valid, d, clear)
+    assert slots2[3][2] == phi
+
+
+@pytest.mark.parametrize("lossy", [False, True])
+def test_a_ugv_that_fails_beside_a_slot_does_not_hold_the_team(lossy):
+    """R1 fails at 0.3 s just inside the circle, where the survivors' polygon (they come from bearings
+    0, 120 and 240 degrees) puts a slot: the polygon turns clear of it, and the team forms."""
+    d = 2.0
+    poses = [[d - 0.4, 0.0, math.pi]] + [[10 * math.cos(a), 10 * math.sin(a), a + math.pi]
+                                          for a in (0.05, 2 * math.pi / 3, 4 * math.pi / 3)]
+    network = {"loss": 0.2, "jitter_s": 0.05} if lossy else {}
+    sc = load_scenario("paper-3").replace(**{
+        "ugv.poses": poses, "formation.d_targ": d, "formation.spacing": "even", "duration": 200.0,
+        "failures": [{"ugv": "R1", "at": 0.3}], "network": network, "paper": None})
+    r = simulate(sc)
+    assert r.status.label == "done" and r.collisions == 0
+    alive = [1, 2, 3]
+    neighbour, radius, heading = final_formation(r, alive)
+    assert neighbour <= 0.1 and radius <= 1e-3 and heading <= 0.5
+    gap = np.hypot(*(r.ugv_pose[-1, alive, :2] - r.ugv_pose[-1, 0, :2]).T)
+    assert gap.min() >= 2 * sc.ugv.radius + sc.avoidance.safety_margin + sc.avoidance.base_radius - 1e-3

@@ -12,7 +12,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..coordination.index import build_grid, build_slots, empty_grid, empty_slots
+from ..coordination.index import build_grid, build_slots, empty_grid, empty_slots, keep_clear
 from ..jit import kernel
 from ..strategies import EVEN, PAPER
 from .records import PARK
@@ -57,10 +57,19 @@ def count_parked(inbox, my_team):
 
 
 @kernel
+def failed_clearance(c):
+    """How far the even slots keep from a UGV that fell silent (index.keep_clear), m: the safety brake's
+    distance and the collision prediction region at rest, so that the robot of a slot beside it neither
+    brakes nor turns away."""
+    return c.safe_distance + c.region_base
+
+
+@kernel
 def receive(t, tx, ty, has_target, inbox, c):
     """The receive rules at time t: which senders are valid, how many UGVs the team counts, the indexes the
     spacing law queries (a grid of the received positions for the paper's law when c.grid_cell > 0; the
-    even slots around the known target (tx, ty), once it has one) and how many are parked with the team.
+    even slots around the known target (tx, ty), once it has one, turned clear of any UGV that fell silent)
+    and how many are parked with the team.
     Returns (team, parked). c: brain.records.UGV_PARAMS."""
     team = heard(inbox.t, t, inbox.valid, c.ugv_timeout)
     if c.grid_cell > 0.0 and c.spacing == PAPER:
@@ -68,4 +77,5 @@ def receive(t, tx, ty, has_target, inbox, c):
         build_grid(inbox.pos, inbox.valid, c.grid_cell, g[0], g[1], g[2], g[3])
     if c.spacing == EVEN and has_target:
         build_slots(tx, ty, inbox.pos, inbox.valid, inbox.slots)
+        keep_clear(inbox.slots, inbox.pos, inbox.t, inbox.valid, c.d_targ, failed_clearance(c))
     return team, count_parked(inbox, team)

@@ -15,7 +15,7 @@ real robot calls it for one. The engine may index one inbox for all UGVs that re
 import math
 from collections import namedtuple
 
-from ..coordination.avoidance import avoid, brake, obstacle_standoff
+from ..coordination.avoidance import avoid, brake, obstacle_standoff, way_blocked
 from ..coordination.obstacles import n_obstacles, obstacle_brake
 from ..coordination.velocity import coordination_velocity, even_slot
 from ..geometry import chord, robot_frame_errors, sat, wrap
@@ -144,8 +144,10 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         if c.spacing == EVEN and not c.moving and phase == COORD:
             sx, sy, m_slots = even_slot(i, tx, ty, inbox.slots, c)
             # Dock within dock_radius of the slot, and within 0.3 of a polygon side, so that two neighbours
-            # docking never meet (the dock law has no avoidance, only the brake below).
+            # docking never meet (the dock law has no avoidance, only the brake below); not while a UGV
+            # standing still (failed or parked) is in the way, which the brake would never let it pass.
             dock = m_slots > 0 and math.hypot(sx - px, sy - py) < min(c.dock_radius, 0.3 * chord(c.d_targ, m_slots))
+            dock = dock and not way_blocked(px, py, sx, sy, near, m, c.safe_distance)
         if dock:
             # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
             # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.
@@ -186,9 +188,15 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     if phase != COORD:
         mem.xr, mem.yr, mem.psir = px, py, psi
     mem.phase = phase
-    u1 = brake(px, py, psi, sat(u1, c.v_max), c.dt, near, m, c.safe_distance)
+    wanted = sat(u1, c.v_max)
+    u1 = brake(px, py, psi, wanted, c.dt, near, m, c.safe_distance)
     out1 = u1
     out2 = sat(u2, c.w_max)
+    if dock and wanted != 0.0 and u1 == 0.0:
+        # Held by the brake while docking: turn in place to drive at the slot (forwards, or backwards as
+        # the dock law chose), which leads away from what holds it whenever the way there is free.
+        aim = math.atan2(sy - py, sx - px) + (0.0 if wanted > 0.0 else math.pi)
+        out2 = sat(c.k_psi * wrap(aim - psi), c.w_max)
     if n_obstacles(sensed.obstacles) > 0:
         out1 = obstacle_brake(px, py, psi, u1, out2, c.dt, sensed.obstacles, obstacle_standoff(c))
         if phase == COORD and u1 != 0.0 and out1 == 0.0:

@@ -110,7 +110,7 @@ def newest_broadcasts(bcast, n_sent, t, last, got, seed, outages, c):
                 break
 
 
-@kernel
+@kernel(inline="always")
 def publish(ring, k, t, j, x, y, phase, team):
     """Store the status message (brain.records.STATUS fields) UGV j sends at control step k, time t, in the
     ring of sent messages (Ring)."""
@@ -122,7 +122,7 @@ def publish(ring, k, t, j, x, y, phase, team):
     ring.t[slot, j] = t
 
 
-@kernel
+@kernel(inline="always")
 def keep_silent(ring, k, j):
     """UGV j sends nothing at step k: its entry in the ring keeps its last message (none at k = 0)."""
     n_slots = ring.t.shape[0]
@@ -222,8 +222,16 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, seed, dt
         loss_hash = _fold(loss_i, j + 2) if loss > 0.0 else np.uint64(0)
         delay_hash = _fold(delay_i, j + 2) if jitter > 0.0 else np.uint64(0)
         s = newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach)
-        if s >= 0:
+        if s < 0 and 0.0 <= ring_t[cur, j] <= (k - n_slots) * dt + 1e-9 and math.hypot(
+                ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) <= reach:
+            # j fell silent before the oldest message of the ring: i keeps the last message j sent (the ring
+            # holds no older history to tell whether that one was lost on this link). Too old to be valid,
+            # it tells where j stopped (brain.inbox.receive keeps the even slots clear of it).
+            s = int(round(ring_t[cur, j] / dt))
+            slot = cur
+        elif s >= 0:
             slot = s % n_slots
+        if s >= 0:
             pos[j, 0] = ring_pos[slot, j, 0]
             pos[j, 1] = ring_pos[slot, j, 1]
             phase[j] = ring_phase[slot, j]

@@ -119,7 +119,7 @@ def _log_uav(st, t, x, m, logs):
     st.n_uav_log = row + 1
 
 
-@kernel
+@kernel(inline="always")
 def _uav_mission(st, t, uav, cu, bcast):
     """The UAV's mission side at t; a broadcast it sends goes into the log the medium delivers from (bcast,
     passed alone: it runs at every UAV step, and a compiled call counts a reference to each array it is
@@ -128,7 +128,7 @@ def _uav_mission(st, t, uav, cu, bcast):
         st.n_bcast += 1
 
 
-@kernel
+@kernel(inline="always")
 def _separation(world, c, st):
     """Track the smallest centre distance between two UGVs, from what each sensed of its nearest
     neighbour, or by a search when nobody sensed anybody (only pairs closer than the smallest so far can
@@ -141,7 +141,7 @@ def _separation(world, c, st):
     return d < 2.0 * c.radius
 
 
-@kernel
+@kernel(inline="always")
 def _sense(world):
     """What the UGVs sense of each other this step, taken before any decides: positions and the velocities
     of the commands last applied, [x, y, u1 cos psi, u1 sin psi] (N, 4)."""
@@ -166,7 +166,7 @@ def obstacle_clearance(pose, obstacles, c, st):
     return best < 0.0
 
 
-@kernel
+@kernel(inline="always")
 def _grid_of_positions(world, c):
     keys, order, meta, table = world.sgrid
     if c.grid_cell > 0.0:
