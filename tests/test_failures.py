@@ -131,3 +131,17 @@ def test_a_ugv_that_fails_beside_a_slot_does_not_hold_the_team(lossy):
     assert neighbour <= 0.1 and radius <= 1e-3 and heading <= 0.5
     gap = np.hypot(*(r.ugv_pose[-1, alive, :2] - r.ugv_pose[-1, 0, :2]).T)
     assert gap.min() >= 2 * sc.ugv.radius + sc.avoidance.safety_margin + sc.avoidance.base_radius - 1e-3
+
+
+@pytest.mark.slow
+def test_soak_cases_with_faults_end_done():
+    """The first cases of `bench/soak.py --faults` (faulty links, two failures, obstacles, every avoidance
+    method): each ends done, within the limits, without a collision."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+    from soak import run_case
+
+    rows = [run_case(seed, faults=True) for seed in range(12)]
+    assert [r["seed"] for r in rows if not r["passed"]] == []
