@@ -145,3 +145,15 @@ def test_soak_cases_with_faults_end_done():
 
     rows = [run_case(seed, faults=True) for seed in range(12)]
     assert [r["seed"] for r in rows if not r["passed"]] == []
+
+
+def test_a_lone_survivor_docks_facing_the_target_and_ends_done():
+    """Two of three UGVs fail: the third has no neighbour, and no polygon side to bound its docking (the
+    side of a 1-gon is 0), yet it must dock, face the target and end done."""
+    sc = load_scenario("paper-3").replace(**{
+        "formation.spacing": "even", "failures": [{"ugv": "R1", "at": 20.0}, {"ugv": "R2", "at": 24.0}],
+        "paper": None})
+    r = simulate(sc)
+    assert r.status.label == "done" and r.collisions == 0
+    _, radius, heading = final_formation(r, [2])
+    assert radius <= 1e-3 and heading <= 0.5

@@ -146,7 +146,8 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             # Dock within dock_radius of the slot, and within 0.3 of a polygon side, so that two neighbours
             # docking never meet (the dock law has no avoidance, only the brake below); not while a UGV
             # standing still (failed or parked) is in the way, which the brake would never let it pass.
-            dock = m_slots > 0 and math.hypot(sx - px, sy - py) < min(c.dock_radius, 0.3 * chord(c.d_targ, m_slots))
+            reach = c.dock_radius if m_slots < 2 else min(c.dock_radius, 0.3 * chord(c.d_targ, m_slots))
+            dock = m_slots > 0 and math.hypot(sx - px, sy - py) < reach  # (a lone UGV has no neighbour to meet)
             dock = dock and not way_blocked(px, py, sx, sy, near, m, c.safe_distance)
         if dock:
             # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
