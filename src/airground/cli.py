@@ -140,9 +140,12 @@ def _compile_notice(quiet: bool):
 
 BASE_MEMORY = 300e6  # bytes: Python, numpy, numba and the compiled kernels
 # Bytes per logged row, measured on airground's own files and arrays (a 1-hour escort and swarm-1000):
-UGV_ROW_MEMORY = 2 * (6 * 8 + 1)  # pose and commands as float64, the phase as int8; kept in chunks, then joined
-UAV_ROW_MEMORY = 2 * 23 * 8
+UGV_ROW_BYTES_RAW = 6 * 8 + 1  # pose and commands as float64, the phase as int8
+UAV_ROW_BYTES_RAW = 23 * 8
+# Up to sim.logstore.SPILL_BYTES of logs are kept in memory, then joined (twice that at most); past it every
+# chunk goes to disk and the result reads it through memory maps, a chunk at a time (sim.logstore).
 TRACKING_MEMORY = 128  # per UGV and logged time, the temporaries of metrics.tracking (a moving target)
+SAVE_MEMORY = 600  # per CSV row of a chunk being written (sim.io.CHUNK_ROWS rows at a time): Python's strings
 FIGURE_MEMORY = 64  # per UGV and logged time, matplotlib's copies of the lines it draws
 MCAP_MEMORY = 2000  # per message: MCAP messages are built and sorted in memory
 UGV_ROW_BYTES, UAV_ROW_BYTES, TRACKING_ROW_BYTES, BROADCAST_ROW_BYTES = 125, 420, 125, 95
@@ -158,10 +161,16 @@ def _log_rows(duration: float, dt: float, rate_hz: float) -> int:
 
 def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = False, rerun: bool = False) -> dict:
     """What a run of scenario sc will take at most (it may end before its duration): {"memory": bytes,
-    "output": bytes, "parts": {what: memory bytes}}, from the duration, the log rates, the team size and the
-    network's ring of messages and per-link inboxes (N x N when loss, jitter or range make links differ)."""
+    "output": bytes, "scratch": bytes, "parts": {what: memory bytes}}, from the duration, the log rates, the
+    team size and the network's ring of messages and per-link inboxes (N x N when loss, jitter or range make
+    links differ). The logs stream to disk in chunks (sim.logstore), so their memory is bounded; "scratch" is
+    the disk they take beside the results folder during the run (freed at its end)."""
     from .brain.records import BROADCAST
+    from .metrics import TRACKING_ROWS
     from .scenario import delay_steps
+    from .sim.engine import UAV_LOG_COLUMNS, _log_every
+    from .sim.io import CHUNK_ROWS
+    from .sim.logstore import SPILL_BYTES
 
     n = sc.n_ugv
     dt = sc.sim.ugv_dt
@@ -169,9 +178,14 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
     t_uav = _log_rows(sc.duration, dt, sc.log.uav_rate_hz)
     n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
     ring = delay_steps(sc.network.ugv_delay_s + sc.network.jitter_s, dt) + 1
+    logs = t_ugv * n * UGV_ROW_BYTES_RAW + t_uav * UAV_ROW_BYTES_RAW
+    chunk = 2000  # control steps: the engine's log buffers hold one chunk (simulate's chunk_steps)
+    buffers = ((chunk // _log_every(sc.log.ugv_rate_hz, dt) + 3) * n * UGV_ROW_BYTES_RAW
+               + (chunk // _log_every(sc.log.uav_rate_hz, dt) + 3) * UAV_LOG_COLUMNS * 8)
     parts = {
-        "UGV logs (duration x log.ugv_rate_hz x team size)": t_ugv * n * UGV_ROW_MEMORY,
-        "UAV logs (duration x log.uav_rate_hz)": t_uav * UAV_ROW_MEMORY,
+        "the logs (one chunk of sim.ugv_dt steps x team size, and up to 16 MiB kept in memory)":
+            buffers + 2 * min(logs, SPILL_BYTES + buffers),
+        "writing the CSV files (a chunk of rows at a time)": CHUNK_ROWS * SAVE_MEMORY,
         "the ring of UGV messages ((network.ugv_delay_s + network.jitter_s) / sim.ugv_dt x team size)":
             ring * n * 5 * 8,
         "the UAV broadcasts (duration x network.uav_rate_hz)": n_bcast * BROADCAST.itemsize * 2,
@@ -179,10 +193,10 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
     if sc.network.per_link:
         parts["per-link inboxes (team size squared, as network.loss, jitter_s or ugv_range is set)"] = n * n * 6 * 8
     if sc.target.moves:
-        parts["the tracking errors of a moving target (duration x log.ugv_rate_hz x team size)"] = (
-            t_ugv * n * TRACKING_MEMORY)
-    if figures or animate:
-        parts["the figures (duration x log.ugv_rate_hz x team size)"] = t_ugv * n * FIGURE_MEMORY
+        parts["the tracking errors of a moving target (a chunk of logged times at a time)"] = (
+            min(t_ugv * n, TRACKING_ROWS + n) * TRACKING_MEMORY)
+    if figures or animate:  # they read every log row (memory maps paged in) and copy what they draw
+        parts["the figures (duration x log.ugv_rate_hz x team size)"] = t_ugv * n * FIGURE_MEMORY + logs
     messages = t_ugv * (n + 2) + t_uav + n_bcast
     if mcap:
         parts["MCAP messages (--mcap)"] = messages * MCAP_MEMORY
@@ -190,7 +204,8 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
               + n_bcast * BROADCAST_ROW_BYTES + 400 * n + 10_000)
     output += (2e6 if figures else 0) + (2e7 if animate else 0) + (messages * MCAP_BYTES if mcap else 0) + (
         messages * RERUN_BYTES if rerun else 0)
-    return {"memory": BASE_MEMORY + sum(parts.values()), "output": output, "parts": parts}
+    scratch = logs if logs > SPILL_BYTES else 0
+    return {"memory": BASE_MEMORY + sum(parts.values()), "output": output, "scratch": scratch, "parts": parts}
 
 
 def machine_memory() -> float:
@@ -239,9 +254,10 @@ def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
         free = shutil.disk_usage(parent).free
     except OSError:
         return
-    if est["output"] > free:
-        raise ScenarioError(f"{sc.source}: the run would write about {_gb(est['output'])} into {out}, and {parent} "
-                            f"has {_gb(free)} free; shorten it, log less often or choose another --out.")
+    if est["output"] + est["scratch"] > free:
+        scratch = f" (and {_gb(est['scratch'])} of logs during the run)" if est["scratch"] else ""
+        raise ScenarioError(f"{sc.source}: the run would write about {_gb(est['output'])}{scratch} into {out}, and "
+                            f"{parent} has {_gb(free)} free; shorten it, log less often or choose another --out.")
 
 
 def _cmd_run(args) -> int:
@@ -261,7 +277,9 @@ def _cmd_run(args) -> int:
         with _Signals() as signals:
             try:
                 with RunProgress(sc.duration, sc.name, quiet=args.quiet) as progress:
-                    result = simulate(sc, seed=args.seed, progress=progress)
+                    # The logs stream to anonymous files in the fresh folder (sim.logstore): on the disk of
+                    # the results, invisible, gone with the process.
+                    result = simulate(sc, seed=args.seed, progress=progress, logs_dir=writer.stage)
             except KeyboardInterrupt:  # before its loop started (inside it, a signal stops the run cleanly)
                 print(f"airground: interrupted before the run started; nothing was written to {out}.",
                       file=sys.stderr)

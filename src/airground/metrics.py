@@ -83,7 +83,8 @@ def tracking(result: SimResult, rows: slice = slice(None)) -> np.ndarray:
     sc = result.scenario
     t = result.ugv_t[rows]
     target = target_position(result, t)
-    uav_xy = np.column_stack([np.interp(t, result.uav_t, result.uav_x[:, k]) for k in (0, 1)])
+    uav_t, uav_x = _uav_around(result, t)
+    uav_xy = np.column_stack([np.interp(t, uav_t, uav_x[:, k]) for k in (0, 1)])
     pos = result.ugv_pose[rows, :, :2]
     working = result.ugv_phase[rows] != FAILED
     rel = pos - target[:, None, :]
@@ -105,6 +106,32 @@ def tracking(result: SimResult, rows: slice = slice(None)) -> np.ndarray:
     centroid = np.hypot(*(centre - target).T)
     return np.column_stack([t, target, np.hypot(*(uav_xy - target).T), radius_err.max(axis=1), neighbour,
                             centroid])
+
+
+TRACKING_ROWS = 20_000  # UGV rows (logged times x team size) of tracking errors computed at a time
+
+
+def tracking_chunks(result: SimResult):
+    """tracking(result) in consecutive chunks of rows, so that its temporaries (and the pages of a long run's
+    logs, SimResult.release) do not grow with the duration; the rows are the same numbers."""
+    n_t = len(result.ugv_t)
+    per = max(1, TRACKING_ROWS // max(result.n_ugv, 1))
+    for k0 in range(0, n_t, per):
+        yield tracking(result, slice(k0, min(k0 + per, n_t)))
+        result.release()
+
+
+def _uav_around(result: SimResult, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The UAV log rows (times, states) from the last one at or before t's first time to the first one at or
+    after its last: np.interp on them gives what it gives on the whole log (it uses the two rows around each
+    time), without reading the whole log for a chunk of t."""
+    uav_t = result.uav_t
+    if len(t) == 0 or not (np.isfinite(t[0]) and np.isfinite(t[-1])):
+        return uav_t, result.uav_x
+    lo, hi = float(np.min(t)), float(np.max(t))
+    k0 = max(int(np.searchsorted(uav_t, lo, side="right")) - 1, 0)
+    k1 = min(int(np.searchsorted(uav_t, hi, side="left")) + 1, len(uav_t))
+    return uav_t[k0:k1], result.uav_x[k0:k1]
 
 
 def summary(result: SimResult) -> dict:
@@ -138,7 +165,7 @@ def summary(result: SimResult) -> dict:
                            "error_pct": error_pct(d, d_neigh)})
     uav_final = result.uav_x[-1, :3]
     goal = np.array([target[0], target[1], sc.uav.altitude])
-    track = tracking(result) if sc.target.moves else None
+    track = _tracking_summary(result, result.t_formation) if sc.target.moves else None
     return {
         "scenario": sc.name,
         "n_ugv": result.n_ugv,
@@ -169,14 +196,22 @@ def summary(result: SimResult) -> dict:
                       "position": [float(v) for v in result.final_poses[index[f.ugv], :2]]}
                      for f in sc.failures],
         "survivors": names,
-        "tracking": None if track is None else _tracking_summary(track, result.t_formation),
+        "tracking": track,
     }
 
 
-def _tracking_summary(track: np.ndarray, t_formation) -> dict:
-    """Final tracking errors, and the largest once the formation was reached (tracking.csv has them all)."""
-    after = track[track[:, 0] >= (math.inf if t_formation is None else t_formation)]
-    out = {"final": dict(zip(TRACKING_COLUMNS[3:], map(float, track[-1, 3:])))}
-    if len(after):
-        out["max_in_formation"] = dict(zip(TRACKING_COLUMNS[3:], map(float, after[:, 3:].max(axis=0))))
+def _tracking_summary(result: SimResult, t_formation) -> dict:
+    """Final tracking errors, and the largest once the formation was reached (tracking.csv has them all);
+    computed chunk by chunk (the largest of the chunks' largest is the largest)."""
+    t_from = math.inf if t_formation is None else t_formation
+    final, largest = None, None
+    for track in tracking_chunks(result):
+        after = track[track[:, 0] >= t_from]
+        if len(after):
+            most = after[:, 3:].max(axis=0)
+            largest = most if largest is None else np.maximum(largest, most)
+        final = track[-1, 3:]
+    out = {"final": dict(zip(TRACKING_COLUMNS[3:], map(float, final)))}
+    if largest is not None:
+        out["max_in_formation"] = dict(zip(TRACKING_COLUMNS[3:], map(float, largest)))
     return out

@@ -34,7 +34,7 @@ from ..coordination.index import (
 from ..coordination.obstacles import clearance, n_obstacles
 from ..geometry import chord, wrap
 from ..jit import kernel
-from ..metrics import tracking
+from ..metrics import tracking_chunks
 from ..network.links import deliver, keep_silent, new_inboxes, new_ring, newest_broadcasts, publish, received_slot
 from ..scenario import Scenario
 from ..strategies import EVEN, PAPER
@@ -43,6 +43,7 @@ from ..uav.flight import transfer_path
 from ..uav.path import target_at, waypoints
 from ..ugv.kinematics import unicycle_step
 from .build import STALL_S, link_params, pack_obstacles, ring_steps, uav_params, ugv_params, world_params
+from .logstore import LogStore
 from .result import SimResult, Status
 
 # The engine's own counters and outcome, one record.
@@ -426,7 +427,7 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
 class State:
     """Everything one run holds (init): parameter records, memories, the world, the medium, the UAV, logs."""
 
-    def __init__(self, scenario: Scenario, seed: int, chunk_steps: int):
+    def __init__(self, scenario: Scenario, seed: int, chunk_steps: int, logs_dir=None):
         self.scenario = scenario
         self.seed = seed
         sc = scenario
@@ -459,11 +460,12 @@ class State:
                              np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n), np.full(n, -1.0))
         ugv_every = _log_every(sc.log.ugv_rate_hz, sc.sim.ugv_dt)
         uav_every = _log_every(sc.log.uav_rate_hz, sc.sim.ugv_dt)
-        # Logs fill a buffer of one chunk, kept part by part, so memory follows the simulated time run.
+        # Logs fill a buffer of one chunk; each full one goes to the store (in memory while small, then on
+        # disk in logs_dir: sim.logstore), so memory does not grow with the simulated time.
         rows, uav_rows = chunk_steps // ugv_every + 3, chunk_steps // uav_every + 3
         self.logs = Logs(np.zeros((rows, n, 6)), np.zeros((rows, n), dtype=np.int8),
                          np.zeros((uav_rows, UAV_LOG_COLUMNS)), ugv_every, uav_every)
-        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.parts = LogStore(n, UAV_LOG_COLUMNS, logs_dir)
         st = np.zeros(1, ENGINE_STATE)
         st["min_sep"] = math.inf
         st["t_formation"] = math.nan
@@ -486,10 +488,10 @@ class State:
         return float(self.st[0]["t_end"])
 
     def keep_logs(self) -> None:
-        """Move the rows logged so far out of the buffers."""
+        """Move the rows logged so far out of the buffers, into the store."""
         s = self.st[0]
         nu, na = int(s["n_ugv_log"]), int(s["n_uav_log"])
-        self.parts.append((self.logs.ugv[:nu].copy(), self.logs.phase[:nu].copy(), self.logs.uav[:na].copy()))
+        self.parts.append(self.logs.ugv[:nu], self.logs.phase[:nu], self.logs.uav[:na])
         s["n_ugv_log"] = 0
         s["n_uav_log"] = 0
 
@@ -514,9 +516,10 @@ def _log_every(rate_hz: float, dt: float) -> int:
     return max(1, int(math.floor(1.0 / (rate_hz * dt) + 1e-9)))
 
 
-def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000) -> State:
-    """The state of a run at t = 0: every array allocated once (seed overrides the scenario's)."""
-    return State(scenario, scenario.seed if seed is None else int(seed), chunk_steps)
+def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, logs_dir=None) -> State:
+    """The state of a run at t = 0: every array allocated once (seed overrides the scenario's). The logs of a
+    long run go to anonymous files in logs_dir (default: the temporary folder; sim.logstore)."""
+    return State(scenario, scenario.seed if seed is None else int(seed), chunk_steps, logs_dir)
 
 
 def step(state: State, n_steps: int = 1) -> Status:
@@ -553,18 +556,17 @@ def interrupt(state: State) -> None:
 
 
 def result(state: State) -> SimResult:
-    """The SimResult of a stopped run."""
+    """The SimResult of a stopped run (its logs: read-only memory maps of the store's files for a long run)."""
     sc = state.scenario
     s = state.st[0]
-    ugv_all = np.concatenate([p[0] for p in state.parts])
-    uav_all = np.concatenate([p[2] for p in state.parts])
+    ugv_all, phase_all, uav_all = state.parts.arrays()
     b = state.medium.bcast[: int(s["n_bcast"])]
     res = SimResult(
         scenario=sc, seed=state.seed, status=Status(int(s["status"])), t_end=float(s["t_end"]),
         t_formation=None if math.isnan(s["t_formation"]) else float(s["t_formation"]),
         t_on_target=None if math.isnan(state.uav.mem[0]["t_on_target"]) else float(state.uav.mem[0]["t_on_target"]),
         ugv_t=ugv_all[:, 0, 0], ugv_pose=ugv_all[:, :, 1:4], ugv_u=ugv_all[:, :, 4:6],
-        ugv_phase=np.concatenate([p[1] for p in state.parts]),
+        ugv_phase=phase_all,
         uav_t=uav_all[:, 0], uav_x=uav_all[:, 1:13], uav_w=uav_all[:, 13:17], uav_ref=uav_all[:, 17:23],
         broadcasts=np.column_stack([b["t"], b["t"] + sc.network.uav_delay_s, b["x"], b["y"],
                                     b["park"].astype(np.float64)]),
@@ -618,14 +620,17 @@ def _sigint_as_flag():
             signal.signal(signum, handler)
 
 
-def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, progress=None) -> SimResult:
+def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, progress=None,
+             logs_dir=None) -> SimResult:
     """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
 
     seed overrides the scenario's seed. The same scenario and seed give a bit-identical result. Ctrl-C
     (SIGINT) ends the run early with status INTERRUPTED and everything logged so far. progress, if given,
-    is called as progress(t, duration) after every chunk of chunk_steps control steps.
+    is called as progress(t, duration) after every chunk of chunk_steps control steps. Memory does not grow
+    with the duration: past sim.logstore.SPILL_BYTES the logs go to anonymous files in logs_dir (default: the
+    temporary folder, TMPDIR), and the result's log arrays are read-only memory maps of them.
     """
-    state = init(scenario, seed, chunk_steps)
+    state = init(scenario, seed, chunk_steps, logs_dir)
     with _sigint_as_flag() as interrupted:
         while state.status == Status.RUNNING:
             step(state, chunk_steps)
@@ -641,12 +646,12 @@ def _judge_escort(result: SimResult) -> None:
     formation holds at the end (every working UGV within parking.radius_tol of the circle, neighbour
     distances within parking.neigh_tol), and t_formation is when it last started to hold."""
     pk = result.scenario.parking
-    track = tracking(result)
-    held = (track[:, 4] < pk.radius_tol) & (track[:, 5] < 100.0 * pk.neigh_tol)
+    held = np.concatenate([(track[:, 4] < pk.radius_tol) & (track[:, 5] < 100.0 * pk.neigh_tol)
+                           for track in tracking_chunks(result)])
     if held[-1]:
         start = len(held) - np.argmin(held[::-1]) if not held.all() else 0
         result.status = Status.DONE
-        result.t_formation = float(track[start, 0])
+        result.t_formation = float(result.ugv_t[start])
 
 
 # The world's half of a control step under public names, for a host that runs the brains in other processes

@@ -296,14 +296,17 @@ def final_name(path: Path) -> str:
     return m.group(1) + (m.group(2) or "") if m else Path(path).name
 
 
-def _write_csv(path: Path, header, rows, progress=None) -> None:
+def _write_csv(path: Path, header, rows, progress=None, after_chunk=None) -> None:
     """A CSV file from an iterable of row chunks (lists of rows), written as it goes; progress(fraction) after
-    each chunk when given."""
+    each chunk when given, and after_chunk() (SimResult.release: the pages of a long run's logs go)."""
     with _atomic_file(path) as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(header)
         for done, chunk in rows:
             w.writerows(chunk)
+            del chunk
+            if after_chunk is not None:
+                after_chunk()
             if progress is not None:
                 progress(done)
 
@@ -358,11 +361,19 @@ def save_files(result: SimResult, out: Path, progress=None) -> Path:
         for k0, k1 in _chunks(len(t_all), n):
             yield k1 / max(len(t_all), 1), [list(map(_f, row)) for row in tracking(result, slice(k0, k1))]
 
-    b_rows = [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4])] for r in result.broadcasts]
-    _write_csv(out / "ugv.csv", UGV_COLUMNS, ugv_rows(), report("ugv.csv"))
-    _write_csv(out / "uav.csv", UAV_COLUMNS, uav_rows(), report("uav.csv"))
-    _write_csv(out / "broadcasts.csv", BROADCAST_COLUMNS, [(1.0, b_rows)], report("broadcasts.csv"))
-    _write_csv(out / "tracking.csv", TRACKING_COLUMNS, tracking_rows(), report("tracking.csv"))
+    def broadcast_rows():
+        b = result.broadcasts
+        for k0, k1 in _chunks(len(b), 1):
+            yield k1 / len(b), [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4])] for r in b[k0:k1]]
+        if not len(b):
+            yield 1.0, []
+
+    # In chunks of rows, each let go of once written: the save's memory does not grow with the run.
+    release = result.release
+    _write_csv(out / "ugv.csv", UGV_COLUMNS, ugv_rows(), report("ugv.csv"), release)
+    _write_csv(out / "uav.csv", UAV_COLUMNS, uav_rows(), report("uav.csv"), release)
+    _write_csv(out / "broadcasts.csv", BROADCAST_COLUMNS, broadcast_rows(), report("broadcasts.csv"))
+    _write_csv(out / "tracking.csv", TRACKING_COLUMNS, tracking_rows(), report("tracking.csv"), release)
     _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
     # summary.json last: its presence marks a complete run.
     _atomic_write(out / "summary.json", json.dumps(json_safe(summary(result)), indent=2, allow_nan=False) + "\n")
@@ -593,8 +604,17 @@ def drawable(result: SimResult, run_dir=None) -> SimResult:
 
     import numpy as np
 
-    ok_ugv = np.all(np.isfinite(result.ugv_pose) & (np.abs(result.ugv_pose) <= DRAWABLE), axis=(1, 2))
-    ok_uav = np.all(np.isfinite(result.uav_x) & (np.abs(result.uav_x) <= DRAWABLE), axis=1)
+    def finite(a, axis):  # chunk by chunk: a long run's logs are memory maps (SimResult.release)
+        per = max(1, CHUNK_ROWS // max(a[0].size if len(a) else 1, 1))
+        out = np.empty(len(a), dtype=np.bool_)
+        for k0 in range(0, len(a), per):
+            part = a[k0:k0 + per]
+            out[k0:k0 + per] = np.all(np.isfinite(part) & (np.abs(part) <= DRAWABLE), axis=axis)
+            result.release()
+        return out
+
+    ok_ugv = finite(result.ugv_pose, (1, 2))
+    ok_uav = finite(result.uav_x, 1)
     if ok_ugv.all() and ok_uav.all():
         return result
     k_ugv = len(ok_ugv) if ok_ugv.all() else int(np.argmin(ok_ugv))

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..scenario import Scenario
+from .logstore import release
 
 
 class Status(enum.IntEnum):
@@ -33,7 +34,8 @@ class SimResult:
     applied from that time on, uav_ref (M, 6) [x_ref, y_ref, z_ref, phi_ref, theta_ref, psi_ref].
     broadcasts (B, 5): [send time, arrival time, VL x, VL y, park flag]. min_obstacle_clearance: the
     smallest distance of a UGV's centre to an obstacle's boundary less its radius over every step, m
-    (None without obstacles).
+    (None without obstacles). The log arrays of a long run are read-only memory maps of files on disk
+    (sim.logstore), with the same shapes, dtypes and values.
     """
 
     scenario: Scenario
@@ -67,3 +69,10 @@ class SimResult:
     @property
     def final_poses(self) -> np.ndarray:
         return self.ugv_pose[-1]
+
+    def release(self) -> None:
+        """Let go of the pages of the logs read so far (a long run's logs are memory maps of files on disk,
+        sim.logstore): readers that go through a run in chunks call it after each, so that their memory does
+        not grow with the run's duration. Nothing changes in the values; a short run's logs are in memory
+        and stay there."""
+        release(self.ugv_t, self.ugv_phase, self.uav_t)
