@@ -1,7 +1,9 @@
 """Long runs: the logs stream to disk in chunks (sim.logstore), so memory does not grow with the duration, and
 the files are the same bytes as when the logs stay in memory."""
 
+import copy
 import filecmp
+import mmap
 import os
 import subprocess
 import sys
@@ -30,7 +32,10 @@ def test_logs_on_disk_are_the_logs_in_memory(monkeypatch, tmp_path, name):
     assert not list(spill.iterdir())  # anonymous files: nothing to clean up, nothing left by a killed run
     for f in LOGS:
         a, b = getattr(kept, f), getattr(streamed, f)
-        assert isinstance(b, np.memmap) and not b.flags.writeable
+        base = b
+        while isinstance(base, (np.ndarray, memoryview)):
+            base = base.base if isinstance(base, np.ndarray) else base.obj
+        assert isinstance(base, mmap.mmap) and not b.flags.writeable  # a read-only map of a file
         assert (a.shape, a.dtype, a.strides) == (b.shape, b.dtype, b.strides)
         assert np.array_equal(a, b, equal_nan=True), f
     assert summary(kept) == summary(streamed)
@@ -61,6 +66,8 @@ def test_a_host_can_read_the_result_and_go_on(monkeypatch):
     assert len(second.ugv_t) > len(first.ugv_t)
     assert np.array_equal(second.ugv_pose[:len(first.ugv_t)], first.ugv_pose)
     assert [len(part[0]) for part in state.parts] == [len(second.ugv_t)]
+    shadow = copy.deepcopy(state)  # what env.core.Lookahead does
+    assert np.array_equal(engine.result(shadow).uav_x, second.uav_x) and shadow.parts.files is not state.parts.files
     state.parts.clear()  # what env.copy_state does for a run started again
     ugv, phase, uav = state.parts.arrays()
     assert state.parts.rows == [0, 0] and ugv.shape == (0, 3, 6) and phase.shape == (0, 3) and uav.shape == (0, 23)

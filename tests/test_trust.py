@@ -233,7 +233,7 @@ def test_the_estimate_bounds_what_a_run_takes(tmp_path):
 
 @pytest.mark.parametrize("change, words", [
     ({"ugv.poses": circle(100_000, 0.35 * 100_000 / math.pi).tolist(), "formation.d_targ": 0.35 * 100_000 / math.pi,
-      "formation.spacing": "even"}, ["UGV logs (duration x log.ugv_rate_hz x team size)"]),
+      "formation.spacing": "even"}, ["the figures (duration x log.ugv_rate_hz x team size)"]),
     ({"ugv.poses": circle(2000, 0.35 * 2000 / math.pi).tolist(), "formation.d_targ": 0.35 * 2000 / math.pi,
       "network.jitter_s": 3000.0, "network.ugv_timeout_s": 3001.0}, ["the ring of UGV messages"]),
 ])

@@ -8,8 +8,8 @@ folder, TMPDIR). The files have no name (they are unlinked when made), so nothin
 even by a run that is killed: the system frees their space when the last map of them goes.
 
 arrays() gives the logs as arrays of the same shapes, dtypes and values whatever the path: joined in
-memory for a small run, read-only numpy memory maps over the files for a long one, which the system pages
-in and out. Readers that go through a long run in chunks call release(array, ...) after each chunk, so
+memory for a small run, read-only arrays over memory maps of the files for a long one (plain ndarrays,
+not numpy.memmap, whose subclass costs much on every small index), which the system pages in and out. Readers that go through a long run in chunks call release(array, ...) after each chunk, so
 that the pages they read leave the process (its resident memory) and stay only in the system's page cache.
 """
 
@@ -79,9 +79,17 @@ class LogStore:
             f.flush()
             if 0 in shape:
                 out.append(np.zeros(shape, dtype=dtype))
-            else:
-                out.append(np.memmap(f, dtype=dtype, mode="r", shape=shape))
+            else:  # a plain array over the map (numpy.memmap's subclass costs much on every small index)
+                mm = mmap.mmap(f.fileno(), int(np.prod(shape)) * np.dtype(dtype).itemsize, access=mmap.ACCESS_READ)
+                out.append(np.frombuffer(mm, dtype=dtype).reshape(shape))
         return tuple(out)
+
+    def __deepcopy__(self, memo):
+        """A store of its own with the same rows (env.core.Lookahead copies a whole engine state)."""
+        new = LogStore(self.n_ugv, self.uav_columns, self.folder, self.spill_bytes)
+        if self.rows != [0, 0]:
+            new.append(*self.arrays())
+        return new
 
     def __iter__(self):
         """The rows as (ugv, phase, uav) parts, in order."""
@@ -95,8 +103,10 @@ def release(*arrays) -> None:
     again, from the page cache or the disk, when next used. Arrays that are not memory maps are left alone."""
     seen = set()
     for a in arrays:
-        mm = getattr(a, "_mmap", None)
-        if mm is None or id(mm) in seen:
+        mm = a
+        while isinstance(mm, (np.ndarray, memoryview)):
+            mm = mm.base if isinstance(mm, np.ndarray) else mm.obj
+        if not isinstance(mm, mmap.mmap) or id(mm) in seen:
             continue
         seen.add(id(mm))
         try:
