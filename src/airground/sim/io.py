@@ -196,7 +196,10 @@ class ResultsWriter:
             _check_replaceable(self.out, self.real, self.force)
             self.stage = Path(tempfile.mkdtemp(dir=self.real.parent, prefix=f".{self.real.name}.", suffix=".new"))
             os.chmod(self.stage, 0o777 & ~_umask())
-        except BaseException:
+        except BaseException:  # a Ctrl-C as the folder is made, too: nothing is left beside it
+            if self.stage is not None:
+                shutil.rmtree(self.stage, ignore_errors=True)
+                self.stage = None
             self._lock.release()
             raise
         return self
