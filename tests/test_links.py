@@ -245,7 +245,8 @@ def test_the_memory_of_a_per_link_team_grows_with_the_timeout_not_the_team_squar
     starts (cli.estimate_run), naming that key as the largest part."""
     from airground.cli import estimate_run
 
-    small, long = _faulty_swarm(2500, 1.0), _faulty_swarm(2500, 1.0, **{"network.ugv_timeout_s": 300.0})
+    # (No message is older than the run: the ring holds the timeout or the whole run, whichever is shorter.)
+    small, long = _faulty_swarm(2500, 1.0), _faulty_swarm(2500, 400.0, **{"network.ugv_timeout_s": 300.0})
     assert estimate_run(small, figures=False)["memory"] < 1e9
     parts = estimate_run(long, figures=False)["parts"]
     assert "network.ugv_timeout_s" in max(parts, key=parts.get)

@@ -36,7 +36,9 @@ def test_a_team_at_an_equilibrium_of_the_papers_law_is_stalled_long_before_the_t
 
 
 def test_ugvs_that_hear_nobody_believe_they_are_done_but_the_world_says_stalled():
-    sc = load_scenario("paper-5").replace(**{"formation.spacing": "even", "network.ugv_range": 1e-9})
+    # paper-3: its UGVs reach the circle far apart. (In paper-5 two of them, each spacing as if alone, meet
+    # there and the brake holds one: stalled too, motionless in COORD.)
+    sc = load_scenario("paper-3").replace(**{"formation.spacing": "even", "network.ugv_range": 1e-9, "paper": None})
     r = simulate(sc)
     assert r.status == Status.STALLED
     assert r.stall.startswith("every working UGV believes it is DONE, but a neighbour distance is")

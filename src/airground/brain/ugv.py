@@ -15,7 +15,7 @@ real robot calls it for one. The engine may index one inbox for all UGVs that re
 import math
 from collections import namedtuple
 
-from ..coordination.avoidance import avoid, brake, obstacle_standoff, way_blocked
+from ..coordination.avoidance import avoid, brake, obstacle_standoff
 from ..coordination.obstacles import n_obstacles, obstacle_brake
 from ..coordination.velocity import coordination_velocity, even_slot
 from ..geometry import chord, robot_frame_errors, sat, wrap
@@ -144,11 +144,10 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         if c.spacing == EVEN and not c.moving and phase == COORD:
             sx, sy, m_slots = even_slot(i, tx, ty, inbox.slots, c)
             # Dock within dock_radius of the slot, and within 0.3 of a polygon side, so that two neighbours
-            # docking never meet (the dock law has no avoidance, only the brake below); not while a UGV
-            # standing still (failed or parked) is in the way, which the brake would never let it pass.
+            # docking never meet (the dock law has no avoidance, only the brake below); a lone UGV has no
+            # neighbour to meet.
             reach = c.dock_radius if m_slots < 2 else min(c.dock_radius, 0.3 * chord(c.d_targ, m_slots))
-            dock = m_slots > 0 and math.hypot(sx - px, sy - py) < reach  # (a lone UGV has no neighbour to meet)
-            dock = dock and not way_blocked(px, py, sx, sy, near, m, c.safe_distance)
+            dock = m_slots > 0 and math.hypot(sx - px, sy - py) < reach
         if dock:
             # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
             # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.

@@ -10,7 +10,7 @@ from ..jit import kernel
 from ..strategies import CBF, NONE, ORCA, REGION, REGION_NEAREST
 from .halfplanes import halfplane_row, linear_program2, linear_program3
 from .index import in_region
-from .obstacles import approaches, max_pieces, near_pieces, nearest_on_segment, steer_around
+from .obstacles import approaches, max_pieces, near_pieces, steer_around
 
 VELOCITY_NEIGHBOURS = 64  # ORCA and the barrier functions constrain the velocity for this many nearest
 
@@ -296,18 +296,3 @@ def brake(px, py, psi, u1, dt, near, m, d_safe):
         if d_next < d_safe and d_next < near[k, 2]:
             return 0.0
     return u1
-
-
-@kernel
-def way_blocked(px, py, gx, gy, near, m, d_safe):
-    """Whether a UGV that stands still (sensed speed below 1 mm/s: failed, or parked) lies within d_safe of
-    the straight way from (px, py) to (gx, gy), where the safety brake would hold a robot driving it for
-    ever. near, m: as for avoid."""
-    for k in range(m):
-        if math.hypot(near[k, 4], near[k, 5]) >= 1e-3:
-            continue
-        qx, qy = near[k, 0], near[k, 1]
-        wx, wy = nearest_on_segment(qx, qy, 0.0, 0.0, gx - px, gy - py)
-        if math.hypot(qx - wx, qy - wy) < d_safe:
-            return True
-    return False
