@@ -75,7 +75,7 @@ def faults_case(seed: int):
     network = {"loss": float(rng.uniform(0.0, 0.6)), "jitter_s": float(rng.uniform(0.0, 0.2))}
     if rng.random() < 1 / 3:
         network["ugv_range"] = float(rng.uniform(2.5, 4.0) * d_targ)
-    failed = rng.choice(n, size=2, replace=False) if n >= 3 else []
+    failed = rng.choice(n, size=2, replace=False)  # n >= 3: one survives at least
     return scenario_from_dict({
         "name": f"soak-faults-{seed}", "seed": seed, "duration": 600.0,
         "target": {"position": [0.0, 0.0]},
