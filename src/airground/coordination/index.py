@@ -148,7 +148,10 @@ def _keep_two(d, j, j1, d1, j2, d2):
 @kernel
 def nearest_two(i, px, py, pos, valid, grid):
     """Indices and distances (j1, d1, j2, d2) of the two nearest valid rows of pos other than i;
-    j = -1 and d = inf where there is none."""
+    j = -1 and d = inf where there is none.
+
+    The one query without a radius (the paper's two nearest neighbours may be anywhere): the grid's cells in
+    rings of growing size around i, until the second nearest is nearer than any cell not yet seen."""
     keys, order, meta, table = grid
     j1 = -1
     j2 = -1
@@ -345,33 +348,25 @@ def empty_slots(n):
 
 @kernel
 def closest_pair_below(pos, radius, grid):
-    """Smallest distance between two rows of pos (N, 2) if it is below radius, else inf."""
-    keys, order, meta, table = grid
+    """Smallest distance between two rows of pos (N, 2) if it is below radius, else inf: through the grid, each
+    row's nearest by gather (every pair is seen from both ends, which give the same distance); without one, or
+    for an infinite radius, a scan of every pair."""
     n = pos.shape[0]
     best = math.inf
-    h = meta[2]
-    if h == 0.0 or not math.isfinite(radius):
+    if grid[2][2] == 0.0 or not math.isfinite(radius):
         for i in range(n):
             for j in range(i):
                 best = min(best, math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]))
         return best if best < radius else math.inf
-    r = _rings(radius, h)
+    no_rows = np.empty((0, 6))  # only the distance to the nearest is wanted
     for i in range(n):
-        cx = _cell(pos[i, 0], meta[0], h)
-        cy = _cell(pos[i, 1], meta[1], h)
-        for ix in range(cx - r, cx + r + 1):
-            for iy in range(cy - r, cy + r + 1):
-                lo, hi = _cell_members(table, ix, iy, meta[3])
-                for k in range(lo, hi):
-                    j = order[k]
-                    if j < i:
-                        best = min(best, math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]))
-    return best if best < radius else math.inf
+        best = min(best, gather(i, pos[i, 0], pos[i, 1], radius, pos, grid, no_rows)[1])
+    return best
 
 
 @kernel(_nrt=False)
 def gather(i, px, py, radius, pos, grid, out):
-    """The one walk of the grid that every sensing query filters: [dx, dy, distance, index, vx, vy] of every
+    """The one walk of the grid that every query within a radius filters (sensing, the closest pair): [dx, dy, distance, index, vx, vy] of every
     other robot closer than radius to (px, py), into out (K, 6) (vx, vy from pos[:, 2:4] when pos has
     them, else 0), in the grid's order.
 

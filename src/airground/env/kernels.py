@@ -31,12 +31,12 @@ Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # What the environment keeps beside a run: the velocity action's reference robots (N, 3), the potentials
 # of the progress rewards (N, 2) [circle, slot], the even slots around the true target (coordination.index),
 # who holds each slot (N,), scratch for what the UGVs sense (N, 4), their sensed neighbours (K, 6), the
-# validity of received messages (N,) and who still works (N,), the target's way-points (K, 3) (none when
-# it is fixed) and the distance of each UGV to its nearest other one (N,).
+# validity of received messages (N,) and their senders' distances (N,), who still works (N,), the target's
+# way-points (K, 3) (none when it is fixed) and the distance of each UGV to its nearest other one (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
 _MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard")
 assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
-Extras = namedtuple("Extras", "ref phi slots who sensed near valid alive waypoints nearest")
+Extras = namedtuple("Extras", "ref phi slots who sensed near valid dist alive waypoints nearest")
 
 ENV_PARAMS = np.dtype([
     ("k_msg", "i8"),           # received messages observed, the nearest first
@@ -90,7 +90,7 @@ def new_extras(state) -> Extras:
     wp = sc.target.path(sc.duration) if sc.target.moves else np.zeros((0, 3))
     pose = state.world.pose
     return Extras(pose.copy(), np.zeros((n, 2)), empty_slots(n), np.zeros(n, np.int64), np.zeros((n, 4)),
-                  np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.ones(n, np.bool_), np.asarray(wp, np.float64),
+                  np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.zeros(n), np.ones(n, np.bool_), np.asarray(wp, np.float64),
                   np.full(n, np.inf))
 
 
@@ -129,11 +129,30 @@ def target_now(t, waypoints, cu):
 
 
 @kernel
-def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, sgrid, near, valid, obstacles, p,
-                   out):
+def _next_nearest(d, ids, m, last_d, last_j):
+    """The row r < m that comes next after (last_d, last_j) in the order of (distance d[r], index ids[r]) (the
+    index is r itself when ids is None): the k nearest are k calls, each after the one before; -1 when none is
+    left. A row at an infinite distance is never taken."""
+    best = math.inf
+    bk = -1
+    bj = -1.0
+    for r in range(m):
+        dr = d[r]
+        j = float(r) if ids is None else ids[r]
+        if (dr > last_d or (dr == last_d and j > last_j)) and (dr < best or (dr == best and j < bj)):
+            best = dr
+            bk = r
+            bj = j
+    return bk
+
+
+@kernel
+def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, sgrid, near, valid, dist, obstacles,
+                   p, out):
     """Agent i's observation at time t into out (D,): what its brain knows (mem: its memory record; pos,
     phase, sent: what it received at its last decision, at t_decided) and senses (the engine's sensor over
-    sensed (N, 4), grid sgrid) (module OWN .. OBSTACLE). Returns the distance to its nearest sensed robot."""
+    sensed (N, 4), grid sgrid) (module OWN .. OBSTACLE); valid (N,) and dist (N,) are scratch. Returns the
+    distance to its nearest sensed robot."""
     x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
     cs_ = math.cos(psi)
     sn = math.sin(psi)
@@ -164,22 +183,16 @@ def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, s
     q += 2
     # Received status messages: the k_msg nearest valid senders other than itself, by received position.
     heard(sent, t_decided, valid, c.ugv_timeout)
-    n = pos.shape[0]
+    for j in range(pos.shape[0]):
+        dist[j] = math.hypot(pos[j, 0] - x, pos[j, 1] - y) if j != i and valid[j] else math.inf
     taken = 0
     last_d = -1.0
-    last_j = -1
+    last_j = -1.0
     while taken < p.k_msg:
-        best = math.inf
-        bj = -1
-        for j in range(n):
-            if j == i or not valid[j]:
-                continue
-            d = math.hypot(pos[j, 0] - x, pos[j, 1] - y)
-            if (d > last_d or (d == last_d and j > last_j)) and (d < best or (d == best and j < bj)):
-                best = d
-                bj = j
+        bj = _next_nearest(dist, None, pos.shape[0], last_d, last_j)
         if bj < 0:
             break
+        best = dist[bj]
         fx, fy = _frame(pos[bj, 0] - x, pos[bj, 1] - y, cs_, sn)
         r = q + taken * 5
         out[r] = fx
@@ -200,18 +213,11 @@ def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, s
     last_d = -1.0
     last_j = -1.0
     while taken < p.k_sense:
-        best = math.inf
-        bk = -1
-        bj = -1.0
-        for r in range(m):
-            d = near[r, 2]
-            j = near[r, 3]
-            if (d > last_d or (d == last_d and j > last_j)) and (bk < 0 or d < best or (d == best and j < bj)):
-                best = d
-                bk = r
-                bj = j
+        bk = _next_nearest(near[:, 2], near[:, 3], m, last_d, last_j)
         if bk < 0:
             break
+        best = near[bk, 2]
+        bj = near[bk, 3]
         fx, fy = _frame(near[bk, 0], near[bk, 1], cs_, sn)
         vx, vy = _frame(near[bk, 4], near[bk, 5], cs_, sn)
         r = q + taken * 6
@@ -319,7 +325,7 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
         if per_link:
             pos, phase, sent = _received(medium, per_link, cl, k, i)
         nearest[i] = _observe_agent(i, t, t_decided, pose, u, mem[i], c, pos, phase, sent, sensed, sgrid, near, valid,
-                                    obstacles, p, obs[i])
+                                    ex.dist, obstacles, p, obs[i])
     dist = np.empty(n)
     slot_dist = np.empty(n)
     tx, ty = target_now(t, ex.waypoints, team.cu[0])
