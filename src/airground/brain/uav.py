@@ -17,7 +17,7 @@ from ..uav.control import control
 from ..uav.path import min_jerk, target_at, waypoints
 
 
-@kernel
+@kernel(inline="always")
 def uav_mission(t, mem, x, path, p, out):
     """The on-target flag (latched once the UAV is within on_target_tol of the target and moves with it
     within on_target_speed) and the broadcast schedule: every period it broadcasts its ground projection
@@ -45,7 +45,7 @@ def uav_mission(t, mem, x, path, p, out):
     return False
 
 
-@kernel
+@kernel(inline="always")
 def uav_control(t, mem, x, path, p):
     """The reference at t and the cascaded controller (eqs 10-12): rotor speeds for the step into mem.w (and
     the references into mem.ref, mem.att). Returns how many rotors saturated."""
