@@ -113,6 +113,39 @@ def test_the_even_slots_turn_as_little_as_they_can_to_keep_clear_of_silent_ugvs(
     assert slots2[3][2] == phi
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_where_no_turn_keeps_clear_the_slots_keep_as_far_as_they_can(seed):
+    """Two silent UGVs on the circle a little more than a polygon side apart, or many slots: no turn keeps
+    every slot clear by 1.1 m, so the slots turn to where the nearest silent UGV is as far as can be (a
+    search over turns finds no farther)."""
+    from airground.coordination.index import build_slots, empty_slots, keep_clear
+
+    rng = np.random.default_rng(100 + seed)
+    d, clear, m = 2.8, 1.1, int(rng.integers(5, 12))
+    pos = np.zeros((m + 2, 2))
+    bearings = np.sort(rng.uniform(-math.pi, math.pi, m))
+    pos[:m] = np.c_[10 * np.cos(bearings), 10 * np.sin(bearings)]
+    a = rng.uniform(-math.pi, math.pi)
+    for q, b in enumerate((a, a + (1.0 + rng.uniform(0.1, 0.9)) * 2 * math.pi / m)):
+        r = d + rng.uniform(-0.3, 0.3)
+        pos[m + q] = r * math.cos(b), r * math.sin(b)
+    sent = np.full(m + 2, 5.0)
+    valid = np.r_[np.ones(m, bool), np.zeros(2, bool)]
+    slots = empty_slots(m + 2)
+    build_slots(0.0, 0.0, pos, valid, slots)
+    phi = slots[3][2]
+
+    def nearest_silent(turn):
+        pts = _slot_points((None, None, None, np.array([0.0, 0.0, phi + turn, m, 1.0])), d)
+        return min(min(np.hypot(*(pts - pos[m + q]).T)) for q in range(2))
+
+    turns = np.linspace(-math.pi / m, math.pi / m, 4001)
+    best = max(nearest_silent(t) for t in turns)
+    assert best < clear  # no turn clears them both
+    keep_clear(slots, pos, sent, valid, d, clear)
+    assert nearest_silent(slots[3][2] - phi) >= best - 1e-6
+
+
 @pytest.mark.parametrize("lossy", [False, True])
 def test_a_ugv_that_fails_beside_a_slot_does_not_hold_the_team(lossy):
     """R1 fails at 0.3 s just inside the circle, where the survivors' polygon (they come from bearings
@@ -136,14 +169,15 @@ def test_a_ugv_that_fails_beside_a_slot_does_not_hold_the_team(lossy):
 @pytest.mark.slow
 def test_soak_cases_with_faults_end_done():
     """The first cases of `bench/soak.py --faults` (faulty links, two failures, obstacles, every avoidance
-    method): each ends done, within the limits, without a collision."""
+    method), and one that stalled while no turn kept the slots clear of both failed UGVs: each ends done,
+    within the limits, without a collision."""
     import sys
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
     from soak import run_case
 
-    rows = [run_case(seed, faults=True) for seed in range(12)]
+    rows = [run_case(seed, faults=True) for seed in [*range(12), 987]]
     assert [r["seed"] for r in rows if not r["passed"]] == []
 
 

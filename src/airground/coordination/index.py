@@ -282,45 +282,66 @@ def keep_clear(slots, pos, sent, valid, d, clear):
     """Turn the even slots of build_slots (on the circle of radius d) as little as possible so that no slot
     lies within clear of a robot that fell silent (sent[j] >= 0: a message is held, and it is not valid:
     too old): a failed robot stands where it stopped for ever, and a slot beside it would hold its robot
-    short, braking, and every other one with it. Where no turn clears them all, the slots stay as they are.
-
-    A silent robot at distance r from the centre, bearing beta, is closer than clear to the slot at bearing
-    theta when |theta - beta| < alpha, cos alpha = (r^2 + d^2 - clear^2) / (2 r d). With slots every
-    delta = 2 pi / m, a turn tau clears it when (beta - phi - tau) mod delta lies in [alpha, delta - alpha]:
-    an arc of allowed turns. The smallest |tau| on every arc is at 0 or at an end of one of them."""
+    short, braking, and every other one with it. Where no turn clears them all (silent robots close
+    together, or many slots), the turn that keeps the slots as far from them as can be: the largest
+    clearance below clear that some turn keeps, by bisection."""
     rank, order, bearing, meta = slots
     m = int(meta[3])
     if m < 1:
         return
-    cx, cy, phi = meta[0], meta[1], meta[2]
-    delta = 2.0 * math.pi / m
     n_silent = 0
     for j in range(pos.shape[0]):
         if sent[j] >= 0.0 and not valid[j]:
             n_silent += 1
     if n_silent == 0:
         return
-    lo = np.empty(n_silent)  # allowed turns of silent robot q: the arc [lo[q], lo[q] + length[q]] mod delta
+    lo = np.empty(n_silent)
     length = np.empty(n_silent)
+    best = _clear_turn(meta, pos, sent, valid, d, clear, lo, length)
+    if best == math.inf:
+        low, high = 0.0, clear  # no clearance at all: every turn keeps it, the first of them no turn
+        best = 0.0
+        for _ in range(40):
+            mid = 0.5 * (low + high)
+            tau = _clear_turn(meta, pos, sent, valid, d, mid, lo, length)
+            if tau < math.inf:
+                low, best = mid, tau
+            else:
+                high = mid
+    meta[2] = meta[2] + best
+
+
+@kernel
+def _clear_turn(meta, pos, sent, valid, d, clear, lo, length):
+    """The turn of least size of the slots (meta of build_slots) that keeps every slot at least clear from
+    every silent robot (keep_clear), or inf when there is none. lo, length: scratch, one per silent robot.
+
+    A silent robot at distance r from the centre, bearing beta, is closer than clear to the slot at bearing
+    theta when |theta - beta| < alpha, cos alpha = (r^2 + d^2 - clear^2) / (2 r d). With slots every
+    delta = 2 pi / m, a turn tau clears it when (beta - phi - tau) mod delta lies in [alpha, delta - alpha]:
+    an arc of allowed turns. The smallest |tau| on every arc is at 0 or at an end of one of them."""
+    m = int(meta[3])
+    cx, cy, phi = meta[0], meta[1], meta[2]
+    delta = 2.0 * math.pi / m
     q = 0
     for j in range(pos.shape[0]):
         if not (sent[j] >= 0.0 and not valid[j]):
             continue
         r = math.hypot(pos[j, 0] - cx, pos[j, 1] - cy)
-        lo[q] = 0.0
+        lo[q] = 0.0  # allowed turns of silent robot q: the arc [lo[q], lo[q] + length[q]] mod delta
         length[q] = delta
         if r > 1e-12:
             cos_alpha = (r * r + d * d - clear * clear) / (2.0 * r * d)
             if cos_alpha < 1.0:
                 alpha = math.acos(max(-1.0, cos_alpha))
                 if 2.0 * alpha >= delta:
-                    return  # it blocks every turn
+                    return math.inf  # it blocks every turn
                 u = (math.atan2(pos[j, 1] - cy, pos[j, 0] - cx) - phi) % delta
                 lo[q] = u - (delta - alpha)
                 length[q] = delta - 2.0 * alpha
         q += 1
     best = math.inf
-    for c in range(2 * n_silent + 1):
+    for c in range(2 * q + 1):
         # Candidates: no turn, then both ends of every arc, each as the turn of least size.
         tau = 0.0
         if c > 0:
@@ -330,14 +351,13 @@ def keep_clear(slots, pos, sent, valid, d, clear):
         if abs(tau) >= abs(best):
             continue
         ok = True
-        for k in range(n_silent):
+        for k in range(q):
             if not _arc_holds(tau, lo[k], length[k], delta):
                 ok = False
                 break
         if ok:
             best = tau
-    if best < math.inf:
-        meta[2] = phi + best
+    return best
 
 
 @kernel
