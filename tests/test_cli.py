@@ -330,3 +330,33 @@ def test_schema_command_and_the_key_table(tmp_path, capsys, validator):
     assert props["formation"]["properties"]["d_targ"] == {
         "description": "radius of the circle around the target, m", "type": "number", "exclusiveMinimum": 0,
         "maximum": 1e6, "default": 2.0}
+
+
+@pytest.mark.slow
+def test_a_first_run_compiles_only_its_own_way_to_decide(tmp_path):
+    """In a fresh cache, a run of three UGVs on clean links compiles the engine's serial shared-inbox path
+    alone: neither the parallel loops nor the per-link inboxes (engine.decide_path), which are half of the
+    compile time."""
+    code = """
+import json
+from numba.core import event
+from airground import simulate
+from airground.scenario import load_scenario
+names = []
+class Seen(event.Listener):
+    def on_start(self, ev):
+        names.append(ev.data["dispatcher"].py_func.__name__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Seen())
+simulate(load_scenario("paper-3").replace(duration=0.1))
+print(json.dumps(names))
+"""
+    env = {**os.environ, "AIRGROUND_CACHE_DIR": str(tmp_path)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    from airground.sim.engine import DECIDE_PATH_KERNELS
+
+    assert "run_steps" in compiled and compiled.count("_decide_range") == 1
+    assert not set(DECIDE_PATH_KERNELS) & set(compiled)

@@ -42,7 +42,8 @@ def cache_is_warm(kernels=None) -> bool:
     installing, editing or checking out the source compiles).
 
     kernels: numba dispatchers, by default every kernel in the engine's namespace that is compiled on its
-    own (what a run calls). Each is warm when the cache folder of this source hash holds its index for this
+    own and that every run calls (not those of one way to decide alone: engine.DECIDE_PATH_KERNELS). Each is
+    warm when the cache folder of this source hash holds its index for this
     source folder (numba keeps one per folder: a second checkout has none), the index's stamp matches its
     source file (an edit makes it stale) and it has an entry for this code on this CPU: numba's own test,
     without loading anything."""
@@ -53,8 +54,8 @@ def cache_is_warm(kernels=None) -> bool:
         from .sim import engine
 
         # A kernel inlined into its callers (inline="always") is never compiled, nor cached, on its own.
-        kernels = [v for v in vars(engine).values() if isinstance(v, Dispatcher)
-                   and v.targetoptions.get("inline", "never") == "never"]
+        kernels = [v for name, v in vars(engine).items() if isinstance(v, Dispatcher)
+                   and v.targetoptions.get("inline", "never") == "never" and name not in engine.DECIDE_PATH_KERNELS]
     try:
         for d in kernels:
             cache = d._cache

@@ -34,7 +34,8 @@ Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # validity of received messages (N,) and their senders' distances (N,), who still works (N,), the target's
 # way-points (K, 3) (none when it is fixed) and the distance of each UGV to its nearest other one (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
-_MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard")
+_MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard",
+           "decide_path")
 assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
 Extras = namedtuple("Extras", "ref phi slots who sensed near valid dist alive waypoints nearest")
 
@@ -444,7 +445,8 @@ def command(world, u):
 @kernel
 def _with_seed(m, seed):
     """The medium m with another seed for its link draws (the same arrays)."""
-    return Medium(m.ring, m.links, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard)
+    return Medium(m.ring, m.links, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard,
+                  m.decide_path)
 
 
 @kernel

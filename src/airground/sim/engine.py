@@ -17,7 +17,9 @@ import signal
 from collections import namedtuple
 
 import numpy as np
+import numba
 from numba import get_num_threads, get_thread_id, prange
+from numba.extending import overload
 
 from ..brain.inbox import Inbox
 from ..brain.records import BROADCAST, COORD, DONE, PHASE_NAMES, UAV_MEMORY, UGV_MEMORY
@@ -88,8 +90,24 @@ SENSED_NEIGHBOURS = 64  # rows of the buffer a UGV's sensed neighbours go into (
 World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command snapshot")
 # The medium's state: the ring of sent status messages, the per-link scratch (network.links.LinkScratch: one
 # receiver's inbox per thread, only when links differ), the broadcast log and what each UGV last received of
-# it, the UAV link's outages, the seed of the link draws; and the shared inbox's scratch.
-Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard")
+# it, the UAV link's outages, the seed of the link draws; the shared inbox's scratch; and the way the UGVs
+# hear and decide (decide_path).
+Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard decide_path")
+# The four ways the UGVs hear and decide: one inbox for all (the links do not differ) or one per receiver
+# (network.links), on one thread or on all. A run carries its way in a type, the dtype of an empty array
+# (Medium.decide_path), so that _decide is compiled for that way alone: a first run of three UGVs compiles
+# neither the parallel loops nor the per-link inboxes, about half of everything.
+_DECIDE_PATHS = {(False, False): np.int8, (False, True): np.int16, (True, False): np.int32, (True, True): np.int64}
+
+
+# The kernels that only some of the ways call (the others compile _decide_range alone).
+DECIDE_PATH_KERNELS = ("decide_all", "_decide_in_parallel", "_hear_and_decide", "_hear_and_decide_in_parallel")
+
+
+def decide_path(per_link: bool, parallel: bool) -> np.ndarray:
+    """The Medium.decide_path of a run whose links differ per receiver (per_link) and whose UGVs decide on
+    every thread (parallel)."""
+    return np.zeros(0, _DECIDE_PATHS[(bool(per_link), bool(parallel))])
 # The UAV: its plant state (12,), its memory (UAV_MEMORY array of one) and its reference path.
 Uav = namedtuple("Uav", "x mem path")
 Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
@@ -260,47 +278,61 @@ def _hear_and_decide_in_parallel(k, t, mem, rpos, rphase, rteam, rt, moved, seed
                              sgrid, nearest, u, talking, override, command, near, obstacles, cs[0])
 
 
-@kernel
 def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
     """Deliver the UGV messages of step k and let every working UGV decide (cs: the UGV parameter record, an
-    array of one)."""
-    c = cs[0]
-    n = mem.shape[0]
-    ring = medium.ring
-    if cw.per_link:
-        # Each receiver's inbox is its own: made from the ring when it decides, on its thread's scratch. The
-        # draws are hashes of (seed, link, message), so the order and the threads do not matter.
-        lk = medium.links
-        track_moves(k, ring.pos, lk.moved)
-        if cw.parallel:
-            _hear_and_decide_in_parallel(k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, medium.seed,
-                                         cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range,
-                                         lk.pos, lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots, world.pose,
-                                         world.u, world.nearest, world.talking, world.sensed, world.sgrid, world.near,
-                                         world.override, world.command, obstacles, cs)
+    array of one), the way medium.decide_path says. Compiled kernels call it; its body is _decide_path's."""
+    raise TypeError("engine._decide runs inside the compiled engine only (run_steps)")
+
+
+@overload(_decide, jit_options={"error_model": "numpy"})
+def _decide_path(k, t, mem, medium, world, obstacles, cs, cl, cw):
+    """_decide for the way of medium's type (decide_path): the other three ways are pruned before typing
+    (per_link and parallel are constants here), so they are never compiled for this run."""
+    code = medium.types[Medium._fields.index("decide_path")].dtype
+    per_link, parallel = next(key for key, dt in _DECIDE_PATHS.items() if numba.from_dtype(np.dtype(dt)) == code)
+
+    def decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
+        c = cs[0]
+        n = mem.shape[0]
+        ring = medium.ring
+        if per_link:
+            # Each receiver's inbox is its own: made from the ring when it decides, on its thread's scratch.
+            # The draws are hashes of (seed, link, message), so the order and the threads do not matter.
+            lk = medium.links
+            track_moves(k, ring.pos, lk.moved)
+            if parallel:
+                _hear_and_decide_in_parallel(k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved,
+                                             medium.seed, cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay,
+                                             cl.jitter, cl.ugv_range, lk.pos, lk.phase, lk.team, lk.t, lk.valid,
+                                             lk.grid, lk.slots, world.pose, world.u, world.nearest, world.talking,
+                                             world.sensed, world.sgrid, world.near, world.override, world.command,
+                                             obstacles, cs)
+            else:
+                for i in range(n):
+                    if world.talking[i]:
+                        _hear_and_decide(i, 0, k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved,
+                                         medium.seed, cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter,
+                                         cl.ugv_range, lk.pos, lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots,
+                                         world.pose, world.sensed, world.sgrid, world.nearest, world.u,
+                                         world.talking, world.override, world.command, world.near, obstacles, c)
         else:
-            for i in range(n):
-                if world.talking[i]:
-                    _hear_and_decide(i, 0, k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, medium.seed,
-                                     cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.pos,
-                                     lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots, world.pose, world.sensed,
-                                     world.sgrid, world.nearest, world.u, world.talking, world.override, world.command,
-                                     world.near, obstacles, c)
-        return
-    # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
-    slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
-    s = max(slot, 0)
-    sent = ring.t[s] if slot >= 0 else medium.not_heard
-    inbox = Inbox(ring.pos[s], ring.phase[s], ring.team[s], sent, medium.valid, medium.rgrid, medium.slots)
-    first = 0
-    while first < n - 1 and not world.talking[first]:
-        first += 1
-    team, parked = ugv_receive(t, mem[first], inbox, c)
-    if cw.parallel:
-        decide_all(t, mem, inbox, team, parked, world, obstacles, cs)
-    else:
-        _decide_range(0, n, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid, world.nearest, world.u,
-                      world.talking, world.override, world.command, world.near[0], obstacles, c)
+            # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
+            slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
+            s = max(slot, 0)
+            sent = ring.t[s] if slot >= 0 else medium.not_heard
+            inbox = Inbox(ring.pos[s], ring.phase[s], ring.team[s], sent, medium.valid, medium.rgrid, medium.slots)
+            first = 0
+            while first < n - 1 and not world.talking[first]:
+                first += 1
+            team, parked = ugv_receive(t, mem[first], inbox, c)
+            if parallel:
+                decide_all(t, mem, inbox, team, parked, world, obstacles, cs)
+            else:
+                _decide_range(0, n, t, mem, inbox, team, parked, world.pose, world.sensed, world.sgrid,
+                              world.nearest, world.u, world.talking, world.override, world.command, world.near[0],
+                              obstacles, c)
+
+    return decide
 
 
 @kernel
@@ -504,7 +536,8 @@ class State:
                              np.zeros(n_bcast, BROADCAST), np.full(n, -1, dtype=np.int64),
                              np.full(n, -1, dtype=np.int64),
                              np.array(sc.network.outages, dtype=np.float64).reshape(-1, 2), np.int64(seed),
-                             np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n), np.full(n, -1.0))
+                             np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n), np.full(n, -1.0),
+                             decide_path(self.cw["per_link"], self.cw["parallel"]))
         ugv_every = _log_every(sc.log.ugv_rate_hz, sc.sim.ugv_dt)
         uav_every = _log_every(sc.log.uav_rate_hz, sc.sim.ugv_dt)
         # Logs fill a buffer of one chunk; each full one goes to the store (in memory while small, then on
