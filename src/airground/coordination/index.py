@@ -285,7 +285,7 @@ def keep_clear(slots, pos, sent, valid, d, clear):
     short, braking, and every other one with it. Where no turn clears them all (silent robots close
     together, or many slots), the turn that keeps the slots as far from them as can be: the largest
     clearance below clear that some turn keeps, by bisection."""
-    rank, order, bearing, meta = slots
+    meta = slots[3]
     m = int(meta[3])
     if m < 1:
         return
