@@ -32,6 +32,20 @@ from .records import COORD, DONE, FAILED, ORIENT, PARK
 Sensed = namedtuple("Sensed", "x y psi vx vy near m obstacles")
 
 
+# How far from the tangent, towards away, a UGV held beside another one while docking drives past it, rad.
+SLIDE_ANGLE = 0.1
+
+
+@kernel
+def _nearest_row(near, m):
+    """The row of the nearest of the m sensed UGVs in near (Sensed), -1 if none."""
+    k = -1
+    for r in range(m):
+        if k < 0 or near[r, 2] < near[k, 2]:
+            k = r
+    return k
+
+
 @kernel
 def known_target(mem, t, c):
     """Where the UGV places the target at time t: the virtual leader it last received, carried on with the
@@ -194,8 +208,18 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     out2 = sat(u2, c.w_max)
     if dock and wanted != 0.0 and u1 == 0.0:
         # Held by the brake while docking: turn in place to drive at the slot (forwards, or backwards as
-        # the dock law chose), which leads away from what holds it whenever the way there is free.
-        aim = math.atan2(sy - py, sx - px) + (0.0 if wanted > 0.0 else math.pi)
+        # the dock law chose), which leads away from what holds it whenever the way there is free. Where the
+        # way to the slot grazes the nearest UGV (a failed one beside the slot), drive past it instead, along
+        # the tangent on the slot's side and a little away, so that the brake lets it go round.
+        to_slot = math.atan2(sy - py, sx - px)
+        aim = to_slot
+        k = _nearest_row(near, m)
+        if k >= 0 and near[k, 2] < c.safe_distance + c.v_max * c.dt:  # it is what the brake holds it for
+            away = math.atan2(-near[k, 1], -near[k, 0])
+            off = wrap(to_slot - away)
+            if abs(off) > 0.5 * math.pi - SLIDE_ANGLE:  # the slot's way approaches it
+                aim = away + math.copysign(0.5 * math.pi - SLIDE_ANGLE, off)
+        aim += 0.0 if wanted > 0.0 else math.pi
         out2 = sat(c.k_psi * wrap(aim - psi), c.w_max)
     if n_obstacles(sensed.obstacles) > 0:
         out1 = obstacle_brake(px, py, psi, u1, out2, c.dt, sensed.obstacles, obstacle_standoff(c))
