@@ -386,9 +386,9 @@ def closest_pair_below(pos, radius, grid):
 
 @kernel(_nrt=False)
 def gather(i, px, py, radius, pos, grid, out):
-    """The one walk of the grid that every query within a radius filters (sensing, the closest pair): [dx, dy, distance, index, vx, vy] of every
-    other robot closer than radius to (px, py), into out (K, 6) (vx, vy from pos[:, 2:4] when pos has
-    them, else 0), in the grid's order.
+    """The one walk of the grid that every query within a radius filters (sensing, the closest pair):
+    [dx, dy, distance, index, vx, vy] of every other robot closer than radius to (px, py), into out (K, 6)
+    (vx, vy from pos[:, 2:4] when pos has them, else 0), in the grid's order.
 
     Returns (m, nearest): how many there are (when m > K only the first K rows were written: gather again
     into K >= m rows) and the distance to the nearest of them (inf if none).

@@ -91,8 +91,8 @@ def new_extras(state) -> Extras:
     wp = sc.target.path(sc.duration) if sc.target.moves else np.zeros((0, 3))
     pose = state.world.pose
     return Extras(pose.copy(), np.zeros((n, 2)), empty_slots(n), np.zeros(n, np.int64), np.zeros((n, 4)),
-                  np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.zeros(n), np.ones(n, np.bool_), np.asarray(wp, np.float64),
-                  np.full(n, np.inf))
+                  np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.zeros(n), np.ones(n, np.bool_),
+                  np.asarray(wp, np.float64), np.full(n, np.inf))
 
 
 @kernel

@@ -16,8 +16,8 @@ import math
 import signal
 from collections import namedtuple
 
-import numpy as np
 import numba
+import numpy as np
 from numba import get_num_threads, get_thread_id, prange
 from numba.extending import overload
 
@@ -93,13 +93,15 @@ World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near ove
 # it, the UAV link's outages, the seed of the link draws; the shared inbox's scratch; and the way the UGVs
 # hear and decide (decide_path).
 Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard decide_path")
+# The UAV: its plant state (12,), its memory (UAV_MEMORY array of one) and its reference path.
+Uav = namedtuple("Uav", "x mem path")
+Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
+
 # The four ways the UGVs hear and decide: one inbox for all (the links do not differ) or one per receiver
 # (network.links), on one thread or on all. A run carries its way in a type, the dtype of an empty array
 # (Medium.decide_path), so that _decide is compiled for that way alone: a first run of three UGVs compiles
 # neither the parallel loops nor the per-link inboxes, about half of everything.
 _DECIDE_PATHS = {(False, False): np.int8, (False, True): np.int16, (True, False): np.int32, (True, True): np.int64}
-
-
 # The kernels that only some of the ways call (the others compile _decide_range alone).
 DECIDE_PATH_KERNELS = ("decide_all", "_decide_in_parallel", "_hear_and_decide", "_hear_and_decide_in_parallel")
 
@@ -108,9 +110,6 @@ def decide_path(per_link: bool, parallel: bool) -> np.ndarray:
     """The Medium.decide_path of a run whose links differ per receiver (per_link) and whose UGVs decide on
     every thread (parallel)."""
     return np.zeros(0, _DECIDE_PATHS[(bool(per_link), bool(parallel))])
-# The UAV: its plant state (12,), its memory (UAV_MEMORY array of one) and its reference path.
-Uav = namedtuple("Uav", "x mem path")
-Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
 
 
 @kernel
