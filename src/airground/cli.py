@@ -103,7 +103,7 @@ def format_table(s: dict, paper) -> str:
 
 
 COMPILING = ("airground: compiling the simulator, once after installing, editing or checking it out "
-             "(about a minute)...")
+             "(under a minute)...")
 
 
 @contextmanager
