@@ -94,7 +94,8 @@ def test_orca_half_planes_and_velocity_are_rvo2s():
             worst_line = max(worst_line, np.abs(np.subtract(ours, theirs[-1])).max())
         near = np.empty((64, 6))
         m, _ = gather(0, 0.0, 0.0, reach, sensed, no_grid(n), near)
-        v = avoid(0.0, 0.0, 0.0, *sensed[0, 2:], *pref, near, m, no_obstacles(), c)
+        v = avoid(0.0, 0.0, 0.0, *sensed[0, 2:], *pref, near, m, np.zeros(n), np.ones(n, bool), no_obstacles(),
+                  c)
         v_rvo = sim.get_agent_velocity(0).to_tuple()
         worst_v = max(worst_v, math.hypot(v[0] - v_rvo[0], v[1] - v_rvo[1]))
         # A velocity on the forbidden side of one of the lines: the 3-D program chose it.
@@ -213,6 +214,28 @@ def test_steering_slides_along_the_boundary_to_the_right_when_head_on():
     corner = np.array([[0.0, 1.0, 0.6], [1.0, 0.0, 0.6]])
     vx, vy = steer_around(-0.6, -0.8, 0.0, 0.0, horizon, standoff, corner, 2)
     assert (vx, vy) in [pytest.approx((1.0, 0.0)), pytest.approx((0.0, 1.0))]
+
+
+@pytest.mark.parametrize("method", ["region", "region-nearest", "orca", "cbf"])
+def test_a_ugv_squeezed_between_a_failed_ugv_and_an_obstacle_steers_out(method):
+    """The pocket of a faults-soak case (seed 2689): a UGV at rest, 0.51 m from a failed UGV 33 degrees off
+    its way and at the standoff of an obstacle behind it on its right, whose gap is too narrow to pass. While
+    the failed UGV is only a neighbour, the constraints of both meet and ORCA, the barrier QP and the paper's
+    region rule stop it there for ever. Once it fell silent it counts as an obstacle too (avoid): every method
+    drives round it along its tangent, at the speed asked, approaching neither."""
+    c = ugv_params(BASE.replace(**{"avoidance.method": method}))
+    failed, centre = np.array([-0.18, 0.477]), np.array([0.95, -0.69])
+    obstacles = np.array([[*centre, 0.865]]), np.zeros((0, 4)), np.zeros((0, 2), dtype=np.int64)
+    near = np.empty((8, 6))
+    m, _ = gather(0, 0.0, 0.0, c["sense_radius"], np.array([[0.0, 0, 0, 0], [*failed, 0, 0]]), no_grid(2), near)
+    way = 0.5 * np.array([math.cos(math.radians(77.8)), math.sin(math.radians(77.8))])
+    sent = np.zeros(2)  # both heard once
+    v_heard = np.array(avoid(0.0, 0.0, 0.63, 0.0, 0.0, *way, near, m, sent, np.ones(2, bool), obstacles, c))
+    v = np.array(avoid(0.0, 0.0, 0.63, 0.0, 0.0, *way, near, m, sent, np.array([True, False]), obstacles, c))
+    if method != "region-nearest":
+        assert np.hypot(*v_heard) < 0.02
+    assert np.hypot(*v) == pytest.approx(0.5, rel=0.1)
+    assert v @ failed < 1e-9 and v @ centre < 0.0
 
 
 def test_obstacle_brake_keeps_every_step_out_of_the_standoff():

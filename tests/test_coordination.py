@@ -179,7 +179,8 @@ def _avoid(sensed, vx, vy, c=C, gathered=True):
     near = np.empty((8, 6))
     grid = _grid(sensed, np.ones(len(sensed), bool), 0.7) if gathered else no_grid(len(sensed))
     m, _ = gather(0, 0.0, 0.0, c["sense_radius"], sensed, grid, near)
-    return avoid(0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, near, m, no_obstacles(), c)
+    heard = np.zeros(len(sensed)), np.ones(len(sensed), bool)  # every one heard, none silent
+    return avoid(0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, near, m, *heard, no_obstacles(), c)
 
 
 @pytest.mark.parametrize("gathered", [True, False])

@@ -169,7 +169,8 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close)
             mem.xr, mem.yr, mem.psir = px, py, psi
         elif phase == COORD:
-            vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, near, m, sensed.obstacles, c)
+            vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, near, m, inbox.t, inbox.valid,
+                           sensed.obstacles, c)
             u1r, u2r = reference_inputs(vx, vy, mem.psir, c.v_max, c.w_max, c.k_psi, c.ref_fraction)
             e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xr, mem.yr, mem.psir)
             u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)

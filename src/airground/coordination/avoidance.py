@@ -9,7 +9,7 @@ from ..geometry import rotate
 from ..jit import kernel
 from ..strategies import CBF, NONE, ORCA, REGION, REGION_NEAREST
 from .halfplanes import halfplane_row, linear_program2, linear_program3
-from .index import in_region
+from .index import fell_silent, in_region
 from .obstacles import approaches, max_pieces, near_pieces, steer_around
 
 VELOCITY_NEIGHBOURS = 64  # ORCA and the barrier functions constrain the velocity for this many nearest
@@ -228,13 +228,15 @@ def _cbf(ovx, ovy, vx, vy, near, m, pieces, p, c):
 
 
 @kernel
-def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, obstacles, c):
+def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, sent, valid, obstacles, c):
     """Collision-free velocity for a UGV at (px, py), heading psi, sensed velocity (ovx, ovy), from its
     desired velocity (vx, vy).
 
     Every strategy but "none" first turns v along the boundary of an obstacle it would reach within
-    speed_gain seconds (obstacles.steer_around), then, with the collision prediction region of radius
-    base + gain |v|:
+    speed_gain seconds (obstacles.steer_around), a sensed UGV that fell silent counting as a circular
+    obstacle of its radius (a failed UGV stands for ever, and a UGV squeezed between it and an obstacle
+    steers round both instead of resting where their constraints meet); then, with the collision prediction
+    region of radius base + gain |v|:
     "region" (the paper's): while the region holds another UGV or v approaches an obstacle, rotate v by -90 degrees (the
     same sense for every robot), at most max_turns times; still blocked -> stop.
     "region-nearest": try turns of 45, 90, 135 and 180 degrees, at each size first away from the nearest
@@ -247,7 +249,9 @@ def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, obstacles, c):
     neighbour (split reciprocally) and obstacle (barrier_rows), |v| <= v_max, an exact 2-variable QP.
 
     near (K, 6), m: every other UGV within the sensing radius, rows [dx, dy, distance, index, vx, vy]
-    (index.gather; ORCA and CBF take the VELOCITY_NEIGHBOURS nearest). obstacles: (circles, edges,
+    (index.gather; ORCA and CBF take the VELOCITY_NEIGHBOURS nearest). sent, valid: per UGV, the send
+    time of its newest message held and whether it is valid (brain.inbox.Inbox t and valid; which fell
+    silent, index.fell_silent). obstacles: (circles, edges,
     polygons) (coordination.obstacles), seen as their pieces within the sensing radius.
     """
     method = c.avoidance
@@ -257,24 +261,50 @@ def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, obstacles, c):
     if speed < 1e-9:
         return 0.0, 0.0
     radius = c.region_base + c.region_gain * speed
-    if max_pieces(obstacles) == 0 and (method == REGION or method == REGION_NEAREST):
+    if (max_pieces(obstacles) == 0 and (method == REGION or method == REGION_NEAREST)
+            and _n_silent(near, m, sent, valid) == 0):
         return _region(vx, vy, radius, near, m, near, 0, c)  # the hot path of swarms
-    return _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, obstacles, c)
+    return _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, sent, valid, obstacles, c)
+
+
+@kernel(inline="always")
+def _n_silent(near, m, sent, valid):
+    """How many of the m sensed UGVs fell silent."""
+    n = 0
+    for k in range(m):
+        if fell_silent(sent, valid, int(near[k, 3])):
+            n += 1
+    return n
 
 
 @kernel
-def _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, obstacles, c):
-    """avoid() past its shortcuts: the obstacle pieces within sensing, the steering around them, then the
-    strategy."""
+def _silent_pieces(near, m, sent, valid, radius, reach, out, p):
+    """Append to out, from row p, a piece (obstacles.near_pieces) for every sensed UGV that fell silent: the
+    nearest point of its disc of the given radius, within reach. Returns the rows filled."""
+    for k in range(m):
+        d = near[k, 2]
+        if fell_silent(sent, valid, int(near[k, 3])) and d > radius and d - radius < reach:
+            out[p, 0] = -near[k, 0] / d
+            out[p, 1] = -near[k, 1] / d
+            out[p, 2] = d - radius
+            p += 1
+    return p
+
+
+@kernel
+def _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, sent, valid, obstacles, c):
+    """avoid() past its shortcuts: the obstacle pieces within sensing, the steering around them and the
+    silent UGVs, then the strategy (which holds the UGVs as the neighbours they are)."""
     method = c.avoidance
     standoff = obstacle_standoff(c)
-    pieces = np.empty((max_pieces(obstacles), 3))
+    pieces = np.empty((max_pieces(obstacles) + m, 3))
     p = near_pieces(px, py, standoff + c.sense_radius, obstacles, pieces)
+    q = _silent_pieces(near, m, sent, valid, c.radius, standoff + c.sense_radius, pieces, p)
     # The way it is going: its sensed velocity, or its heading when it stands (turning in place).
     mx, my = ovx, ovy
     if mx == 0.0 and my == 0.0:
         mx, my = math.cos(psi), math.sin(psi)
-    vx, vy = steer_around(vx, vy, mx, my, c.region_gain, standoff, pieces, p)
+    vx, vy = steer_around(vx, vy, mx, my, c.region_gain, standoff, pieces, q)
     if method == ORCA:
         return _orca(ovx, ovy, vx, vy, near, _nearest_first(near, m), pieces, p, c)
     if method == CBF:

@@ -277,6 +277,13 @@ def _arc_holds(x, lo, length, period):
     return v <= length + 1e-12 or v >= period - 1e-12
 
 
+@kernel(inline="always")
+def fell_silent(sent, valid, j):
+    """Whether robot j fell silent: a message from it is held (sent[j] >= 0, its send time) and it is no
+    longer valid (too old, brain.inbox.heard). A failed robot is one that fell silent, and stands for ever."""
+    return sent[j] >= 0.0 and not valid[j]
+
+
 @kernel
 def keep_clear(slots, pos, sent, valid, d, clear):
     """Turn the even slots of build_slots (on the circle of radius d) as little as possible so that no slot
@@ -291,7 +298,7 @@ def keep_clear(slots, pos, sent, valid, d, clear):
         return
     n_silent = 0
     for j in range(pos.shape[0]):
-        if sent[j] >= 0.0 and not valid[j]:
+        if fell_silent(sent, valid, j):
             n_silent += 1
     if n_silent == 0:
         return
@@ -325,7 +332,7 @@ def _clear_turn(meta, pos, sent, valid, d, clear, lo, length):
     delta = 2.0 * math.pi / m
     q = 0
     for j in range(pos.shape[0]):
-        if not (sent[j] >= 0.0 and not valid[j]):
+        if not fell_silent(sent, valid, j):
             continue
         r = math.hypot(pos[j, 0] - cx, pos[j, 1] - cy)
         lo[q] = 0.0  # allowed turns of silent robot q: the arc [lo[q], lo[q] + length[q]] mod delta
