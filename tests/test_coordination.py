@@ -281,3 +281,21 @@ def test_closest_pair_is_the_smallest_pairwise_distance(h):
     d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(d, np.inf)
     assert closest_pair(pos, h, empty_grid(300)) == pytest.approx(d.min(), rel=0, abs=0)
+
+
+def test_a_velocity_along_the_tangent_of_the_safety_disc_does_not_approach():
+    """The half of the safety disc that a velocity approaches counts in the region (where the brake would
+    stop the robot), but a velocity along the disc's tangent runs past: rounding of a tangent, a cosine of
+    1e-17 (a faults-soak case, seed 184), must not block it, and so hold the robot for ever, while the
+    smallest real lean into the disc does."""
+    from airground.coordination.index import in_region
+
+    dx, dy = 0.388, -0.316
+    d = math.hypot(dx, dy)
+    nx, ny = -dx / d, -dy / d  # the piece's normal and one of its tangents, as the steering computes them
+    tx, ty = ny, -nx
+    assert 0.0 < tx * dx + ty * dy < 1e-16  # rounding leans it into the disc
+    assert not in_region(dx, dy, d, tx, ty, 1.0, 0.9, math.cos(math.pi / 4), 0.51)
+    lean = 1e-6
+    vx, vy = tx * math.cos(lean) + dx / d * math.sin(lean), ty * math.cos(lean) + dy / d * math.sin(lean)
+    assert in_region(dx, dy, d, vx, vy, 1.0, 0.9, math.cos(math.pi / 4), 0.51)

@@ -171,7 +171,8 @@ def test_soak_cases_with_faults_end_done():
     """The first cases of `bench/soak.py --faults` (faulty links, two failures, obstacles, every avoidance
     method), one that stalled while no turn kept the slots clear of both failed UGVs (987), and one whose
     way to its slot grazed a failed UGV, so that the brake held it there (2343), and one that rested for ever
-    in the pocket between a failed UGV and an obstacle, where the barrier constraints of both met (2689):
+    in the pocket between a failed UGV and an obstacle, where the barrier constraints of both met (2689),
+    and one whose steering round a failed UGV, along its tangent, the region rule took for an approach (184):
     each ends done, within the limits, without a collision."""
     import sys
     from pathlib import Path
@@ -179,7 +180,7 @@ def test_soak_cases_with_faults_end_done():
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
     from soak import run_case
 
-    rows = [run_case(seed, faults=True) for seed in [*range(12), 987, 2343, 2689]]
+    rows = [run_case(seed, faults=True) for seed in [*range(12), 184, 987, 2343, 2689]]
     assert [r["seed"] for r in rows if not r["passed"]] == []
 
 

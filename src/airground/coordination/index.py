@@ -215,14 +215,20 @@ def _members(table, ix, iy, meta, n):
     return _cell_members(table, ix, iy, meta[3])
 
 
+# The cosine below which a velocity runs along the edge of the safety disc rather than into it (in_region).
+TANGENT_COS = 1e-9
+
+
 @kernel
 def in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
     """Whether a robot at offset (dx, dy), distance d, lies in the collision prediction region along
     (vx, vy) of the given speed: the sector of that radius along v whose half-angle has the cosine cos_half,
     and the half of the disc of radius guard that v approaches (where the safety brake would stop the
-    robot)."""
+    robot). A velocity along the tangent of that disc, to rounding (as the steering round a silent robot
+    gives, coordination.avoidance), runs past the robot and does not approach it."""
     approach = dx * vx + dy * vy
-    return (d < radius and (d < 1e-12 or approach >= cos_half * d * speed)) or (d < guard and approach > 0.0)
+    return (d < radius and (d < 1e-12 or approach >= cos_half * d * speed)) or (
+        d < guard and approach > TANGENT_COS * d * speed)
 
 
 @kernel
