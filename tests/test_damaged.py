@@ -252,3 +252,23 @@ def test_a_view_that_cannot_be_written_is_one_sentence(run, capsys):
     (run / "mission.gif").mkdir()
     for argv in (["figures", str(run)], ["report", str(run)], ["animate", str(run), "--gif"]):
         refused(capsys, argv, "cannot be written")
+
+
+def test_logs_are_read_a_chunk_at_a_time_with_the_same_numbers_and_line_numbers(run, monkeypatch, capsys):
+    """The logs are read in chunks of text (so that reading a long run needs about its numbers, not its text
+    as Python strings): chunks of a few lines give the very arrays of one chunk, and a damaged line far into
+    the file is named by its own line number."""
+    from airground.sim import io
+
+    whole = io.load_result(run)
+    monkeypatch.setattr(io, "CSV_CHUNK_BYTES", 300)
+    chunked = io.load_result(run)
+    for name in ("ugv_t", "ugv_pose", "ugv_u", "ugv_phase", "uav_t", "uav_x", "uav_w", "uav_ref", "broadcasts"):
+        assert np.array_equal(getattr(whole, name), getattr(chunked, name)), name
+    lines = (run / "ugv.csv").read_text().splitlines(keepends=True)
+    k = len(lines) - 7
+    fields = lines[k].split(",")
+    fields[2] = "x?"
+    lines[k] = ",".join(fields)
+    (run / "ugv.csv").write_text("".join(lines))
+    refused(capsys, ["check", str(run)], "ugv.csv", f"line {k + 1}: x = 'x?' is not a number")

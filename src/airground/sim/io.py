@@ -424,18 +424,48 @@ def _damaged(path, what: str):
     raise DamagedRunError(f"{path}: {what}.")
 
 
-def _read_text(path: Path, what: str = "") -> str:
-    """A file of the run as text; one sentence if it is missing, unreadable or not UTF-8."""
+def _readable(path: Path, what: str = "") -> None:
+    """One sentence if a file of the run is missing or not a file."""
     if not path.exists():
         _damaged(path, f"the file is missing, so this is not a whole airground run{what}")
     if not path.is_file():
         _damaged(path, "it is not a file")
+
+
+def _not_utf8(path: Path, byte: int):
+    _damaged(path, f"byte {byte} is not UTF-8 text; the file is damaged or is not airground's")
+
+
+def _read_text(path: Path, what: str = "") -> str:
+    """A file of the run as text; one sentence if it is missing, unreadable or not UTF-8."""
+    _readable(path, what)
     try:
         return path.read_bytes().decode("utf-8")
     except OSError as e:
         _damaged(path, f"it cannot be read ({e.strerror})")
     except UnicodeDecodeError as e:
-        _damaged(path, f"byte {e.start} is not UTF-8 text; the file is damaged or is not airground's")
+        _not_utf8(path, e.start)
+
+
+CSV_CHUNK_BYTES = 1 << 24  # a log is read this much text at a time, so that reading needs about its numbers
+
+
+def _csv_chunks(path: Path):
+    """The rows of a CSV file of the run (lists of strings), in lists of about CSV_CHUNK_BYTES of text each;
+    one sentence if it is missing, unreadable or not UTF-8."""
+    _readable(path)
+    offset = 0
+    try:
+        with path.open("rb") as f:
+            while lines := f.readlines(CSV_CHUNK_BYTES):
+                try:
+                    text = b"".join(lines).decode("utf-8")
+                except UnicodeDecodeError as e:
+                    _not_utf8(path, offset + e.start)
+                offset += sum(map(len, lines))
+                yield list(csv.reader(io.StringIO(text, newline="")))
+    except OSError as e:
+        _damaged(path, f"it cannot be read ({e.strerror})")
 
 
 def read_summary(run_dir) -> dict:
@@ -471,40 +501,67 @@ def read_summary(run_dir) -> dict:
     return s
 
 
-def _read_csv(path: Path, columns: list, text_columns: tuple = (), min_rows: int = 1):
-    """A CSV file of the run: ({text column: tuple of its strings}, the other columns as floats (R, K)); one
-    sentence for a missing file, a wrong header, a line with the wrong number of fields or a value that is
-    not a number."""
+def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: int = 1):
+    """A CSV file of the run, read a chunk at a time: ({coded column: int64 codes (R,)}, the other columns as
+    floats (R, K)). coded: {column: (its allowed strings, what they are)}, each read as its index among them.
+    One sentence for a
+    missing file, a wrong header, a line with the wrong number of fields, a value that is not a number or
+    not one of those allowed."""
     import numpy as np
 
-    rows = list(csv.reader(io.StringIO(_read_text(path), newline="")))
-    if not rows or rows[0] != columns:
-        _damaged(path, f"the first line must be the header {','.join(columns)}")
-    del rows[0]
-    if len(rows) < min_rows:
-        _damaged(path, f"it holds {len(rows)} rows after the header; a run logs at least {min_rows}")
+    coded = coded or {}
     width = len(columns)
-    if any(len(r) != width for r in rows):
-        k = next(k for k, r in enumerate(rows) if len(r) != width)
-        _damaged(path, f"line {k + 2} has {len(rows[k])} fields; every line has the {width} columns "
-                       f"{', '.join(columns)} (the file is cut short or edited)")
-    cols = list(zip(*rows)) if rows else [()] * width
-    del rows
-    text = {c: cols[j] for j, c in enumerate(columns) if c in text_columns}
-    numeric = [j for j, c in enumerate(columns) if c not in text_columns]
-    values = np.empty((len(cols[0]), len(numeric)))
-    for m, j in enumerate(numeric):
-        try:
-            values[:, m] = np.fromiter(map(float, cols[j]), np.float64, len(cols[j]))
-        except ValueError:
-            for k, v in enumerate(cols[j]):
-                try:
-                    float(v)
-                except ValueError:
-                    shown = v if len(v) <= 30 else v[:27] + "..."
-                    _damaged(path, f"line {k + 2}: {columns[j]} = {shown!r} is not a number")
-            raise
-    return text, values
+    numeric = [j for j, c in enumerate(columns) if c not in coded]
+    lookup = {j: {v: k for k, v in enumerate(coded[c][0])} for j, c in enumerate(columns) if c in coded}
+    blocks, codes = [], {j: [] for j in lookup}
+    header, before = None, 0  # rows read before the chunk
+    for rows in _csv_chunks(path):
+        if header is None:
+            header = rows.pop(0)
+            if header != columns:
+                break
+        if any(len(r) != width for r in rows):
+            k = next(k for k, r in enumerate(rows) if len(r) != width)
+            _damaged(path, f"line {before + k + 2} has {len(rows[k])} fields; every line has the {width} columns "
+                           f"{', '.join(columns)} (the file is cut short or edited)")
+        cols = list(zip(*rows)) if rows else [()] * width
+        del rows
+        values = np.empty((len(cols[0]), len(numeric)))
+        for m, j in enumerate(numeric):
+            try:
+                values[:, m] = np.fromiter(map(float, cols[j]), np.float64, len(cols[j]))
+            except ValueError:
+                k = next(k for k, v in enumerate(cols[j]) if not _is_number(v))
+                _damaged(path, f"line {before + k + 2}: {columns[j]} = {_shown(cols[j][k])} is not a number")
+        for j, allowed in lookup.items():
+            code = np.fromiter((allowed.get(v, -1) for v in cols[j]), np.int64, len(cols[j]))
+            if (code < 0).any():
+                k = int(np.argmax(code < 0))
+                names = list(allowed) if len(allowed) <= 8 else [*list(allowed)[:3], "...", list(allowed)[-1]]
+                _damaged(path, f"line {before + k + 2}: {columns[j]} = {_shown(cols[j][k])} is not one of "
+                               f"{coded[columns[j]][1]}, {', '.join(names)}")
+            codes[j].append(code)
+        blocks.append(values)
+        before += len(values)
+    if header != columns:
+        _damaged(path, f"the first line must be the header {','.join(columns)}")
+    if before < min_rows:
+        _damaged(path, f"it holds {before} rows after the header; a run logs at least {min_rows}")
+    return ({columns[j]: np.concatenate(c) for j, c in codes.items()},
+            np.concatenate(blocks) if blocks else np.empty((0, len(numeric))))
+
+
+def _is_number(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return False
+    return True
+
+
+def _shown(v: str) -> str:
+    """A value read from a file, quoted and cut to 30 characters for a message."""
+    return repr(v if len(v) <= 30 else v[:27] + "...")
 
 
 def load_result(run_dir) -> SimResult:
@@ -536,23 +593,20 @@ def load_result(run_dir) -> SimResult:
         raise DamagedRunError(str(e)) from None
     n = sc.n_ugv
     ugv_path = d / "ugv.csv"
-    text, values = _read_csv(ugv_path, UGV_COLUMNS, ("ugv", "phase"))
+    names = sc.ugv_names
+    codes, values = _read_csv(ugv_path, UGV_COLUMNS, {"ugv": (names, f"the {n} UGVs of scenario.toml"),
+                                                      "phase": (PHASE_NAMES, "the phases")})
     rows = len(values)
     if rows % n:
         _damaged(ugv_path, f"it holds {rows} rows, not a whole number of logged times of the {n} UGVs of "
                            "scenario.toml (a file is cut short or edited)")
     t_count = rows // n
-    names = sc.ugv_names
-    if text["ugv"] != tuple(names) * t_count:
-        k = next(k for k, v in enumerate(text["ugv"]) if v != names[k % n])
-        _damaged(ugv_path, f"line {k + 2} is for {text['ugv'][k]!r} where {names[k % n]} is expected; each logged "
-                           f"time has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
-    phase_code = {name: k for k, name in enumerate(PHASE_NAMES)}
-    phases = np.fromiter((phase_code.get(p, -1) for p in text["phase"]), np.int8, rows)
-    if (phases < 0).any():
-        k = int(np.argmax(phases < 0))
-        _damaged(ugv_path, f"line {k + 2}: phase = {text['phase'][k]!r} is not one of {', '.join(PHASE_NAMES)}")
-    phases = phases.reshape(t_count, n)
+    wrong = np.flatnonzero(codes["ugv"] != np.arange(rows) % n)
+    if len(wrong):
+        k = int(wrong[0])
+        _damaged(ugv_path, f"line {k + 2} is for {names[codes['ugv'][k]]} where {names[k % n]} is expected; each "
+                           f"logged time has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
+    phases = codes["phase"].astype(np.int8).reshape(t_count, n)
     ugv = values.reshape(t_count, n, 6)
     t = ugv[:, :, 0]
     if not (t == t[:, :1]).all():
