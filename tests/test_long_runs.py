@@ -100,12 +100,13 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
     Measured 2026-12-15: 238 MB for D = 600 s and 236 MB for 4 D (logs 19.9 and 79.4 MB); before the logs
     streamed to disk, 313 and 452 MB (+139 MB, 2.3x the logs' growth)."""
     simulate(_escort(tmp_path, 1.0)[0])  # compiled kernels in the cache
-    peaks, logs = [], []
+    peaks, read_peaks, logs = [], [], []
     for duration in (600.0, 2400.0):
         sc, path = _escort(tmp_path, duration)
         out = tmp_path / sc.name
         peaks.append(_peak_rss([sys.executable, "-m", "airground.cli", "run", str(path), "--out", str(out),
                                 "--no-figures", "--quiet"]))
+        read_peaks.append(_peak_rss([sys.executable, "-m", "airground.cli", "check", str(out)]))
         rows = sum(1 for _ in open(out / "ugv.csv")) - 1
         uav_rows = sum(1 for _ in open(out / "uav.csv")) - 1
         logs.append(rows * (6 * 8 + 1) + uav_rows * 23 * 8)
@@ -114,6 +115,10 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
     grown = peaks[1] - peaks[0]
     assert logs[1] - logs[0] > 50e6
     assert grown < 0.25 * (logs[1] - logs[0]), (peaks, logs)
+    # Reading the run back (check, report, animate, figures) needs a few times its numbers, not its text as
+    # Python strings: airground check peaked at 417 and 574 MB (+157 MB, 2.6x the logs' growth); reading the
+    # whole text at once took 7.3 GB for a 10-hour escort whose numbers are 0.5 GB (14x).
+    assert read_peaks[1] - read_peaks[0] < 3.0 * (logs[1] - logs[0]), (read_peaks, logs)
     # The estimate before the run bounds the peak, and no longer grows with the duration.
     est = [estimate_run(_escort(tmp_path, d)[0], figures=False)["memory"] for d in (600.0, 2400.0)]
     assert peaks[1] <= est[1] and est[1] - est[0] < 0.25 * (logs[1] - logs[0])

@@ -75,8 +75,9 @@ def survivors(result: SimResult) -> list[int]:
     return [i for i in range(sc.n_ugv) if i not in failed]
 
 
-def tracking(result: SimResult, rows: slice = slice(None)) -> np.ndarray:
-    """The formation's errors at every logged UGV time (T, 7), or at those of rows, columns TRACKING_COLUMNS:
+def tracking(result: SimResult, rows: slice | np.ndarray = slice(None)) -> np.ndarray:
+    """The formation's errors at every logged UGV time (T, 7), or at those of rows (a slice or increasing
+    indices), columns TRACKING_COLUMNS:
     the target, the UAV's horizontal distance to it, and over the UGVs still working: the largest |distance
     to target - d_targ|, the largest neighbour distance error (%) and the distance of their centroid from the
     target. Each row depends on its time only, so rows in chunks give the same numbers."""

@@ -12,7 +12,7 @@ from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from ..brain.records import COORD, ORIENT, PARK, PHASE_NAMES
-from ..metrics import angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
+from ..metrics import TRACKING_ROWS, angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
 from ..sim.io import atomic_path
 from ..sim.result import SimResult
 from .style import (
@@ -53,12 +53,22 @@ def received_broadcast(result: SimResult, times) -> np.ndarray:
 
 def surround_time(result: SimResult) -> float:
     """First time (s) any UGV leaves COORD, or a quarter of the team (at least one UGV) has come within
-    1.5 d_targ of the target from farther out (UGVs that start that close do not count); else t_end."""
-    d = np.linalg.norm(result.ugv_pose[:, :, :2] - target_position(result, result.ugv_t)[:, None, :], axis=2)
-    near = d < 1.5 * result.scenario.formation.d_targ
-    arrived = np.count_nonzero(near & ~near[:1], axis=1) >= max(1, result.n_ugv // 4)
-    hit = np.any(result.ugv_phase != COORD, axis=1) | arrived
-    return float(result.ugv_t[np.argmax(hit)]) if hit.any() else float(result.t_end)
+    1.5 d_targ of the target from farther out (UGVs that start that close do not count); else t_end. Read in
+    chunks of rows, so that a long run's temporaries stay small."""
+    n_t = len(result.ugv_t)
+    per = max(1, TRACKING_ROWS // max(result.n_ugv, 1))
+    start = None
+    for k0 in range(0, n_t, per):
+        rows = slice(k0, min(k0 + per, n_t))
+        d = np.linalg.norm(result.ugv_pose[rows, :, :2] - target_position(result, result.ugv_t[rows])[:, None, :],
+                           axis=2)
+        near = d < 1.5 * result.scenario.formation.d_targ
+        start = near[0] if start is None else start
+        arrived = np.count_nonzero(near & ~start, axis=1) >= max(1, result.n_ugv // 4)
+        hit = np.any(result.ugv_phase[rows] != COORD, axis=1) | arrived
+        if hit.any():
+            return float(result.ugv_t[k0 + np.argmax(hit)])
+    return float(result.t_end)
 
 
 def snapshot_times(result: SimResult) -> list[tuple[str, float]]:
@@ -165,8 +175,9 @@ def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
     ax.scatter(*x[-1, :3], color=UAV_COLOR, marker="s", s=30)
     draw_target(ax, result.scenario)
     draw_obstacles(ax, result.scenario)
-    # The box of everything drawn (a collection does not move the limits by itself).
-    pts = np.vstack([pose[:, :, :2].reshape(-1, 2), x[:, :2], obstacle_points(result.scenario),
+    # The box of everything drawn (a collection does not move the limits by itself): the samples drawn, not
+    # every row of a long run's logs.
+    pts = np.vstack([pose[thinned(len(result.ugv_t)), :, :2].reshape(-1, 2), x[m, :2], obstacle_points(result.scenario),
                      np.asarray(result.scenario.target.position)[None]])
     pad = 0.03 * max(float(np.ptp(pts[:, 0])), float(np.ptp(pts[:, 1])), 1.0)
     ax.set_xlim(pts[:, 0].min() - pad, pts[:, 0].max() + pad)
@@ -174,7 +185,7 @@ def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_zlabel("Z (m)")
-    ax.set_zlim(0.0, 1.2 * max(float(x[:, 2].max()), result.scenario.uav.altitude))
+    ax.set_zlim(0.0, 1.2 * max(float(x[m, 2].max()), result.scenario.uav.altitude))
     ax.set_box_aspect((1.0, 1.0, 0.45))
     ax.view_init(elev=28, azim=-60)
     handles = ax.get_legend_handles_labels()[0] + ([_team_legend_handle(n)] if many(n) else [])
@@ -247,7 +258,8 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     ax.plot(uav[:, 0], uav[:, 1], color=UAV_COLOR, lw=0.8, alpha=0.45)
     ax.plot(uav[-1, 0], uav[-1, 1], color=UAV_COLOR, marker="X", ms=9, ls="none", label="UAV")
     # Zoom: the first panel shows the whole run, the others the robots now, the circle and the UAV.
-    pts = [pose[:, :, :2].reshape(-1, 2), result.uav_x[:, :2], obstacle_points(result.scenario)] if full_extent else [
+    pts = [pose[thinned(len(result.ugv_t)), :, :2].reshape(-1, 2), result.uav_x[thinned(len(result.uav_t)), :2],
+           obstacle_points(result.scenario)] if full_extent else [
         pose[k, :, :2], uav[-1:], np.asarray(result.scenario.target.position)[None]]
     pts = np.vstack(pts)
     r = result.scenario.formation.d_targ
@@ -464,8 +476,7 @@ def plot_tracking(result: SimResult, axes=None) -> Figure:
     """The formation's errors over time (metrics.tracking, tracking.csv): distances of the UAV and of the
     UGVs' centroid from the target, the largest radius error, and the largest neighbour error."""
     fig, axes = _figure_panels(axes, 2, (10, 6), nrows=2, sharex=True)
-    track = tracking(result)
-    track = track[thinned(len(track))]
+    track = tracking(result, thinned(len(result.ugv_t)))  # the rows drawn only: each row depends on its time
     t = track[:, 0]
     ax = axes[0]
     for col, color, label in ((3, UAV_COLOR, "UAV to target"), (6, "tab:green", "UGV centroid to target"),

@@ -513,23 +513,27 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
     width = len(columns)
     numeric = [j for j, c in enumerate(columns) if c not in coded]
     lookup = {j: {v: k for k, v in enumerate(coded[c][0])} for j, c in enumerate(columns) if c in coded}
-    blocks, codes = [], {j: [] for j in lookup}
+    lines = _count_lines(path)
+    values = np.empty((max(lines - 1, 0), len(numeric)))  # one row per line after the header
+    codes = {j: np.empty(len(values), np.int64) for j in lookup}
     header, before = None, 0  # rows read before the chunk
     for rows in _csv_chunks(path):
         if header is None:
             header = rows.pop(0)
             if header != columns:
                 break
+        if before + len(rows) > len(values):
+            _damaged(path, f"line {before + 2}: a quoted field holds a line break; airground writes one row per line")
         if any(len(r) != width for r in rows):
             k = next(k for k, r in enumerate(rows) if len(r) != width)
             _damaged(path, f"line {before + k + 2} has {len(rows[k])} fields; every line has the {width} columns "
                            f"{', '.join(columns)} (the file is cut short or edited)")
         cols = list(zip(*rows)) if rows else [()] * width
         del rows
-        values = np.empty((len(cols[0]), len(numeric)))
+        block = values[before:before + len(cols[0])]
         for m, j in enumerate(numeric):
             try:
-                values[:, m] = np.fromiter(map(float, cols[j]), np.float64, len(cols[j]))
+                block[:, m] = np.fromiter(map(float, cols[j]), np.float64, len(cols[j]))
             except ValueError:
                 k = next(k for k, v in enumerate(cols[j]) if not _is_number(v))
                 _damaged(path, f"line {before + k + 2}: {columns[j]} = {_shown(cols[j][k])} is not a number")
@@ -540,15 +544,27 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
                 names = list(allowed) if len(allowed) <= 8 else [*list(allowed)[:3], "...", list(allowed)[-1]]
                 _damaged(path, f"line {before + k + 2}: {columns[j]} = {_shown(cols[j][k])} is not one of "
                                f"{coded[columns[j]][1]}, {', '.join(names)}")
-            codes[j].append(code)
-        blocks.append(values)
-        before += len(values)
+            codes[j][before:before + len(code)] = code
+        before += len(block)
     if header != columns:
         _damaged(path, f"the first line must be the header {','.join(columns)}")
     if before < min_rows:
         _damaged(path, f"it holds {before} rows after the header; a run logs at least {min_rows}")
-    return ({columns[j]: np.concatenate(c) for j, c in codes.items()},
-            np.concatenate(blocks) if blocks else np.empty((0, len(numeric))))
+    return {columns[j]: c[:before] for j, c in codes.items()}, values[:before]
+
+
+def _count_lines(path: Path) -> int:
+    """How many lines a file of the run holds (the last one may lack its line break)."""
+    _readable(path)
+    n, last = 0, b"\n"
+    try:
+        with path.open("rb") as f:
+            while block := f.read(CSV_CHUNK_BYTES):
+                n += block.count(b"\n")
+                last = block[-1:]
+    except OSError as e:
+        _damaged(path, f"it cannot be read ({e.strerror})")
+    return n + (last != b"\n")
 
 
 def _is_number(v: str) -> bool:
