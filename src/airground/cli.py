@@ -197,7 +197,7 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
     if sc.target.moves:
         parts["the tracking errors of a moving target (a chunk of logged times at a time)"] = (
             min(t_ugv * n, TRACKING_ROWS + n) * TRACKING_MEMORY)
-    if figures or animate:  # they read every log row (memory maps paged in) and copy what they draw
+    if figures or animate:  # an upper bound: the rows they draw page in most of the memory maps, strided
         parts["the figures (duration x log.ugv_rate_hz x team size)"] = t_ugv * n * FIGURE_MEMORY + logs
     messages = t_ugv * (n + 2) + t_uav + n_bcast
     if mcap:
