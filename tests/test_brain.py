@@ -177,7 +177,7 @@ def test_a_failed_ugv_stops_and_its_brain_decides_nothing():
     ugv_fail(team.mem[0])
     before = team.mem[0].copy()
     assert team.step(0, 10.01, [_broadcast(9.6, 1)]) == (0.0, 0.0)
-    assert team.mem[0]["phase"] == FAILED and team.mem[0] == before
+    assert team.mem[0]["phase"] == FAILED and team.mem[0].tobytes() == before.tobytes()  # (host_vx is NaN)
 
 
 def test_records_are_built_in_one_place_with_every_field():

@@ -188,6 +188,34 @@ def test_the_velocity_action_is_followed_by_the_tracking_law_then_the_brain_park
     assert info["R1"]["status"] == "done"
 
 
+def test_the_velocity_action_is_the_brains_host_velocity_and_its_avoidance_holds():
+    """action="velocity" calls the one brain: the same run as the engine's with each brain's host velocity set
+    (brain.ugv, mem.host_vx/host_vy in the world frame, NaN for none), bit for bit; and since the brain's
+    avoidance and brakes act on it, two UGVs told to drive straight at each other do not collide."""
+    from airground.sim import engine
+
+    sc = load_scenario("paper-3")
+    env = FormationEnv(sc, action="velocity", control_steps=5)
+    env.reset()
+    state = engine.init(sc)
+    actions = np.array([[0.5, 0.1], [np.nan, np.nan], [0.2, -0.3]])
+    for _ in range(200):
+        env.step(actions)
+        psi = state.world.pose[:, 2]
+        state.mem["host_vx"] = np.cos(psi) * actions[:, 0] - np.sin(psi) * actions[:, 1]
+        state.mem["host_vy"] = np.sin(psi) * actions[:, 0] + np.cos(psi) * actions[:, 1]
+        engine.step(state, 5)
+    assert np.array_equal(env.unwrapped.engine_state.world.pose, state.world.pose)
+    assert env.unwrapped.engine_state.mem.tobytes() == state.mem.tobytes()
+    head_on = sc.replace(**{"ugv.poses": [[-1.0, 5.0, 0.0], [1.0, 5.0, math.pi], [8.0, 8.0, 0.0]]})
+    env = FormationEnv(head_on, action="velocity")
+    env.reset()
+    for _ in range(300):
+        *_, term, _, info = env.step(np.array([[0.8, 0.0], [0.8, 0.0], [0.0, 0.0]]))
+        assert info["status"] != "collision"
+    assert env.unwrapped.engine_state.world.pose[:2, 0].tolist() != [-1.0, 1.0]  # they moved
+
+
 def test_collisions_end_the_episode_with_a_penalty_and_done_with_a_bonus():
     sc = load_scenario("paper-3").replace(**{"ugv.poses": [[-1.0, 5.0, 0.0], [1.0, 5.0, math.pi], [8.0, 8.0, 0.0]]})
     env = FormationEnv(sc)

@@ -77,6 +77,7 @@ UGV_MEMORY = np.dtype([
     ("park_flag_t", "f8"),                       # when it first received it, s
     ("team", "i8"),                              # how many UGVs it counted in the team last step
     ("unsettled_t", "f8"),                       # paper, settled: the last time its law had not settled, s
+    ("host_vx", "f8"), ("host_vy", "f8"),        # a desired velocity a host commands in COORD, m/s (NaN: none)
 ])
 
 UAV_PARAMS = np.dtype([

@@ -8,8 +8,11 @@ status message of every UGV (brain.inbox.Inbox). sensed: what its own sensors te
 parameters (brain.records.UGV_PARAMS). Returns the commands (u1, u2), within the limits.
 
 It needs no simulator: the in-process engine calls it for every UGV, a learning environment or a node on a
-real robot calls it for one. The engine may index one inbox for all UGVs that received the same messages
-(receive) and call ugv_decide for each; ugv_step is exactly hear_uav, receive and ugv_decide.
+real robot calls it for one. A host may command the desired velocity in COORD in place of the spacing law
+(mem.host_vx, host_vy, NaN for none: a learned policy's, airground.env's action="velocity"); avoidance, the
+brakes, tracking and the phases stay the brain's. The engine may index one inbox for all UGVs that received
+the same messages (receive) and call ugv_decide for each; ugv_step is exactly hear_uav, receive and
+ugv_decide.
 """
 
 import math
@@ -98,6 +101,19 @@ def ugv_step(t, mem, uav, inbox, sensed, c):
 
 
 @kernel(inline="always")
+def _track(px, py, psi, vx, vy, mem, inbox, sensed, c):
+    """COORD's way to follow the desired velocity (vx, vy): avoidance turns it clear (coordination.avoidance),
+    the virtual reference robot steers along it and the robot tracks the reference (eq 5). Returns the
+    avoidance velocity, the reference's inputs and the commands: (vx, vy, u1r, u2r, u1, u2)."""
+    vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, sensed.near, sensed.m, inbox.t, inbox.valid,
+                   sensed.obstacles, c)
+    u1r, u2r = reference_inputs(vx, vy, mem.psir, c.v_max, c.w_max, c.k_psi, c.ref_fraction)
+    e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xr, mem.yr, mem.psir)
+    u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
+    return vx, vy, u1r, u2r, u1, u2
+
+
+@kernel(inline="always")
 def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     """ugv_step after receiving: team is how many UGVs it counts in the team, parked how many messages of
     the inbox say parked with that team (brain.inbox.receive). Phase transition, commands and the reference
@@ -113,6 +129,7 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     u1r = 0.0
     u2r = 0.0
     phase = mem.phase
+    host = not math.isnan(mem.host_vx)  # a host commands the desired velocity in COORD (module docstring)
     if phase >= ORIENT and team != mem.team:
         # The team it counts changed (a UGV fell silent, or one came within range): space again.
         phase = COORD
@@ -155,7 +172,7 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             mem.xr, mem.yr, mem.psir = px, py, psi
         dock = False
         sx, sy, m_slots = px, py, 0
-        if c.spacing == EVEN and not c.moving and phase == COORD:
+        if c.spacing == EVEN and not c.moving and phase == COORD and not host:
             sx, sy, m_slots = even_slot(i, tx, ty, inbox.slots, c)
             # Dock within dock_radius of the slot, and within 0.3 of a polygon side, so that two neighbours
             # docking never meet (the dock law has no avoidance, only the brake below); a lone UGV has no
@@ -169,13 +186,13 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close)
             mem.xr, mem.yr, mem.psir = px, py, psi
         elif phase == COORD:
-            vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, near, m, inbox.t, inbox.valid,
-                           sensed.obstacles, c)
-            u1r, u2r = reference_inputs(vx, vy, mem.psir, c.v_max, c.w_max, c.k_psi, c.ref_fraction)
-            e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xr, mem.yr, mem.psir)
-            u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
+            if host:
+                vx, vy = mem.host_vx, mem.host_vy
+            vx, vy, u1r, u2r, u1, u2 = _track(px, py, psi, vx, vy, mem, inbox, sensed, c)
     else:
         mem.unsettled_t = t
+        if phase == COORD and host:  # before the first broadcast only a host moves it
+            vx, vy, u1r, u2r, u1, u2 = _track(px, py, psi, mem.host_vx, mem.host_vy, mem, inbox, sensed, c)
     others_parked = parked - (1 if inbox.valid[i] and parked_in_team(inbox.phase[i], inbox.team[i], team) else 0)
     if phase == PARK and others_parked >= team - 1:
         phase = ORIENT

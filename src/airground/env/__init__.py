@@ -32,11 +32,12 @@ Empty slots are zero with mask 0.
 
 Actions, float64 (so that a command goes through unchanged): action="command" (default): (u1, u2) within
 [-v_max, v_max] x [-w_max, w_max]; the engine saturates whatever it gets. action="velocity": a desired
-velocity (vx, vy) in the robot's frame, m/s, that the brain's tracking path follows while its brain is in
-COORD: a virtual reference robot steers along it (ugv.control.reference_inputs), the robot tracks that robot
-with eq 5 (tracking_law), every control step; in PARK, ORIENT and DONE the brain's own parking and orienting
-drive it. In both modes a NaN action, or an agent left out of a PettingZoo action dict, lets that robot's
-brain drive this step.
+velocity (vx, vy) in the robot's frame when the action is taken, m/s, held in the world frame over the step,
+that the robot's brain follows in COORD in place of its spacing law (brain.ugv, the host velocity): its
+avoidance turns it clear of the others and the obstacles, a virtual reference robot steers along it
+(ugv.control.reference_inputs), the robot tracks that robot with eq 5 (tracking_law), and the brakes hold; the
+brain still decides when to park, and in PARK, ORIENT and DONE its own parking and orienting drive it. In both
+modes a NaN action, or an agent left out of a PettingZoo action dict, lets that robot's brain drive this step.
 
 Rewards, per agent and step (the Gymnasium team's reward is their sum; weights: rewards={name: weight},
 defaults in core.REWARDS), all measured against the true target (not what a robot believes):

@@ -90,7 +90,6 @@ class TeamRun:
         self.rew = np.zeros(n)
         self.term = np.zeros(n, np.bool_)
         self.trunc = np.zeros(n, np.bool_)
-        self.u = np.zeros((n, 2))
         self.out = np.zeros(2)  # the engine's status and time after the last reset or step
         self.state = None
         self.resets = 0
@@ -118,7 +117,6 @@ class TeamRun:
         else:  # the same arrays, so the typed lists stay valid
             copy_state(self.state, fresh)
             self.state.scenario = fresh.scenario
-            self.ex.ref[:] = fresh.world.pose
         kernels.observe(self.teams, self.extras, self.params, 0.0, True, self.obs, self.rew, self.term, self.trunc,
                         self.out)
 
@@ -128,14 +126,10 @@ class TeamRun:
         if self.status_code != RUNNING:
             raise RuntimeError("the episode has ended: call reset()")
         if self.action == "velocity":
-            for _ in range(self.control_steps):
-                kernels.velocity(self.teams, self.extras, actions, self.u)
-                self._command(self.u)
-                if engine.step(state, 1) != Status.RUNNING:
-                    break
+            kernels.velocity(self.teams, actions)
         else:
             self._command(actions)
-            engine.step(state, self.control_steps)
+        engine.step(state, self.control_steps)
         kernels.observe(self.teams, self.extras, self.params, t0, False, self.obs, self.rew, self.term, self.trunc,
                         self.out)
 

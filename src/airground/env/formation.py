@@ -97,7 +97,6 @@ class FormationVectorEnv(VectorEnv):
         self._rew = np.zeros((B, n))
         self._term = np.zeros((B, n), np.bool_)
         self._trunc = np.zeros((B, n), np.bool_)
-        self._u = np.zeros((B, n, 2))
         self._mode = np.zeros(B, np.int64)
         self._done = np.zeros(B, np.bool_)
         self._status = np.zeros(B, np.int64)
@@ -130,7 +129,6 @@ class FormationVectorEnv(VectorEnv):
         state.seed = seed
         state.medium = state.medium._replace(seed=np.int64(seed))
         self._seed[b] = seed
-        self._ex[b].ref[:] = state.world.pose
 
     def _seeds(self, seed):
         B = self.num_envs
@@ -164,7 +162,7 @@ class FormationVectorEnv(VectorEnv):
         return self._obs.copy(), self._infos()
 
     def _call(self, actions):
-        kernels.step_batch(self.teams, self.extras, self._seed, actions, self.params, self._mode, self._u, self._obs,
+        kernels.step_batch(self.teams, self.extras, self._seed, actions, self.params, self._mode, self._obs,
                            self._rew, self._term, self._trunc, self._status, self._t)
 
     def step(self, actions):

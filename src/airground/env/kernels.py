@@ -14,30 +14,28 @@ import numpy as np
 from numba import prange
 
 from ..brain.inbox import heard
-from ..brain.records import COORD, FAILED, PARK
+from ..brain.records import FAILED, PARK
 from ..brain.ugv import known_target
 from ..coordination.index import build_slots, empty_slots, gather
 from ..coordination.obstacles import n_obstacles, obstacle_nearest
-from ..geometry import chord, robot_frame_errors, wrap
+from ..geometry import chord, wrap
 from ..jit import kernel
 from ..network.links import receive_links, received_slot
 from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, Medium, run_steps
 from ..uav.path import target_at
-from ..ugv.control import reference_inputs, tracking_law
-from ..ugv.kinematics import unicycle_step
 
 # One run of the engine, flat: its records of one (st, cs, cu, cl, cw as arrays of one) and its namedtuples.
 Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
-# What the environment keeps beside a run: the velocity action's reference robots (N, 3), the potentials
-# of the progress rewards (N, 2) [circle, slot], the even slots around the true target (coordination.index),
-# who holds each slot (N,), scratch for what the UGVs sense (N, 4), their sensed neighbours (K, 6), the
-# validity of received messages (N,) and their senders' distances (N,), who still works (N,), the target's
-# way-points (K, 3) (none when it is fixed) and the distance of each UGV to its nearest other one (N,).
+# What the environment keeps beside a run: the potentials of the progress rewards (N, 2) [circle, slot], the
+# even slots around the true target (coordination.index), who holds each slot (N,), scratch for what the UGVs
+# sense (N, 4), their sensed neighbours (K, 6), the validity of received messages (N,) and their senders'
+# distances (N,), who still works (N,), the target's way-points (K, 3) (none when it is fixed) and the
+# distance of each UGV to its nearest other one (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
 _MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard",
            "decide_path")
 assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
-Extras = namedtuple("Extras", "ref phi slots who sensed near valid dist alive waypoints nearest")
+Extras = namedtuple("Extras", "phi slots who sensed near valid dist alive waypoints nearest")
 
 ENV_PARAMS = np.dtype([
     ("k_msg", "i8"),           # received messages observed, the nearest first
@@ -89,8 +87,7 @@ def new_extras(state) -> Extras:
     sc = state.scenario
     n = sc.n_ugv
     wp = sc.target.path(sc.duration) if sc.target.moves else np.zeros((0, 3))
-    pose = state.world.pose
-    return Extras(pose.copy(), np.zeros((n, 2)), empty_slots(n), np.zeros(n, np.int64), np.zeros((n, 4)),
+    return Extras(np.zeros((n, 2)), empty_slots(n), np.zeros(n, np.int64), np.zeros((n, 4)),
                   np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.zeros(n), np.ones(n, np.bool_),
                   np.asarray(wp, np.float64), np.full(n, np.inf))
 
@@ -394,39 +391,25 @@ def observe(teams, extras, p_arr, t_before, first, obs, rew, term, trunc, out):
 
 
 @kernel
-def velocity_commands(pose, mem, c, ref, v, out):
-    """The brain's tracking path towards desired velocities v (N, 2) in each robot's frame: for each UGV in
-    COORD, a virtual reference robot (ref, started on the robot) steers along v (ugv.control.
-    reference_inputs), the robot tracks it with eq 5 (tracking_law) and the reference moves over the step;
-    out (N, 2) gets the commands, NaN where the brain's own command is to go through (a NaN velocity, or a
-    UGV past COORD: its brain parks and orients it), and the reference is put back on that robot."""
+def host_velocities(pose, mem, v):
+    """Command the desired velocities v (N, 2), each in its robot's frame now, to the brains (brain.ugv: the
+    host velocity, held in the world frame until the next call, which a brain in COORD follows in place of its
+    spacing law); a NaN row leaves that robot's brain its own velocity."""
     for i in range(pose.shape[0]):
-        x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
-        if math.isnan(v[i, 0]) or math.isnan(v[i, 1]) or mem[i].phase != COORD:
-            ref[i, 0] = x
-            ref[i, 1] = y
-            ref[i, 2] = psi
-            out[i, 0] = math.nan
-            out[i, 1] = math.nan
-            continue
-        cs_ = math.cos(psi)
-        sn = math.sin(psi)
-        vx = cs_ * v[i, 0] - sn * v[i, 1]
-        vy = sn * v[i, 0] + cs_ * v[i, 1]
-        u1r, u2r = reference_inputs(vx, vy, ref[i, 2], c.v_max, c.w_max, c.k_psi, c.ref_fraction)
-        e1, e2, e3 = robot_frame_errors(x, y, psi, ref[i, 0], ref[i, 1], ref[i, 2])
-        u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
-        out[i, 0] = u1
-        out[i, 1] = u2
-        ref[i, 0], ref[i, 1], ref[i, 2] = unicycle_step(ref[i, 0], ref[i, 1], ref[i, 2], u1r, u2r,
-                                                                 c.dt)
+        if math.isnan(v[i, 0]) or math.isnan(v[i, 1]):
+            mem[i].host_vx = math.nan
+            mem[i].host_vy = math.nan
+        else:
+            cs_ = math.cos(pose[i, 2])
+            sn = math.sin(pose[i, 2])
+            mem[i].host_vx = cs_ * v[i, 0] - sn * v[i, 1]
+            mem[i].host_vy = sn * v[i, 0] + cs_ * v[i, 1]
 
 
 @kernel
-def velocity(teams, extras, v, out):
-    """velocity_commands for teams[0] (a typed list of one)."""
-    team = teams[0]
-    velocity_commands(team.world.pose, team.mem, team.cs[0], extras[0].ref, v, out)
+def velocity(teams, v):
+    """host_velocities for teams[0] (a typed list of one)."""
+    host_velocities(teams[0].world.pose, teams[0].mem, v)
 
 
 @kernel
@@ -464,29 +447,24 @@ def _advance(team, k_end, seed):
 
 
 @kernel
-def step_team(team, ex, seed, actions, p, u, obs, rew, term, trunc):
+def step_team(team, ex, seed, actions, p, obs, rew, term, trunc):
     """One environment step of one team (its engine seed: seed): apply the actions (N, 2) for p.control_steps
-    control steps of the engine, then observe. u (N, 2): scratch for the velocity action's commands."""
+    control steps of the engine, then observe."""
     st = team.st[0]
     t0 = st.t_end
     if p.velocity:
-        for _ in range(p.control_steps):
-            if st.status != RUNNING:
-                break
-            velocity_commands(team.world.pose, team.mem, team.cs[0], ex.ref, actions, u)
-            command(team.world, u)
-            _advance(team, st.k + 1, seed)
+        host_velocities(team.world.pose, team.mem, actions)
     else:
         command(team.world, actions)
-        if st.status == RUNNING:
-            _advance(team, st.k + p.control_steps, seed)
+    if st.status == RUNNING:
+        _advance(team, st.k + p.control_steps, seed)
     observe_team(team, ex, p, t0, False, obs, rew, term, trunc)
 
 
 @kernel(parallel=True)
-def step_batch(teams, extras, seeds, actions, p_arr, mode, u, obs, rew, term, trunc, status, t):
+def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t):
     """Step every team b with mode[b] = 1 (actions[b] (N, 2)), observe those with mode 2 (just reset), leave
-    those with mode 0; on all threads, each team on one; seeds (B,) their engine seeds. u (B, N, 2): scratch.
+    those with mode 0; on all threads, each team on one; seeds (B,) their engine seeds.
     obs (B, N, D), rew, term, trunc (B, N); status (B,) and t (B,) get each team's engine status and time."""
     nb = len(teams)
     for q in prange(nb):
@@ -494,7 +472,7 @@ def step_batch(teams, extras, seeds, actions, p_arr, mode, u, obs, rew, term, tr
         b = np.int64(q)
         team = teams[b]
         if mode[b] == 1:
-            step_team(team, extras[b], seeds[b], actions[b], p_arr[0], u[b], obs[b], rew[b], term[b], trunc[b])
+            step_team(team, extras[b], seeds[b], actions[b], p_arr[0], obs[b], rew[b], term[b], trunc[b])
         elif mode[b] == 2:
             observe_team(team, extras[b], p_arr[0], team.st[0].t_end, True, obs[b], rew[b], term[b], trunc[b])
         status[b] = team.st[0].status

@@ -577,7 +577,7 @@ class State:
 
 def new_memories(poses) -> np.ndarray:
     """The memories (brain.records.UGV_MEMORY, N) of UGVs at rest at poses (N, 3): reference robots start on
-    the robots, in COORD, with no virtual leader yet."""
+    the robots, in COORD, with no virtual leader yet and no host velocity."""
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
@@ -587,6 +587,7 @@ def new_memories(poses) -> np.ndarray:
     for i, names in enumerate((("xr", "xg"), ("yr", "yg"), ("psir", "psig"))):
         for f in names:
             mem[f] = poses[:, i]
+    mem["host_vx"] = mem["host_vy"] = math.nan
     return mem
 
 
