@@ -101,6 +101,8 @@ DAMAGES = {
     "ugv.csv of garbage bytes": (lambda d: (d / "ugv.csv").write_bytes(b"\xff\xfe\x00garbage" * 100),
                                  ["ugv.csv", "not UTF-8"]),
     "ugv.csv empty": (lambda d: (d / "ugv.csv").write_bytes(b""), ["ugv.csv", "header"]),
+    "ugv.csv with a field too long for CSV": (lambda d: edit_line(d / "ugv.csv", 7, lambda s: "9" * 200_000 + "\n"),
+                                              ["ugv.csv", "line 8 is not CSV"]),
     "ugv.csv a folder": (lambda d: ((d / "ugv.csv").unlink(), (d / "ugv.csv").mkdir()), ["ugv.csv", "not a file"]),
     "ugv.csv missing": (lambda d: (d / "ugv.csv").unlink(), ["ugv.csv", "missing"]),
     "uav.csv missing": (lambda d: (d / "uav.csv").unlink(), ["uav.csv", "missing"]),

@@ -454,7 +454,7 @@ def _csv_chunks(path: Path):
     """The rows of a CSV file of the run (lists of strings), in lists of about CSV_CHUNK_BYTES of text each;
     one sentence if it is missing, unreadable or not UTF-8."""
     _readable(path)
-    offset = 0
+    offset = line = 0  # bytes and lines before the chunk
     try:
         with path.open("rb") as f:
             while lines := f.readlines(CSV_CHUNK_BYTES):
@@ -462,8 +462,14 @@ def _csv_chunks(path: Path):
                     text = b"".join(lines).decode("utf-8")
                 except UnicodeDecodeError as e:
                     _not_utf8(path, offset + e.start)
+                reader = csv.reader(io.StringIO(text, newline=""))
+                try:
+                    rows = list(reader)
+                except csv.Error as e:
+                    _damaged(path, f"line {line + reader.line_num} is not CSV ({e})")
                 offset += sum(map(len, lines))
-                yield list(csv.reader(io.StringIO(text, newline="")))
+                line += len(lines)
+                yield rows
     except OSError as e:
         _damaged(path, f"it cannot be read ({e.strerror})")
 
@@ -504,9 +510,9 @@ def read_summary(run_dir) -> dict:
 def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: int = 1):
     """A CSV file of the run, read a chunk at a time: ({coded column: int64 codes (R,)}, the other columns as
     floats (R, K)). coded: {column: (its allowed strings, what they are)}, each read as its index among them.
-    One sentence for a
-    missing file, a wrong header, a line with the wrong number of fields, a value that is not a number or
-    not one of those allowed."""
+    One sentence for a missing file, a wrong header, a line with the wrong number of fields, a value that is
+    not a number or not one of those allowed. A row per line (airground writes no quoted line breaks), so
+    the arrays are sized from the line count."""
     import numpy as np
 
     coded = coded or {}
@@ -522,8 +528,6 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
             header = rows.pop(0)
             if header != columns:
                 break
-        if before + len(rows) > len(values):
-            _damaged(path, f"line {before + 2}: a quoted field holds a line break; airground writes one row per line")
         if any(len(r) != width for r in rows):
             k = next(k for k, r in enumerate(rows) if len(r) != width)
             _damaged(path, f"line {before + k + 2} has {len(rows[k])} fields; every line has the {width} columns "
