@@ -251,8 +251,8 @@ def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, sent, valid, obstacles, c):
     near (K, 6), m: every other UGV within the sensing radius, rows [dx, dy, distance, index, vx, vy]
     (index.gather; ORCA and CBF take the VELOCITY_NEIGHBOURS nearest). sent, valid: per UGV, the send
     time of its newest message held and whether it is valid (brain.inbox.Inbox t and valid; which fell
-    silent, index.fell_silent). obstacles: (circles, edges,
-    polygons) (coordination.obstacles), seen as their pieces within the sensing radius.
+    silent, index.fell_silent). obstacles: (circles, edges, polygons) (coordination.obstacles), seen as
+    their pieces within the sensing radius.
     """
     method = c.avoidance
     if method == NONE:
