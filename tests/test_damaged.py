@@ -101,6 +101,11 @@ DAMAGES = {
     "ugv.csv of garbage bytes": (lambda d: (d / "ugv.csv").write_bytes(b"\xff\xfe\x00garbage" * 100),
                                  ["ugv.csv", "not UTF-8"]),
     "ugv.csv empty": (lambda d: (d / "ugv.csv").write_bytes(b""), ["ugv.csv", "header"]),
+    "ugv.csv with a bare carriage return": (lambda d: edit_line(d / "ugv.csv", 5, lambda s: s.replace(",", "\r", 1)),
+                                            ["ugv.csv"]),
+    "ugv.csv with rows split by bare carriage returns": (
+        lambda d: (d / "ugv.csv").write_bytes((d / "ugv.csv").read_bytes().replace(b"\n", b"\r", 9)),
+        ["ugv.csv", "carriage return"]),
     "ugv.csv with a field too long for CSV": (lambda d: edit_line(d / "ugv.csv", 7, lambda s: "9" * 200_000 + "\n"),
                                               ["ugv.csv", "line 8 is not CSV"]),
     "ugv.csv a folder": (lambda d: ((d / "ugv.csv").unlink(), (d / "ugv.csv").mkdir()), ["ugv.csv", "not a file"]),

@@ -207,6 +207,16 @@ def test_the_velocity_action_is_the_brains_host_velocity_and_its_avoidance_holds
         engine.step(state, 5)
     assert np.array_equal(env.unwrapped.engine_state.world.pose, state.world.pose)
     assert env.unwrapped.engine_state.mem.tobytes() == state.mem.tobytes()
+    # The frame, by hand: R1 facing +y told "forward at 0.5" is told (0, 0.5) in the world; R2 facing -x told
+    # "left at 0.4" is told (0, -0.4).
+    turned = sc.replace(**{"ugv.poses": [[-10.0, -8.0, math.pi / 2], [10.0, -8.0, math.pi], [10.0, 8.0, 0.0]]})
+    env = FormationEnv(turned, action="velocity")
+    env.reset()
+    env.step(np.array([[0.5, 0.0], [0.0, 0.4], [np.nan, np.nan]]))
+    mem = env.unwrapped.engine_state.mem
+    assert np.allclose(np.column_stack([mem["host_vx"], mem["host_vy"]])[:2], [[0.0, 0.5], [0.0, -0.4]],
+                       atol=1e-15)
+    assert np.isnan(mem["host_vx"][2]) and np.isnan(mem["host_vy"][2])
     head_on = sc.replace(**{"ugv.poses": [[-1.0, 5.0, 0.0], [1.0, 5.0, math.pi], [8.0, 8.0, 0.0]]})
     env = FormationEnv(head_on, action="velocity")
     env.reset()

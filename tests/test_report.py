@@ -417,3 +417,20 @@ def test_report_of_a_big_team_folds_the_rows_per_ugv(even50, tmp_path):
     cells = _Cells()
     cells.feed(page)
     assert "distance_to_target.49.actual" in cells.cells
+
+
+def test_the_surround_time_in_chunks_of_rows_is_the_time_at_once(monkeypatch):
+    """figures.surround_time reads the logs a chunk of rows at a time (so that a long run's temporaries stay
+    small): chunks of a few rows give the same time as one chunk, on a run that surrounds and one that ends
+    first."""
+    from airground.report import figures
+
+    times = []
+    for sc in (load_scenario("paper-3"), load_scenario("paper-3").replace(duration=5.0)):
+        result = simulate(sc)
+        whole = figures.surround_time(result)
+        monkeypatch.setattr(figures, "TRACKING_ROWS", 7)
+        assert figures.surround_time(result) == whole
+        monkeypatch.undo()
+        times.append((whole, result.t_end))
+    assert times[0][0] < times[0][1] and times[1][0] == times[1][1]  # the short run ends before any is near

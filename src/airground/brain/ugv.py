@@ -129,7 +129,7 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     u1r = 0.0
     u2r = 0.0
     phase = mem.phase
-    host = not math.isnan(mem.host_vx)  # a host commands the desired velocity in COORD (module docstring)
+    host = not (math.isnan(mem.host_vx) or math.isnan(mem.host_vy))  # a host's velocity (module docstring)
     if phase >= ORIENT and team != mem.team:
         # The team it counts changed (a UGV fell silent, or one came within range): space again.
         phase = COORD

@@ -75,7 +75,8 @@ class TeamRun:
 
     step(actions) takes (N, 2) float64: commands (u1, u2), or desired velocities in each robot's frame
     (action="velocity"); a NaN row lets that robot's brain drive. It calls engine.set_command for every
-    robot and engine.step, so the run is the engine's and its brains'."""
+    robot (or sets each brain's host velocity, kernels.host_velocities) and engine.step, so the run is the
+    engine's and its brains'."""
 
     def __init__(self, scenario, action="command", k_msg=4, k_sense=4, control_steps=1, rewards=None,
                  random_start=False):

@@ -1,10 +1,11 @@
 """The compiled side of the learning environments (airground.env): what each agent observes, its reward,
-the velocity action's tracking path, and the batched step of many teams.
+the actions handed to the engine and the brains, and the batched step of many teams.
 
 A team is the engine's state of one run (sim.engine.State) as a flat namedtuple (Team), so that a numba loop
 can step many of them: the engine's own kernel (engine.run_steps) advances each, and the brains decide in
-it as in simulate(). What is here only reads the engine's records and writes the commands a host may apply
-(World.override and World.command, what engine.set_command writes); it decides nothing for a brain.
+it as in simulate(). What is here only reads the engine's records and writes what a host may give: the
+commands (World.override and World.command, what engine.set_command writes) or the brains' host
+velocities (brain.ugv, mem.host_vx and host_vy); it decides nothing for a brain.
 """
 
 import math

@@ -532,6 +532,9 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
             k = next(k for k, r in enumerate(rows) if len(r) != width)
             _damaged(path, f"line {before + k + 2} has {len(rows[k])} fields; every line has the {width} columns "
                            f"{', '.join(columns)} (the file is cut short or edited)")
+        if before + len(rows) > len(values):
+            _damaged(path, "it holds more rows than lines: a line holds a carriage return (\\r) without a line "
+                           "feed; airground writes one row per line")
         cols = list(zip(*rows)) if rows else [()] * width
         del rows
         block = values[before:before + len(cols[0])]
@@ -624,7 +627,7 @@ def load_result(run_dir) -> SimResult:
     wrong = np.flatnonzero(codes["ugv"] != np.arange(rows) % n)
     if len(wrong):
         k = int(wrong[0])
-        _damaged(ugv_path, f"line {k + 2} is for {names[codes['ugv'][k]]} where {names[k % n]} is expected; each "
+        _damaged(ugv_path, f"line {k + 2} is for {names[codes['ugv'][k]]!r} where {names[k % n]} is expected; each "
                            f"logged time has one row per UGV, R1 .. R{n} in order (scenario.toml has {n})")
     phases = codes["phase"].astype(np.int8).reshape(t_count, n)
     ugv = values.reshape(t_count, n, 6)
