@@ -37,7 +37,6 @@ from ..brain.ugv import ugv_fail
 from ..coordination.index import gather
 from ..sim import engine
 from ..uav.dynamics import rk4_step
-from ..ugv.kinematics import unicycle_step
 from . import wire
 from .net import DeployError, Node
 
@@ -308,41 +307,8 @@ class World:
 
     def _end_step(self) -> None:
         s = self.state
-        w, st, cw, x = s.world, self.st, s.cw, s.uav.x
-        for i in range(self.n):
-            w.pose[i, 0], w.pose[i, 1], w.pose[i, 2] = unicycle_step(w.pose[i, 0], w.pose[i, 1], w.pose[i, 2],
-                                                                     w.u[i, 0], w.u[i, 1], self.dt)
-        k = int(st["k"]) + 1
-        t = k * self.dt
-        st["k"] = k
-        st["t_end"] = t
-        engine.grid_of_positions(w, cw)
-        bad = -2
-        for v in range(12):
-            if not math.isfinite(x[v]):
-                bad = -1
-        for i in range(self.n):
-            for col in range(3):
-                if not math.isfinite(w.pose[i, col]) and bad == -2:
-                    bad = i
-        if bad != -2:
-            st["status"] = engine.DIVERGED
-            st["bad"] = bad
-        elif engine.obstacle_clearance(w.pose, s.obstacles, cw, st):
-            st["collisions"] += 1
-            st["status"] = engine.COLLISION
-        elif self._all_done:  # the world's verdict, as run_steps gives it
-            if engine.formation_holds(t, s.mem, w, s.uav.path, cw, st):
-                st["status"] = engine.DONE_
-                st["t_formation"] = t - self.dt
-            else:
-                st["status"] = engine.STALLED
-                st["verdict"] = engine.OFF_FORMATION
-        elif k % cw["stall_steps"] == 0 and engine.stalled(t, s.mem, w, s.uav, cw):
-            st["status"] = engine.STALLED
-            st["verdict"] = engine.MOTIONLESS
-        elif k >= cw["n_steps"]:
-            st["status"] = engine.TIMEOUT
+        st = self.st
+        engine.end_step(self._all_done, st, s.mem, s.uav, s.world, s.cw, s.obstacles)  # run_steps' own end
         if st["status"] != engine.RUNNING:
             self._stop()
         elif st["n_ugv_log"] >= s.logs.ugv.shape[0] - 2 or st["n_uav_log"] >= s.logs.uav.shape[0] - 2:

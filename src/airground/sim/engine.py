@@ -461,43 +461,56 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
             if sub == 0 and k % logs.uav_every == 0:
                 _log_uav(st, t, uav.x, uav.mem[0], logs)
             rk4_step(uav.x, uav.mem[0].w, uav_dt, cu)
-        # The UGVs move with the commands applied (eq 4).
-        for i in range(n):
-            world.pose[i, 0], world.pose[i, 1], world.pose[i, 2] = unicycle_step(
-                world.pose[i, 0], world.pose[i, 1], world.pose[i, 2], world.u[i, 0], world.u[i, 1], dt)
-        k += 1
-        t = k * dt
-        st.k = k
-        st.t_end = t
-        _grid_of_positions(world, cw)
-        bad = -2
-        for v in range(12):
-            if not math.isfinite(uav.x[v]):
-                bad = -1
-        for i in range(n):
-            for col in range(3):
-                if not math.isfinite(world.pose[i, col]) and bad == -2:
-                    bad = i
-        if bad != -2:
-            st.status = DIVERGED
-            st.bad = bad
-        elif obstacle_clearance(world.pose, obstacles, cw, st):
-            st.collisions += 1
-            st.status = COLLISION
-        elif all_done:
-            if formation_holds(t, mem, world, uav.path, cw, st):
-                st.status = DONE_
-                st.t_formation = t - dt
-            else:
-                st.status = STALLED
-                st.verdict = OFF_FORMATION
-        elif k % cw.stall_steps == 0 and _stalled(t, mem, world, uav, cw):
-            st.status = STALLED
-            st.verdict = MOTIONLESS
-        elif k >= cw.n_steps:
-            st.status = TIMEOUT
+        end_step(all_done, st, mem, uav, world, cw, obstacles)
+        k = st.k
     if st.status != RUNNING:
         finish(st, mem, uav, world, logs, world.sgrid, cw)
+
+
+@kernel(inline="always")
+def end_step(all_done, st, mem, uav, world, cw, obstacles):
+    """The world's end of control step st.k, after the brains and the UAV: the UGVs move with the commands
+    applied (eq 4), the clock advances, and the checks say whether the run goes on: a state that is not
+    finite (DIVERGED), a UGV on an obstacle (COLLISION), once every working UGV is DONE and every scheduled
+    event has happened (all_done) the world's verdict (DONE, or STALLED off the formation), a team that no
+    longer moves (STALLED), the duration (TIMEOUT). run_steps and the deployed world node (deploy/world.py)
+    both end their steps here."""
+    n = mem.shape[0]
+    dt = cw.dt
+    for i in range(n):
+        world.pose[i, 0], world.pose[i, 1], world.pose[i, 2] = unicycle_step(
+            world.pose[i, 0], world.pose[i, 1], world.pose[i, 2], world.u[i, 0], world.u[i, 1], dt)
+    k = st.k + 1
+    t = k * dt
+    st.k = k
+    st.t_end = t
+    _grid_of_positions(world, cw)
+    bad = -2
+    for v in range(12):
+        if not math.isfinite(uav.x[v]):
+            bad = -1
+    for i in range(n):
+        for col in range(3):
+            if not math.isfinite(world.pose[i, col]) and bad == -2:
+                bad = i
+    if bad != -2:
+        st.status = DIVERGED
+        st.bad = bad
+    elif obstacle_clearance(world.pose, obstacles, cw, st):
+        st.collisions += 1
+        st.status = COLLISION
+    elif all_done:
+        if formation_holds(t, mem, world, uav.path, cw, st):
+            st.status = DONE_
+            st.t_formation = t - dt
+        else:
+            st.status = STALLED
+            st.verdict = OFF_FORMATION
+    elif k % cw.stall_steps == 0 and _stalled(t, mem, world, uav, cw):
+        st.status = STALLED
+        st.verdict = MOTIONLESS
+    elif k >= cw.n_steps:
+        st.status = TIMEOUT
 
 
 class State:
