@@ -423,13 +423,14 @@ def test_the_surround_time_in_chunks_of_rows_is_the_time_at_once(monkeypatch):
     """figures.surround_time reads the logs a chunk of rows at a time (so that a long run's temporaries stay
     small): chunks of a few rows give the same time as one chunk, on a run that surrounds and one that ends
     first."""
+    from airground import metrics
     from airground.report import figures
 
     times = []
     for sc in (load_scenario("paper-3"), load_scenario("paper-3").replace(duration=5.0)):
         result = simulate(sc)
         whole = figures.surround_time(result)
-        monkeypatch.setattr(figures, "TRACKING_ROWS", 7)
+        monkeypatch.setattr(metrics, "TRACKING_ROWS", 7)
         assert figures.surround_time(result) == whole
         monkeypatch.undo()
         times.append((whole, result.t_end))

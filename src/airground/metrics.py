@@ -136,13 +136,20 @@ def t_bound_of(sc, t_on_target: float | None) -> float | None:
 TRACKING_ROWS = 20_000  # UGV rows (logged times x team size) of tracking errors computed at a time
 
 
-def tracking_chunks(result: SimResult):
-    """tracking(result) in consecutive chunks of rows, so that its temporaries (and the pages of a long run's
-    logs, SimResult.release) do not grow with the duration; the rows are the same numbers."""
+def row_chunks(result: SimResult):
+    """Consecutive slices of the logged UGV times, TRACKING_ROWS UGV rows (times x team size) each, so that
+    what is computed over the logs a chunk at a time does not grow with the duration."""
     n_t = len(result.ugv_t)
     per = max(1, TRACKING_ROWS // max(result.n_ugv, 1))
     for k0 in range(0, n_t, per):
-        yield tracking(result, slice(k0, min(k0 + per, n_t)))
+        yield slice(k0, min(k0 + per, n_t))
+
+
+def tracking_chunks(result: SimResult):
+    """tracking(result) in consecutive chunks of rows (row_chunks), so that its temporaries (and the pages of
+    a long run's logs, SimResult.release) do not grow with the duration; the rows are the same numbers."""
+    for rows in row_chunks(result):
+        yield tracking(result, rows)
         result.release()
 
 

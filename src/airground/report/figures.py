@@ -12,7 +12,7 @@ from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from ..brain.records import COORD, ORIENT, PARK, PHASE_NAMES
-from ..metrics import TRACKING_ROWS, angular_neighbours, survivor_d_neigh, survivors, target_position, tracking
+from ..metrics import angular_neighbours, row_chunks, survivor_d_neigh, survivors, target_position, tracking
 from ..sim.io import atomic_path
 from ..sim.result import SimResult
 from .style import (
@@ -54,12 +54,9 @@ def received_broadcast(result: SimResult, times) -> np.ndarray:
 def surround_time(result: SimResult) -> float:
     """First time (s) any UGV leaves COORD, or a quarter of the team (at least one UGV) has come within
     1.5 d_targ of the target from farther out (UGVs that start that close do not count); else t_end. Read in
-    chunks of rows, so that a long run's temporaries stay small."""
-    n_t = len(result.ugv_t)
-    per = max(1, TRACKING_ROWS // max(result.n_ugv, 1))
+    chunks of rows (metrics.row_chunks), so that a long run's temporaries stay small."""
     start = None
-    for k0 in range(0, n_t, per):
-        rows = slice(k0, min(k0 + per, n_t))
+    for rows in row_chunks(result):
         d = np.linalg.norm(result.ugv_pose[rows, :, :2] - target_position(result, result.ugv_t[rows])[:, None, :],
                            axis=2)
         near = d < 1.5 * result.scenario.formation.d_targ
@@ -67,7 +64,7 @@ def surround_time(result: SimResult) -> float:
         arrived = np.count_nonzero(near & ~start, axis=1) >= max(1, result.n_ugv // 4)
         hit = np.any(result.ugv_phase[rows] != COORD, axis=1) | arrived
         if hit.any():
-            return float(result.ugv_t[k0 + np.argmax(hit)])
+            return float(result.ugv_t[rows.start + np.argmax(hit)])
     return float(result.t_end)
 
 
