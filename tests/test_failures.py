@@ -172,15 +172,16 @@ def test_soak_cases_with_faults_end_done():
     method), one that stalled while no turn kept the slots clear of both failed UGVs (987), and one whose
     way to its slot grazed a failed UGV, so that the brake held it there (2343), and one that rested for ever
     in the pocket between a failed UGV and an obstacle, where the barrier constraints of both met (2689),
-    and one whose steering round a failed UGV, along its tangent, the region rule took for an approach (184):
-    each ends done, within the limits, without a collision."""
+    one whose steering round a failed UGV, along its tangent, the region rule took for an approach (184), and
+    one held by the brake beside a failed UGV while its reference robot drove on beyond it (5930): each ends
+    done, within the limits, without a collision."""
     import sys
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
     from soak import run_case
 
-    rows = [run_case(seed, faults=True) for seed in [*range(12), 184, 987, 2343, 2689]]
+    rows = [run_case(seed, faults=True) for seed in [*range(12), 184, 987, 2343, 2689, 5930]]
     assert [r["seed"] for r in rows if not r["passed"]] == []
 
 

@@ -19,6 +19,7 @@ import math
 from collections import namedtuple
 
 from ..coordination.avoidance import avoid, brake, obstacle_standoff
+from ..coordination.index import fell_silent
 from ..coordination.obstacles import n_obstacles, obstacle_brake
 from ..coordination.velocity import coordination_velocity, even_slot
 from ..geometry import chord, robot_frame_errors, sat, wrap
@@ -47,6 +48,14 @@ def _nearest_row(near, m):
         if k < 0 or near[r, 2] < near[k, 2]:
             k = r
     return k
+
+
+@kernel
+def _brake_holder(near, m, c):
+    """The row of near (Sensed) of the UGV the safety brake holds a UGV for: the nearest sensed one, if it is
+    within the brake's reach of one step (safe_distance + v_max dt); -1 if none."""
+    k = _nearest_row(near, m)
+    return k if k >= 0 and near[k, 2] < c.safe_distance + c.v_max * c.dt else -1
 
 
 @kernel
@@ -224,21 +233,30 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     u1 = brake(px, py, psi, wanted, c.dt, near, m, c.safe_distance)
     out1 = u1
     out2 = sat(u2, c.w_max)
-    if dock and wanted != 0.0 and u1 == 0.0:
+    held = wanted != 0.0 and u1 == 0.0
+    k = _brake_holder(near, m, c) if held else -1
+    if dock and held:
         # Held by the brake while docking: turn in place to drive at the slot (forwards, or backwards as
         # the dock law chose), which leads away from what holds it whenever the way there is free. Where the
         # way to the slot grazes the nearest UGV (a failed one beside the slot), drive past it instead, along
         # the tangent on the slot's side and a little away, so that the brake lets it go round.
         to_slot = math.atan2(sy - py, sx - px)
         aim = to_slot
-        k = _nearest_row(near, m)
-        if k >= 0 and near[k, 2] < c.safe_distance + c.v_max * c.dt:  # it is what the brake holds it for
+        if k >= 0:
             away = math.atan2(-near[k, 1], -near[k, 0])
             off = wrap(to_slot - away)
             if abs(off) > 0.5 * math.pi - SLIDE_ANGLE:  # the slot's way approaches it
                 aim = away + math.copysign(0.5 * math.pi - SLIDE_ANGLE, off)
         aim += 0.0 if wanted > 0.0 else math.pi
         out2 = sat(c.k_psi * wrap(aim - psi), c.w_max)
+    elif phase == COORD and k >= 0 and fell_silent(inbox.t, inbox.valid, int(near[k, 3])):
+        # Held by the brake beside a UGV that fell silent, which will never make way (a failed one stands for
+        # ever): turn in place towards the avoidance velocity, which runs round it, the reference robot with
+        # it, as in front of an obstacle below (a reference driving on would pull the robot on against it).
+        mem.xr, mem.yr, mem.psir = px, py, psi
+        u2r = reference_inputs(vx, vy, psi, c.v_max, c.w_max, c.k_psi, c.ref_fraction)[1]
+        u1r = 0.0
+        out2 = u2r
     if n_obstacles(sensed.obstacles) > 0:
         out1 = obstacle_brake(px, py, psi, u1, out2, c.dt, sensed.obstacles, obstacle_standoff(c))
         if phase == COORD and u1 != 0.0 and out1 == 0.0:
