@@ -255,3 +255,23 @@ def test_a_plain_python_host_of_the_brains_is_simulate_bit_for_bit():
 @pytest.mark.parametrize("name", ["paper-3", "paper-5", "lossy-links", "failure"])
 def test_a_plain_python_host_is_simulate_on_faulty_links_and_failures(name):
     _same(name)
+
+
+@pytest.mark.parametrize("silent", [True, False])
+def test_a_ugv_held_beside_a_silent_ugv_turns_with_its_reference_on_it(silent):
+    """R1 in COORD drives at R2, 0.5025 m ahead, which the brake holds it short of; its reference robot had
+    driven on beyond R2. Beside a UGV that fell silent (a failed one, which never makes way) the brain puts the
+    reference back on the robot and turns in place towards its avoidance velocity, so that it drives round;
+    beside one still heard it waits, its reference driving on (that one will move)."""
+    team = Team([[-6.0, 0.0, 0.0], [-5.5, 0.05, math.pi]])
+    t = 10.0
+    team.tell(t)
+    if silent:
+        team.inbox.t[1] = t - 2.0  # heard once, silent for longer than the timeout
+    team.mem[0]["xr"], team.mem[0]["yr"], team.mem[0]["psir"] = -4.0, 0.0, 0.0
+    u1, u2 = team.step(0, t, [_broadcast(9.5, 0)])
+    assert team.mem[0]["phase"] == COORD and u1 == 0.0
+    on_robot = (team.mem[0]["xr"], team.mem[0]["yr"]) == (-6.0, 0.0)
+    assert on_robot == silent
+    if silent:
+        assert u2 != 0.0
