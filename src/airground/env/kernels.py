@@ -19,7 +19,7 @@ from ..brain.records import FAILED, PARK
 from ..brain.ugv import known_target
 from ..coordination.index import build_slots, empty_slots, gather
 from ..coordination.obstacles import n_obstacles, obstacle_nearest
-from ..geometry import chord, wrap
+from ..geometry import chord, rotate, wrap
 from ..jit import kernel
 from ..network.links import receive_links, received_slot
 from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, Medium, run_steps
@@ -401,10 +401,7 @@ def host_velocities(pose, mem, v):
             mem[i].host_vx = math.nan
             mem[i].host_vy = math.nan
         else:
-            cs_ = math.cos(pose[i, 2])
-            sn = math.sin(pose[i, 2])
-            mem[i].host_vx = cs_ * v[i, 0] - sn * v[i, 1]
-            mem[i].host_vy = sn * v[i, 0] + cs_ * v[i, 1]
+            mem[i].host_vx, mem[i].host_vy = rotate(v[i, 0], v[i, 1], pose[i, 2])
 
 
 @kernel
