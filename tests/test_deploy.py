@@ -73,6 +73,15 @@ def one_sentence(stderr: str) -> str:
     return lines[0]
 
 
+def launched_line(stderr) -> str:
+    """The launcher's "launched on ... (pids: ...)" line from its stderr (after the compile notice, if the
+    cache had to be filled)."""
+    line = stderr.readline()
+    while line and "pids: " not in line:
+        line = stderr.readline()
+    return line
+
+
 def pids(stderr_line: str) -> dict:
     return {name: int(pid) for name, pid in re.findall(r"(\w+) (\d+)", stderr_line.split("pids: ")[1])}
 
@@ -308,7 +317,7 @@ def test_a_ugv_node_killed_mid_run_is_a_failure_and_the_others_respace(tmp_path)
     proc = subprocess.Popen([*CLI, "launch", str(path), "--out", str(out), "--no-figures", "--clock", "wall",
                              "--speed", "2", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = proc.stderr.readline()
+    first = launched_line(proc.stderr)
     progress = Progress(port)
     try:
         progress.wait_for(15.0, timeout=300, proc=proc)
@@ -341,7 +350,7 @@ def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_pat
     out = tmp_path / "deployed"
     proc = subprocess.Popen([*CLI, "launch", "paper-3", "--out", str(out), "--no-figures", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = proc.stderr.readline()
+    first = launched_line(proc.stderr)
     progress = Progress(port)
     try:
         progress.wait_for(1.0, timeout=300, proc=proc)

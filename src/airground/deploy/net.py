@@ -48,7 +48,19 @@ def check_endpoint(endpoint: str, option: str) -> str:
 
 def open_session(listen: str | None, connect: str | None):
     """A Zenoh session in peer mode, listening on listen and connecting to connect, without multicast
-    scouting (gossip over the connected peers finds the rest of the team)."""
+    scouting (gossip over the connected peers finds the rest of the team). Zenoh's threads start with SIGINT
+    and SIGTERM blocked (they inherit the mask of the thread that starts them), so that the main thread,
+    where Python runs its signal handlers, is the one that receives them: a Ctrl-C that landed on one of
+    Zenoh's threads was at times never handled."""
+    stop_signals = {signal.SIGINT, signal.SIGTERM}
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
+    try:
+        return _open(listen, connect)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def _open(listen: str | None, connect: str | None):
     import zenoh
 
     c = zenoh.Config()
