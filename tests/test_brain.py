@@ -9,6 +9,7 @@ import pytest
 
 from airground import Status, load_scenario, simulate
 from airground.brain import Sensed, hear_uav, ugv_fail, ugv_step
+from airground.brain.ugv import known_target
 from airground.brain.inbox import heard, new_inbox
 from airground.brain.records import (
     BROADCAST,
@@ -96,6 +97,47 @@ def test_the_newest_broadcast_is_held_and_the_park_flag_latches():
     assert mem["park_flag"] and mem["park_flag_t"] == 2.0  # latched: a later broadcast without it keeps it
     hear_uav(4.0, mem, np.zeros(0, BROADCAST))
     assert mem["vl_t"] == 2.5  # nothing arrived: sample and hold
+
+
+def test_the_even_law_places_the_target_where_the_broadcast_reports_it_and_the_paper_law_at_the_leader():
+    """A broadcast sent while the UAV still flies: the virtual leader is the UAV's ground projection, the
+    target (tx, ty) where its flight ends. The even law spaces around the target at once; the paper's law,
+    the reproduction, around the leader."""
+    mem = engine.new_memories(np.zeros((1, 3)))[0]
+    hear_uav(1.0, mem, np.array([new_record(BROADCAST, t=0.5, x=-9.0, y=-7.0, tx=1.5, ty=-2.0)], dtype=BROADCAST))
+    assert (mem["vl_x"], mem["vl_y"], mem["target_x"], mem["target_y"]) == (-9.0, -7.0, 1.5, -2.0)
+    assert known_target(mem, 1.0, C) == (1.5, -2.0)
+    paper = ugv_params(SC.replace(**{"formation.spacing": "paper"}))
+    assert known_target(mem, 1.0, paper) == (-9.0, -7.0)
+    moving = ugv_params(load_scenario("moving-target"))
+    mem["vl_vx"], mem["vl_vy"] = 0.5, 0.0
+    assert known_target(mem, 3.0, moving) == (-9.0 + 0.5 * 2.5, -7.0)  # carried on with the UAV's velocity
+
+
+@pytest.mark.parametrize("name", ["paper-3", "moving-target"])
+def test_every_broadcast_reports_where_the_target_is_at_its_send_time(name):
+    """The UAV brain's broadcast: its ground projection, and the target it found, where it is when sent (a
+    fixed target where the scenario puts it; a moving one on its way-points, linear between them)."""
+    from airground.brain.uav import uav_mission
+    from airground.deploy.uav_node import flight_plan, new_memory
+    from airground.sim.build import uav_params
+
+    sc = load_scenario(name)
+    p, path, mem = uav_params(sc), flight_plan(sc), new_memory()
+    x = np.zeros(12)
+    x[:3] = sc.uav.position
+    out = np.zeros(1, BROADCAST)
+    points = sc.target.path(sc.duration) if sc.target.moves else None
+    for t in np.arange(0.0, 40.0, 1.0):
+        assert uav_mission(t, mem[0], x, path, p, out)
+        b = out[0]
+        assert (b["x"], b["y"], b["t"]) == (x[0], x[1], t)
+        if points is None:
+            assert (b["tx"], b["ty"]) == tuple(sc.target.position)
+        else:
+            times = [q[0] for q in points]
+            want = [np.interp(t, times, [q[1] for q in points]), np.interp(t, times, [q[2] for q in points])]
+            assert [b["tx"], b["ty"]] == pytest.approx(want, abs=1e-9)
 
 
 def test_silence_longer_than_the_timeout_means_gone():

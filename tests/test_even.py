@@ -1,6 +1,7 @@
 """Exact even spacing (formation.spacing = "even"): every team size from 3 to 50, and against the paper's law."""
 
 
+import numpy as np
 import pytest
 
 from airground import load_scenario, simulate
@@ -54,9 +55,21 @@ def test_sweeps_label_the_t_bound_columns():
     assert "t_bound" in COLUMNS and "t_done_over_t_bound" in COLUMNS
 
 
-# Time to DONE over t_bound (metrics.t_bound) as measured when the docking law came in (issue 16), with a
-# margin: the exponential approach, PARK and ORIENT turning in place took 2.6 t_bound on paper-3 and paper-5.
-DOCKED_RATIO = {"paper-3": 1.95, "paper-5": 1.9, "lossy-links": 2.45, "failure": 1.85}
+# Time to DONE over t_bound (metrics.t_bound), as measured since the broadcast carries the target (issue 16),
+# with a margin: 1.17, 1.34, 1.19 and 1.62 (1.86, 1.79, 2.32 and 1.75 while the UGVs spaced around the UAV's
+# ground projection during its flight; 2.6 on paper-3 and paper-5 before the docking law).
+DOCKED_RATIO = {"paper-3": 1.25, "paper-5": 1.45, "lossy-links": 1.3, "failure": 1.75}
+
+
+def test_even_law_spaces_on_the_final_circle_while_the_uav_flies():
+    """paper-5's UGVs start 7.1 to 12.8 m from the target and the UAV comes on target at 13.4 s: by then they
+    stand on the circle around the target (the broadcast reports it), not around the UAV's ground projection,
+    which was 7.3 m short of it for the farthest UGV when they followed that."""
+    r = simulate(load_scenario("paper-5").replace(**{"formation.spacing": "even"}))
+    k = int(np.searchsorted(r.ugv_t, r.t_on_target))
+    p = r.ugv_pose[k, :, :2]
+    off = np.abs(np.hypot(p[:, 0], p[:, 1]) - r.scenario.formation.d_targ)
+    assert r.t_on_target > 13.0 and off.max() < 0.2, off
 
 
 @pytest.mark.parametrize("name", sorted(DOCKED_RATIO))
@@ -72,8 +85,9 @@ def test_even_law_docks_soon_after_the_information_arrives(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("k", range(0, 48, 6))
 def test_random_teams_dock_within_the_measured_ratio(k):
-    """Random teams of 3 to 50 (tools/even_speed.py's teams): done, exact, and within 4.5 t_bound (the worst of
-    100 teams was 4.04 when the docking law came in, 5.16 before; the issue's goal, 1.5, is not reached)."""
+    """Random teams of 3 to 50 (tools/even_speed.py's teams): done, exact, and within 4.0 t_bound (the worst of
+    the first 100 teams is 3.46 since the broadcast carries the target, 4.04 when the docking law came in, 5.16
+    before; the issue's goal, 1.5, is not reached)."""
     sys_path_tools = __import__("pathlib").Path(__file__).resolve().parents[1] / "tools"
     import sys
 
@@ -83,6 +97,6 @@ def test_random_teams_dock_within_the_measured_ratio(k):
     r = simulate(team(k))
     s = summary(r)
     assert s["status"] == "done" and r.collisions == 0
-    assert s["t_done_over_t_bound"] <= 4.5, s["t_done_over_t_bound"]
+    assert s["t_done_over_t_bound"] <= 4.0, s["t_done_over_t_bound"]
     neighbour, radius, heading = final_formation(r)
     assert neighbour <= 0.1 and radius <= 1e-3 and heading <= 0.5

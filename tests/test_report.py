@@ -405,8 +405,13 @@ def test_tracking_axis_is_logarithmic_with_an_honest_floor(paper5):
 def test_snapshots_of_a_team_that_starts_near_the_target_are_spread_in_time(even50):
     times = [t for _, t in snapshot_times(even50)]
     assert 0 == times[0] < times[1] < times[2] < times[3] == even50.ugv_t[-1]
-    # Not the first sample (some UGVs start within 1.5 d_targ), nor a UGV that drifts in (a quarter of them).
-    assert times[2] > 10.0
+    # Not the first sample (some UGVs start within 1.5 d_targ), nor the first UGV that comes in: the first time
+    # a quarter of those that started farther out are within 1.5 d_targ (all still in COORD then).
+    d = np.hypot(even50.ugv_pose[:, :, 0], even50.ugv_pose[:, :, 1])  # the target is at the origin
+    near = d < 1.5 * even50.scenario.formation.d_targ
+    came = np.count_nonzero(near & ~near[0], axis=1)
+    assert times[2] == even50.ugv_t[np.argmax(came >= 50 // 4)] > even50.ugv_t[np.argmax(came >= 1)] > 0
+    assert np.all(even50.ugv_phase[even50.ugv_t < times[2]] == 0)
 
 
 @pytest.mark.slow

@@ -68,19 +68,22 @@ def plot(old: Path, new: Path, figure: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    for path, label, marker in ((old, "before (exponential approach, PARK, ORIENT turning in place)", "x"),
-                                (new, "after (docking onto the slot facing the target)", "o")):
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    top = 1.0
+    for path, label, marker in ((old, "before (spacing around the UAV's ground projection while it flies)", "x"),
+                                (new, "after (spacing around the target the broadcast reports)", "o")):
         rs = ratios(path)
         finite = [r for _, r in rs if math.isfinite(r)]
+        median = sorted(finite)[len(finite) // 2]
+        top = max(top, max(finite))
         ax.scatter([n for n, r in rs if math.isfinite(r)], finite, s=14, marker=marker,
-                   label=f"{label}: worst {max(finite):.2f}, {len(finite)}/{len(rs)} done")
+                   label=f"{label}: median {median:.2f}, worst {max(finite):.2f}, {len(finite)}/{len(rs)} done")
         print(f"{path}: {len(finite)}/{len(rs)} done, median {sorted(finite)[len(finite) // 2]:.2f}, "
               f"worst {max(finite):.2f}")
-    ax.axhline(1.5, color="grey", lw=0.8, ls="--")
+    ax.axhline(1.5, color="grey", lw=0.8, ls="--", label="issue 16's goal, 1.5")
     ax.set_xlabel("UGVs")
     ax.set_ylabel("time to DONE / t_bound")
-    ax.set_ylim(bottom=1.0)
+    ax.set_ylim(1.0, 1.0 + 1.3 * (top - 1.0))  # room above the points for the legend
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Even spacing on random teams (tools/even_speed.py)", fontsize=9)
     fig.tight_layout()

@@ -73,6 +73,7 @@ UGV_MEMORY = np.dtype([
     ("vl_vx", "f8"), ("vl_vy", "f8"),            # the UAV's reference velocity with it, m/s
     ("vl_t", "f8"),                              # when that broadcast was sent, s
     ("has_vl", "?"),                             # whether it has received one
+    ("target_x", "f8"), ("target_y", "f8"),      # the target that broadcast reported, m
     ("park_flag", "?"),                          # the park flag, latched
     ("park_flag_t", "f8"),                       # when it first received it, s
     ("team", "i8"),                              # how many UGVs it counted in the team last step
@@ -107,10 +108,11 @@ UAV_MEMORY = np.dtype([
 ])
 
 # Messages. A broadcast of the UAV and the status every UGV sends each control step.
-BROADCAST = np.dtype([("t", "<f8"), ("x", "<f8"), ("y", "<f8"), ("vx", "<f8"), ("vy", "<f8"), ("park", "<i8")])
+BROADCAST = np.dtype([("t", "<f8"), ("x", "<f8"), ("y", "<f8"), ("vx", "<f8"), ("vy", "<f8"), ("park", "<i8"),
+                      ("tx", "<f8"), ("ty", "<f8")])
 STATUS = np.dtype([("t", "<f8"), ("x", "<f8"), ("y", "<f8"), ("phase", "<i8"), ("team", "<i8")])
 
-WIRE_VERSION = 1
+WIRE_VERSION = 2  # 2: the broadcast carries the target (tx, ty)
 WIRE_MAGIC = b"AG"
 KIND_BROADCAST, KIND_STATUS = 1, 2
 _KINDS = {KIND_BROADCAST: BROADCAST, KIND_STATUS: STATUS}

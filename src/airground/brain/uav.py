@@ -21,13 +21,14 @@ from ..uav.path import min_jerk, target_at, waypoints
 def uav_mission(t, mem, x, path, p, out):
     """The on-target flag (latched once the UAV is within on_target_tol of the target and moves with it
     within on_target_speed) and the broadcast schedule: every period it broadcasts its ground projection
-    (the virtual leader), its reference velocity (the target's once it tracks it; zero at rest) and the park
-    flag. Returns True when it wrote a broadcast into out[0]."""
+    (the virtual leader), its reference velocity (the target's once it tracks it; zero at rest), the park
+    flag and where the target it found is now (the ground point its reference path ends over, for a fixed
+    target). Returns True when it wrote a broadcast into out[0]."""
+    gx, gy, gvx, gvy = p.target_x, p.target_y, 0.0, 0.0
+    wp = waypoints(path)
+    if wp.shape[0] > 0:
+        gx, gy, gvx, gvy = target_at(t, wp)
     if not mem.on_target:
-        gx, gy, gvx, gvy = p.target_x, p.target_y, 0.0, 0.0
-        wp = waypoints(path)
-        if wp.shape[0] > 0:
-            gx, gy, gvx, gvy = target_at(t, wp)
         if (math.hypot(x[0] - gx, x[1] - gy) < p.on_target_tol
                 and math.sqrt((x[6] - gvx) ** 2 + (x[7] - gvy) ** 2 + x[8] ** 2) < p.on_target_speed):
             mem.on_target = True
@@ -40,6 +41,8 @@ def uav_mission(t, mem, x, path, p, out):
         b.vx = mem.ref[3]
         b.vy = mem.ref[4]
         b.park = 1 if mem.on_target else 0
+        b.tx = gx
+        b.ty = gy
         mem.next_broadcast += 1
         return True
     return False

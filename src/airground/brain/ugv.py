@@ -61,10 +61,14 @@ def _brake_holder(near, m, c):
 @kernel
 def known_target(mem, t, c):
     """Where the UGV places the target at time t: the virtual leader it last received, carried on with the
-    UAV's reference velocity since it was sent when the target may move (a fixed target is the paper's: the
-    broadcast position as it is)."""
+    UAV's reference velocity since it was sent when the target may move; for a fixed target, the paper's
+    law takes the virtual leader as it is, and the even law the target the broadcast reports (where the
+    UAV's flight ends), so that it spaces on the final circle while the UAV still flies (docs/design.md,
+    "The even law: docking onto the slot")."""
     if c.moving:
         return mem.vl_x + mem.vl_vx * (t - mem.vl_t), mem.vl_y + mem.vl_vy * (t - mem.vl_t)
+    if c.spacing == EVEN:
+        return mem.target_x, mem.target_y
     return mem.vl_x, mem.vl_y
 
 
@@ -80,6 +84,8 @@ def hear_uav(t, mem, uav):
     mem.vl_vx = b.vx
     mem.vl_vy = b.vy
     mem.vl_t = b.t
+    mem.target_x = b.tx
+    mem.target_y = b.ty
     mem.has_vl = True
     if b.park != 0 and not mem.park_flag:
         mem.park_flag = True

@@ -18,9 +18,10 @@ Observation of an agent (float32, D = 25 + 5 k_msg + 6 k_sense; names: observati
 what its brain knows and senses, in its own frame (x forward, y to the left) unless said:
     own      x, y, cos psi, sin psi (world frame), u1, u2 (the command applied last);
     phase    its brain's phase, one-hot COORD, PARK, ORIENT, DONE, FAILED;
-    leader   has_vl, the virtual leader it last received (carried on with the UAV's velocity when the target
-             moves) dx, dy, its distance minus d_targ, the broadcast's age (s), the park flag, the UAV's
-             reference velocity vx, vy;
+    leader   has_vl, where its brain places the target from the broadcast it last received (brain.ugv.
+             known_target: the virtual leader, carried on with the UAV's velocity when the target moves; the
+             target the broadcast reports under the even law) dx, dy, its distance minus d_targ, the
+             broadcast's age (s), the park flag, the UAV's reference velocity vx, vy;
     misc     the team its brain counts / n, t / duration;
     messages the k_msg (default 4) nearest senders of the status messages it received at its last decision
              (delayed, lost, out of range as the medium made them; valid within the timeout): dx, dy, age
