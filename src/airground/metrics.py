@@ -110,9 +110,9 @@ def tracking(result: SimResult, rows: slice | np.ndarray = slice(None)) -> np.nd
 
 
 def t_bound(result: SimResult) -> float | None:
-    """The earliest any law could finish the formation, s (issue 16): the UGVs cannot know where the circle
-    settles before the UAV is over the target and its broadcast has arrived, none is faster than v_max, and a
-    failure is known only once its silence has lasted ugv_timeout_s:
+    """The earliest any law could finish the formation, s (issue 16): the UGVs park on the UAV's park flag,
+    which cannot arrive before the UAV is over the target and its broadcast has come, none is faster than
+    v_max, and a failure is known only once its silence has lasted ugv_timeout_s:
 
         t_bound = max(t_uav_on_target + uav_delay_s, max_i (|p_i(0) - T| - d_targ) / v_max,
                       last failure time + ugv_timeout_s)
