@@ -86,6 +86,9 @@ def run(sc, seed=None):
     transport = Transport(n, cl, seed, ring_steps)
     outages = np.array(sc.network.outages, float).reshape(-1, 2)
     ring_dt = ring_steps * dt
+    events_over = max([0.0] + [f.at + sc.network.ugv_timeout_s + ring_dt for f in sc.failures]
+                      + [t1 + 1.0 / sc.network.uav_rate_hz + sc.network.uav_delay_s for _, t1 in outages]
+                      + [w[0] for w in sc.target.waypoints])
     every = max(1, int(math.floor(1.0 / (sc.log.ugv_rate_hz * dt) + 1e-9)))
     uav_every = max(1, int(math.floor(1.0 / (sc.log.uav_rate_hz * dt) + 1e-9)))
     log_pose, log_u, log_phase, log_uav = [], [], [], []
@@ -127,12 +130,14 @@ def run(sc, seed=None):
             m, _ = gather(i, pose[i, 0], pose[i, 1], c["sense_radius"], everyone, no_grid(n), near)
             sensed = Sensed(*pose[i], *everyone[i, 2:], near, m, obstacles)
             u[i] = ugv_step(t, mem[i], uav_in[i], inboxes[i], sensed, c)
-        done = True
+        # Done once every working UGV is and every scheduled event is over: each failure noticed (its last
+        # message delivered, then the timeout), each outage over and its next broadcast arrived, the last
+        # way-point reached.
+        done = t >= events_over
         for i in range(n):
             if not talking[i]:
                 ugv_fail(mem[i])
                 u[i] = 0.0
-                done = done and not t < fail_t[i] + sc.network.ugv_timeout_s + ring_dt
             elif mem[i]["phase"] != DONE:
                 done = False
         if k % every == 0:
