@@ -9,7 +9,6 @@ import pytest
 
 from airground import Status, load_scenario, simulate
 from airground.brain import Sensed, hear_uav, ugv_fail, ugv_step
-from airground.brain.ugv import known_target
 from airground.brain.inbox import heard, new_inbox
 from airground.brain.records import (
     BROADCAST,
@@ -29,6 +28,7 @@ from airground.brain.records import (
     encode,
     new_record,
 )
+from airground.brain.ugv import known_target
 from airground.coordination.index import gather, no_grid
 from airground.coordination.obstacles import no_obstacles
 from airground.geometry import chord
@@ -119,8 +119,8 @@ def test_every_broadcast_reports_where_the_target_is_at_its_send_time(name):
     """The UAV brain's broadcast: its ground projection, and the target it found, where it is when sent (a
     fixed target where the scenario puts it; a moving one on its way-points, linear between them)."""
     from airground.brain.uav import uav_mission
-    from airground.deploy.uav_node import flight_plan, new_memory
-    from airground.sim.build import uav_params
+    from airground.deploy.uav_node import new_memory
+    from airground.sim.build import flight_plan, uav_params
 
     sc = load_scenario(name)
     p, path, mem = uav_params(sc), flight_plan(sc), new_memory()

@@ -191,12 +191,12 @@ def test_lockstep_world_undoes_the_uav_steps_of_a_step_that_ends_in_a_collision(
     from airground.deploy import uav_node, wire
     from airground.deploy import world as world_module
     from airground.sim import engine
-    from airground.sim.build import uav_params
+    from airground.sim.build import flight_plan, uav_params
 
     sc = load_scenario("paper-3").replace(duration=1.0)
     monkeypatch.setattr(world_module, "Node", _QuietNode)
     w = world_module.World(sc, sc.seed, "lockstep", 1.0, wire.Keys(), "tcp/127.0.0.1:0", 1.0, log=lambda s: None)
-    mem, path, p, out = uav_node.new_memory(), uav_node.flight_plan(sc), uav_params(sc), np.zeros(1, BROADCAST)
+    mem, path, p, out = uav_node.new_memory(), flight_plan(sc), uav_params(sc), np.zeros(1, BROADCAST)
 
     def uav_answers(n, t_mission):
         x = w.state.uav.x.copy()

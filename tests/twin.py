@@ -12,10 +12,9 @@ from airground.brain.inbox import new_inbox
 from airground.brain.records import BROADCAST, DONE, UAV_MEMORY
 from airground.coordination.index import gather, no_grid
 from airground.network.links import UAV_SENDER, in_outage, link_delay, lost
-from airground.sim.build import link_params, pack_obstacles, uav_params, ugv_params
+from airground.sim.build import flight_plan, link_params, pack_obstacles, uav_params, ugv_params
 from airground.sim.engine import new_memories
 from airground.uav.dynamics import rk4_step
-from airground.uav.flight import transfer_path
 from airground.ugv.kinematics import unicycle_step
 
 
@@ -73,9 +72,7 @@ def run(sc, seed=None):
     pose = np.array(sc.ugv.poses, dtype=float)
     u = np.zeros((n, 2))
     fail_t = {sc.ugv_names.index(f.ugv): f.at for f in sc.failures}
-    goal = np.array([*sc.target.position, sc.uav.altitude])
-    path = transfer_path(sc.uav.position, goal, sc.uav.cruise_speed, sc.uav.max_accel,
-                         waypoints=sc.target.path(sc.duration) if sc.target.moves else None)
+    path = flight_plan(sc)
     x = np.zeros(12)
     x[:3] = sc.uav.position
     um = np.zeros(1, UAV_MEMORY)[0]

@@ -16,18 +16,9 @@ import numpy as np
 from ..brain.records import BROADCAST, KIND_BROADCAST, UAV_MEMORY
 from ..brain.uav import uav_control, uav_mission
 from ..network.links import UAV_SENDER
-from ..sim.build import uav_params
-from ..uav.flight import transfer_path
+from ..sim.build import flight_plan, uav_params
 from . import wire
 from .net import Node, Stopped, install_stop_signals
-
-
-def flight_plan(sc):
-    """The UAV's reference path, as the engine builds it (sim.engine.State)."""
-    target = np.array(sc.target.position)
-    goal = np.array([target[0], target[1], sc.uav.altitude])
-    return transfer_path(sc.uav.position, goal, sc.uav.cruise_speed, sc.uav.max_accel,
-                         waypoints=sc.target.path(sc.duration) if sc.target.moves else None)
 
 
 def new_memory() -> np.ndarray:

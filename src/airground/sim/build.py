@@ -11,6 +11,7 @@ from ..geometry import chord
 from ..network.links import LINK_PARAMS
 from ..scenario import Scenario, delay_steps
 from ..strategies import AVOIDANCE, FALLBACK, PAPER_PARKING, SPACING
+from ..uav.flight import transfer_path
 from ..uav.params import quadrotor_params
 
 # The world's verdict on a run (docs/design.md, "Engine").
@@ -139,6 +140,15 @@ def world_params(sc: Scenario) -> np.void:
         d_targ=sc.formation.d_targ, spacing=SPACING.code(sc.formation.spacing), verdict_spacing=VERDICT_SPACING,
         verdict_radius=VERDICT_RADIUS * sc.formation.d_targ, verdict_heading=math.radians(VERDICT_HEADING_DEG),
         stall_steps=int(round(STALL_S / sm.ugv_dt)), stall_move=STALL_MOVE))
+
+
+def flight_plan(sc: Scenario) -> np.ndarray:
+    """The UAV's reference path (uav.flight.transfer_path): from its start to the point at flight altitude
+    above the target, then on along the target's way-points when it moves. Every host flies this one."""
+    target = sc.target.position
+    goal = np.array([target[0], target[1], sc.uav.altitude])
+    return transfer_path(sc.uav.position, goal, sc.uav.cruise_speed, sc.uav.max_accel,
+                         waypoints=sc.target.path(sc.duration) if sc.target.moves else None)
 
 
 def events_until(sc: Scenario) -> float:

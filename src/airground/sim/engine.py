@@ -50,10 +50,9 @@ from ..network.links import (
 from ..scenario import Scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
-from ..uav.flight import transfer_path
 from ..uav.path import target_at, waypoints
 from ..ugv.kinematics import unicycle_step
-from .build import STALL_S, held_steps, link_params, pack_obstacles, uav_params, ugv_params, world_params
+from .build import STALL_S, flight_plan, held_steps, link_params, pack_obstacles, uav_params, ugv_params, world_params
 from .logstore import LogStore
 from .result import SimResult, Status
 
@@ -527,8 +526,7 @@ class State:
         self.mem = new_memories(sc.ugv.poses)
         target = np.array(sc.target.position)
         self.uav_goal = np.array([target[0], target[1], sc.uav.altitude])
-        path = transfer_path(sc.uav.position, self.uav_goal, sc.uav.cruise_speed, sc.uav.max_accel,
-                             waypoints=sc.target.path(sc.duration) if sc.target.moves else None)
+        path = flight_plan(sc)
         x = np.zeros(12)
         x[:3] = sc.uav.position
         uav_mem = np.zeros(1, UAV_MEMORY)
