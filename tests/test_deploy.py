@@ -374,6 +374,30 @@ def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_pat
     assert check.returncode in (0, 1) and "Traceback" not in check.stderr
 
 
+@pytest.mark.slow
+def test_a_host_ends_the_run_by_the_interrupt_message_as_by_ctrl_c(tmp_path):
+    """The message on airground/world/interrupt, without any signal: the world ends the run as on Ctrl-C, the
+    nodes with it, and the folder holds a valid interrupted run (airground launch sends it with SIGINT)."""
+    port = free_port()
+    out = tmp_path / "deployed"
+    proc = subprocess.Popen([*CLI, "launch", "paper-3", "--out", str(out), "--no-figures", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    launched_line(proc.stderr)
+    progress = Progress(port)
+    try:
+        progress.wait_for(1.0, timeout=300, proc=proc)
+        progress.session.put("airground/world/interrupt", b"")
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        progress.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and "Ctrl-C" not in stderr, stderr
+    assert stdout.startswith("paper-3: interrupted at t = ")
+    r = load_result(out)
+    assert r.status.label == "interrupted" and 1.0 <= r.t_end < 300.0
+
+
 def _node(*args):
     return subprocess.Popen([*CLI, "node", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from . import wire
-from .net import DeployError, open_session
+from .net import DeployError, open_session, signals_to_the_main_thread
 
 STOP_GRACE_S = 2.0  # nodes end within this after the world has; then they are terminated
 
@@ -67,6 +67,7 @@ class Launch:
         self._files = []
         self.started = False
         self.progress = None
+        self.session = None  # the Zenoh session that follows the run (wait)
 
     def _spawn(self, name: str) -> None:
         f = open(self.logs / f"{name}.log", "w")
@@ -101,12 +102,14 @@ class Launch:
             except ValueError:
                 pass
 
-        sub = session.declare_subscriber(self.keys.progress, on_progress)
+        with signals_to_the_main_thread():
+            sub = session.declare_subscriber(self.keys.progress, on_progress)
         return session, sub
 
     def wait(self) -> int:
         """Follow the run until the world ends; the world's exit code."""
         session, sub = self._watch()
+        self.session = session
         world = self.procs["world"]
         last_print = 0.0
         tty = self.err.isatty()
@@ -138,18 +141,32 @@ class Launch:
             if tty and self.started:
                 print(file=self.err)
             sub.undeclare()
+            self.session = None
             session.close()
         self._reap()
         return world.returncode
 
     def stop(self) -> None:
-        """Ask the world to end the run (it tells the nodes), then wait for everybody."""
+        """Ask the world to end the run (it tells the nodes), then wait for everybody. The world is asked over
+        the network and by SIGINT, once a second until it ends (30 s, then it is killed): a node with Zenoh
+        threads has been seen to miss a SIGINT for good, and the message does not depend on signals."""
         world = self.procs.get("world")
         if world is not None and world.poll() is None:
-            world.send_signal(signal.SIGINT)
-            try:
-                world.wait(timeout=30.0)
-            except subprocess.TimeoutExpired:
+            deadline = time.monotonic() + 30.0
+            while world.poll() is None and time.monotonic() < deadline:
+                if self.session is not None:
+                    import zenoh
+
+                    try:
+                        self.session.put(self.keys.interrupt, b"")
+                    except zenoh.ZError:  # the session is going: SIGINT alone
+                        pass
+                world.send_signal(signal.SIGINT)
+                try:
+                    world.wait(timeout=1.0)
+                except subprocess.TimeoutExpired:
+                    pass
+            if world.poll() is None:
                 world.kill()
                 world.wait()
         self._reap()

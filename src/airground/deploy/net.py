@@ -12,6 +12,7 @@ import re
 import resource
 import signal
 import time
+from contextlib import contextmanager
 
 from ..brain.records import WireError
 from . import wire
@@ -46,18 +47,30 @@ def check_endpoint(endpoint: str, option: str) -> str:
     return endpoint
 
 
-def open_session(listen: str | None, connect: str | None):
-    """A Zenoh session in peer mode, listening on listen and connecting to connect, without multicast
-    scouting (gossip over the connected peers finds the rest of the team). Zenoh's threads start with SIGINT
-    and SIGTERM blocked (they inherit the mask of the thread that starts them), so that the main thread,
-    where Python runs its signal handlers, is the one that receives them: a Ctrl-C that landed on one of
-    Zenoh's threads was at times never handled."""
-    stop_signals = {signal.SIGINT, signal.SIGTERM}
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def signals_to_the_main_thread():
+    """SIGINT and SIGTERM blocked in the calling thread for the block: a thread started in it (Zenoh's
+    runtime threads, and the Python thread that runs each callback of a subscriber or a queryable) inherits
+    that mask and never receives them. Python runs signal handlers in the main thread only, and CPython
+    (3.11) may hold back one that landed on another thread until the main thread next takes the GIL: a
+    node idle in a queue wait then missed a Ctrl-C for good. Every Zenoh call that starts threads goes
+    through this."""
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
-        return _open(listen, connect)
+        yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def open_session(listen: str | None, connect: str | None):
+    """A Zenoh session in peer mode, listening on listen and connecting to connect, without multicast
+    scouting (gossip over the connected peers finds the rest of the team); its threads never receive SIGINT
+    or SIGTERM (signals_to_the_main_thread)."""
+    with signals_to_the_main_thread():
+        return _open(listen, connect)
 
 
 def _open(listen: str | None, connect: str | None):
@@ -118,8 +131,9 @@ class Node:
         self._tokens = []
         self.cpu_start = cpu_seconds()
         live = self.session.liveliness()
-        self._subs.append(live.declare_subscriber(keys.alive_all, self._on_alive, history=True))
-        self._subs.append(live.declare_subscriber(keys.ready_all, self._on_ready, history=True))
+        with signals_to_the_main_thread():
+            self._subs.append(live.declare_subscriber(keys.alive_all, self._on_alive, history=True))
+            self._subs.append(live.declare_subscriber(keys.ready_all, self._on_ready, history=True))
 
     # Liveliness: who is on the network (alive/<node>) and who sees the whole team (ready/<node>).
     def _on_alive(self, sample):
@@ -153,7 +167,8 @@ class Node:
             q.put((str(sample.key_expr), sample.payload.to_bytes(), None if a is None else a.to_bytes(),
                    time.monotonic()))
 
-        self._subs.append(self.session.declare_subscriber(key, on_sample))
+        with signals_to_the_main_thread():
+            self._subs.append(self.session.declare_subscriber(key, on_sample))
 
     def publisher(self, key: str):
         if key not in self._pubs:

@@ -178,6 +178,7 @@ class Keys:
         self.uav_cmd = f"{p}/uav/cmd"
         self.all_status = f"{p}/ugv/*/status"
         self.stop = f"{p}/world/stop"
+        self.interrupt = f"{p}/world/interrupt"
         self.progress = f"{p}/world/progress"
         self.join = f"{p}/world/join"
         self.all_stats = f"{p}/stats/*"

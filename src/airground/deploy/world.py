@@ -38,7 +38,7 @@ from ..coordination.index import gather
 from ..sim import engine
 from ..uav.dynamics import rk4_step
 from . import wire
-from .net import DeployError, Node
+from .net import DeployError, Node, signals_to_the_main_thread
 
 WATCHDOG_S = 0.25  # s of simulated time without a command after which a UGV's body stops it (wall clock)
 UAV_SILENCE_WALL_S = 2.0  # s of wall time without a rotor command after which the run ends (wall clock)
@@ -91,8 +91,9 @@ class World:
         self._lock = threading.Lock()
         self._holders: dict[str, str] = {}
         self.node = Node("world", keys, self.run, listen, None)
-        self._queryable = self.node.session.declare_queryable(keys.join, self._on_join)
-        for key in (keys.all_cmd(), keys.uav_cmd, keys.broadcast, keys.all_stats):
+        with signals_to_the_main_thread():
+            self._queryable = self.node.session.declare_queryable(keys.join, self._on_join)
+        for key in (keys.all_cmd(), keys.uav_cmd, keys.broadcast, keys.all_stats, keys.interrupt):
             self.node.subscribe(key)
         self.node.declare_alive()
 
@@ -135,6 +136,9 @@ class World:
     def _handle(self, item) -> None:
         key = item[0]
         if key == "alive":
+            return
+        if key == self.keys.interrupt:  # a host asks for the end of the run, as Ctrl-C does
+            self.stop_flag = True
             return
         msg = self.node.decode(item[1])
         if msg is None:
