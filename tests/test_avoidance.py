@@ -405,3 +405,19 @@ def test_safety_margin_must_exceed_a_step_with_obstacles(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip().count("\n") == 0 and "avoidance.safety_margin" in p.stderr
+
+
+def test_the_comparison_table_of_docs_avoidance_md_is_current():
+    """docs/avoidance.md's comparison is what tools/compare_avoidance.py makes now (every method on the same
+    scenarios, deterministic), so that a change of a law that moves its numbers shows here."""
+    import sys
+    from pathlib import Path
+
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    sys.path.insert(0, str(tools))
+    try:
+        import compare_avoidance
+    finally:
+        sys.path.remove(str(tools))
+    page = compare_avoidance.PAGE.read_text()
+    assert compare_avoidance.render(page, compare_avoidance.table()) == page, "run: python tools/compare_avoidance.py"
