@@ -52,12 +52,12 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 @contextmanager
 def signals_to_the_main_thread():
-    """SIGINT and SIGTERM blocked in the calling thread for the block: a thread started in it (Zenoh's
-    runtime threads, and the Python thread that runs each callback of a subscriber or a queryable) inherits
-    that mask and never receives them. Python runs signal handlers in the main thread only, and CPython
-    (3.11) may hold back one that landed on another thread until the main thread next takes the GIL: a
-    node idle in a queue wait then missed a Ctrl-C for good. Every Zenoh call that starts threads goes
-    through this."""
+    """SIGINT and SIGTERM blocked in the calling thread for the block, so that the threads started in it
+    (Zenoh's runtime threads, and the Python thread that runs each callback of a subscriber or a queryable)
+    inherit that mask and never receive them: Python handles signals in the main thread only, and a node
+    should not depend on how one reaches it from another thread. Every Zenoh call of airground's that starts
+    threads goes through this. (It did not, alone, cure a world node that missed every SIGINT for 30 s under
+    load, cause not found: launch also asks the world over the network, Launch.stop.)"""
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         yield
