@@ -158,6 +158,7 @@ def test_report_numbers_equal_summary_json(run):
             for table in ("distance_to_target", "neighbour_distance"):
                 assert len(page.cells[f"{table}.{k}.{field}"].split(".")[1]) >= digits
     assert len(page.cells) > 3 * 2 * summary["n_ugv"]
+    assert {"t_formation", "t_bound", "t_done_over_t_bound"} <= set(page.cells)
     for key, text in page.cells.items():
         value = _lookup(summary, key)
         if isinstance(value, float):

@@ -69,6 +69,8 @@ def _outcome(s: dict) -> str:
             [_name("end time (s)"), _num(s["t_end"], 2, "t_end")],
             [_name("formation reached at (s)"), _num(s["t_formation"], 2, "t_formation")],
             [_name("UAV on target at (s)"), _num(s["t_uav_on_target"], 2, "t_uav_on_target")],
+            [_name("earliest possible formation, t_bound (s)"), _num(s["t_bound"], 2, "t_bound")],
+            [_name("formation / t_bound"), _num(s["t_done_over_t_bound"], 2, "t_done_over_t_bound")],
             [_name("minimum separation (m)"), _num(s["min_separation"], 3, "min_separation")],
             [_name("collisions"), f'<td data-key="collisions">{s["collisions"]}</td>'],
             [_name("UAV final position error (m)"), _num(s["uav_final_error"], 3, "uav_final_error")],
