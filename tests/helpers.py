@@ -1,6 +1,9 @@
 """Random but valid scenarios for tests that must hold beyond the built-in ones."""
 
+import importlib
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -82,3 +85,14 @@ def wait_for_cpu(pid: int, seconds: float, timeout: float = 300.0) -> None:
             return
         time.sleep(0.1)
     raise TimeoutError(f"process {pid} did not use {seconds} s of CPU within {timeout} s")
+
+
+def repo_module(folder: str, name: str):
+    """Module name of the repository's tools/ or bench/ folder (scripts beside the package, not in it),
+    imported from that folder."""
+    path = str(Path(__file__).resolve().parents[1] / folder)
+    sys.path.insert(0, path)
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(path)

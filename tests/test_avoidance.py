@@ -31,6 +31,7 @@ from airground.scenario import ScenarioError, scenario_from_dict
 from airground.sim.build import pack_obstacles, ugv_params
 from airground.sim.io import load_result, save_result
 from airground.ugv.kinematics import unicycle_step
+from helpers import repo_module
 
 BASE = load_scenario("paper-3")
 L_SHAPE = [[3.0, 3.0], [7.0, 3.0], [7.0, 4.0], [4.0, 4.0], [4.0, 7.0], [3.0, 7.0]]  # concave corner at (4, 4)
@@ -410,14 +411,6 @@ def test_safety_margin_must_exceed_a_step_with_obstacles(tmp_path):
 def test_the_comparison_table_of_docs_avoidance_md_is_current():
     """docs/avoidance.md's comparison is what tools/compare_avoidance.py makes now (every method on the same
     scenarios, deterministic), so that a change of a law that moves its numbers shows here."""
-    import sys
-    from pathlib import Path
-
-    tools = Path(__file__).resolve().parents[1] / "tools"
-    sys.path.insert(0, str(tools))
-    try:
-        import compare_avoidance
-    finally:
-        sys.path.remove(str(tools))
+    compare_avoidance = repo_module("tools", "compare_avoidance")
     page = compare_avoidance.PAGE.read_text()
     assert compare_avoidance.render(page, compare_avoidance.table()) == page, "run: python tools/compare_avoidance.py"

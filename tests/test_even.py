@@ -6,7 +6,7 @@ import pytest
 
 from airground import load_scenario, simulate
 from airground.metrics import summary
-from helpers import final_formation, random_scenario
+from helpers import final_formation, random_scenario, repo_module
 
 QUICK = (3, 5, 12, 50)  # the other sizes run with the slow tests
 
@@ -88,13 +88,7 @@ def test_random_teams_dock_within_the_measured_ratio(k):
     """Random teams of 3 to 50 (tools/even_speed.py's teams): done, exact, and within 4.0 t_bound (the worst of
     the first 100 teams is 3.46 since the broadcast carries the target, 4.04 when the docking law came in, 5.16
     before; the issue's goal, 1.5, is not reached)."""
-    sys_path_tools = __import__("pathlib").Path(__file__).resolve().parents[1] / "tools"
-    import sys
-
-    sys.path.insert(0, str(sys_path_tools))
-    from even_speed import team
-
-    r = simulate(team(k))
+    r = simulate(repo_module("tools", "even_speed").team(k))
     s = summary(r)
     assert s["status"] == "done" and r.collisions == 0
     assert s["t_done_over_t_bound"] <= 4.0, s["t_done_over_t_bound"]

@@ -8,7 +8,7 @@ import pytest
 from airground import load_scenario, simulate
 from airground.brain.records import FAILED
 from airground.metrics import summary
-from helpers import final_formation
+from helpers import final_formation, repo_module
 
 
 @pytest.fixture(scope="module")
@@ -175,12 +175,7 @@ def test_soak_cases_with_faults_end_done():
     one whose steering round a failed UGV, along its tangent, the region rule took for an approach (184), and
     one held by the brake beside a failed UGV while its reference robot drove on beyond it (5930): each ends
     done, within the limits, without a collision."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
-    from soak import run_case
-
+    run_case = repo_module("bench", "soak").run_case
     rows = [run_case(seed, faults=True) for seed in [*range(12), 184, 987, 2343, 2689, 5930]]
     assert [r["seed"] for r in rows if not r["passed"]] == []
 

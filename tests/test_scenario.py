@@ -10,6 +10,7 @@ import pytest
 
 from airground import ScenarioError, load_scenario
 from airground.scenario import SECTIONS, TOP_LEVEL, builtin_names, scenario_from_dict
+from helpers import repo_module
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
 
@@ -106,9 +107,7 @@ def test_round_trip_and_replace():
 
 
 def test_every_key_is_documented_and_the_page_is_current():
-    sys.path.insert(0, str(DOCS.parents[1] / "tools"))
-    import scenario_doc
-
+    scenario_doc = repo_module("tools", "scenario_doc")
     text = DOCS.read_text()
     assert scenario_doc.render(text) == text, "run: python tools/scenario_doc.py"
     for k in TOP_LEVEL:

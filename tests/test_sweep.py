@@ -21,6 +21,7 @@ from airground.sweep import (
     run_one,
     run_sweep,
 )
+from helpers import repo_module
 
 # 2 team sizes x 2 seeds; even spacing finishes in about 40 s of simulated time (a few ms per run).
 SMALL = """
@@ -323,12 +324,7 @@ def test_every_metric_column_has_a_label_with_its_unit():
 def test_the_numbers_of_docs_sweep_md_are_current():
     """docs/sweep.md's measured part is what tools/sweep_doc.py makes from a run of delay-vs-team (300
     deterministic runs, in this process)."""
-    tools = Path(__file__).resolve().parents[1] / "tools"
-    sys.path.insert(0, str(tools))
-    try:
-        import sweep_doc
-    finally:
-        sys.path.remove(str(tools))
+    sweep_doc = repo_module("tools", "sweep_doc")
     page = sweep_doc.PAGE.read_text()
     assert sweep_doc.render(page, sweep_doc.rows()) == page, "run: python tools/sweep_doc.py"
 
