@@ -12,7 +12,7 @@ from airground.brain.inbox import new_inbox
 from airground.brain.records import BROADCAST, DONE, UAV_MEMORY
 from airground.coordination.index import gather, no_grid
 from airground.network.links import UAV_SENDER, in_outage, link_delay, lost
-from airground.sim.build import flight_plan, link_params, pack_obstacles, uav_params, ugv_params
+from airground.sim.build import events_until, flight_plan, link_params, pack_obstacles, uav_params, ugv_params
 from airground.sim.engine import new_memories
 from airground.uav.dynamics import rk4_step
 from airground.ugv.kinematics import unicycle_step
@@ -82,10 +82,7 @@ def run(sc, seed=None):
     ring_steps = math.ceil((sc.network.ugv_delay_s + sc.network.jitter_s) / dt - 1e-9) + 1
     transport = Transport(n, cl, seed, ring_steps)
     outages = np.array(sc.network.outages, float).reshape(-1, 2)
-    ring_dt = ring_steps * dt
-    events_over = max([0.0] + [f.at + sc.network.ugv_timeout_s + ring_dt for f in sc.failures]
-                      + [t1 + 1.0 / sc.network.uav_rate_hz + sc.network.uav_delay_s for _, t1 in outages]
-                      + [w[0] for w in sc.target.waypoints])
+    events_over = events_until(sc)  # the scenario's schedule, as every host reads it
     every = max(1, int(math.floor(1.0 / (sc.log.ugv_rate_hz * dt) + 1e-9)))
     uav_every = max(1, int(math.floor(1.0 / (sc.log.uav_rate_hz * dt) + 1e-9)))
     log_pose, log_u, log_phase, log_uav = [], [], [], []
