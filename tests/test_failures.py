@@ -180,6 +180,18 @@ def test_soak_cases_with_faults_end_done():
     assert [r["seed"] for r in rows if not r["passed"]] == []
 
 
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="open (found 2026-12-15): faults-soak seed 8939 times out since the even law "
+                   "spaces around the reported target")
+def test_two_survivors_beside_two_failed_ugvs_end_done():
+    """Faults-soak seed 8939: 4 UGVs, R3 and R2 fail at 12 and 18 s, region-nearest, 24 % loss. The two
+    survivors stay inside the circle, in COORD, for the rest of the 600 s, each wobbling short of its slot
+    of the 2-gon turned clear of the failed UGVs (one slot exactly at the clearance from R3). It ended done
+    at 27.3 s before the even law spaced around the reported target. Strict: it fails here once mended."""
+    row = repo_module("bench", "soak").run_case(8939, faults=True)
+    assert row["passed"], row
+
+
 def test_a_lone_survivor_docks_facing_the_target_and_ends_done():
     """Two of three UGVs fail: the third has no neighbour, and no polygon side to bound its docking (the
     side of a 1-gon is 0), yet it must dock, face the target and end done."""
