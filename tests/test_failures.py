@@ -186,8 +186,10 @@ def test_soak_cases_with_faults_end_done():
 def test_two_survivors_beside_two_failed_ugvs_end_done():
     """Faults-soak seed 8939: 4 UGVs, R3 and R2 fail at 12 and 18 s, region-nearest, 24 % loss. The two
     survivors stay inside the circle, in COORD, for the rest of the 600 s, each wobbling short of its slot
-    of the 2-gon turned clear of the failed UGVs (one slot exactly at the clearance from R3). It ended done
-    at 27.3 s before the even law spaced around the reported target. Strict: it fails here once mended."""
+    of the 2-gon turned clear of the failed UGVs: index.keep_clear's turn of least size flips between the two
+    ends of its allowed arc (phi -1.80 <-> -0.69 rad) as the unturned phi wobbles by 0.03 rad about the arc's
+    middle, and the slots jump with it. It ended done at 27.3 s before the even law spaced around the
+    reported target. Strict: it fails here once mended."""
     row = repo_module("bench", "soak").run_case(8939, faults=True)
     assert row["passed"], row
 
