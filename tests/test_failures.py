@@ -74,8 +74,18 @@ def _slot_points(slots, d):
                       meta[1] + d * math.sin(meta[2] + 2 * math.pi * k / m)] for k in range(m)])
 
 
+def _rank0_miss(slots, pos, turn, m):
+    """How far, in bearing, the slot of rank 0 turned by turn lies from its robot (slots of build_slots)."""
+    rank, _, bearing, meta = slots
+    j = int(np.flatnonzero(rank == 0)[0])
+    delta = 2 * math.pi / m
+    return abs((meta[2] + turn - bearing[j] + 0.5 * delta) % delta - 0.5 * delta)
+
+
 @pytest.mark.parametrize("seed", range(6))
-def test_the_even_slots_turn_as_little_as_they_can_to_keep_clear_of_silent_ugvs(seed):
+def test_the_even_slots_turn_clear_of_silent_ugvs_keeping_rank_0_nearest_its_slot(seed):
+    """The slots turn only when a silent UGV stands within the clearance of one, and then to the clearing
+    turn that brings the slot of rank 0 nearest to its robot (a search over every turn finds none nearer)."""
     from airground.coordination.index import build_slots, empty_slots, keep_clear
 
     rng = np.random.default_rng(seed)
@@ -100,17 +110,44 @@ def test_the_even_slots_turn_as_little_as_they_can_to_keep_clear_of_silent_ugvs(
     after = _slot_points(slots, d)
     for q in range(n_silent):
         assert min(np.hypot(*(after - pos[m + q]).T)) >= clear - 1e-9
-    # No smaller turn would do (a search over turns of either sign).
-    for t in np.linspace(-abs(tau), abs(tau), 2001)[1:-1]:
+    chosen = _rank0_miss(slots, pos, 0.0, m)
+    for t in np.linspace(-math.pi / m, math.pi / m, 4001):
         pts = _slot_points((None, None, None, np.array([0.0, 0.0, phi + t, m, 1.0])), d)
         if all(min(np.hypot(*(pts - pos[m + q]).T)) >= clear for q in range(n_silent)):
-            assert abs(t) >= abs(tau) - 1e-6
+            assert _rank0_miss(slots, pos, phi + t - slots[3][2], m) >= chosen - 1e-6
+    assert tau != 0.0
     # Nothing turns without a silent UGV, nor for one far from the circle.
     slots2 = empty_slots(m + n_silent)
     build_slots(0.0, 0.0, pos, valid, slots2)
     pos[m:] = 20.0
     keep_clear(slots2, pos, sent, valid, d, clear)
     assert slots2[3][2] == phi
+
+
+def test_the_turned_slots_hold_while_the_other_survivor_closes_in():
+    """Faults-soak seed 8939's stand-off, frozen: survivors R1 (bearing -2.0 rad) and R4 (2.7 rad) beside
+    R3, failed on the circle at -1.25 rad, and R2, failed outside it. The 2-gon of the mean bearing puts a
+    slot on R3, so it turns to one end of R3's arc or the other. As R4 closes in on its slot the mean
+    crosses the arc's middle; the slots must not jump to the other end (the turn of least size did, and
+    the two chased slots jumping 0.55 rad for ever)."""
+    from airground.coordination.index import build_slots, empty_slots, keep_clear
+
+    d, clear = 2.0, 1.0
+    silent = [(2.0, -1.25), (2.72, 0.34)]
+    sent = np.full(4, 5.0)
+    valid = np.array([True, False, False, True])
+    turned = []
+    for b4 in np.linspace(2.7, 1.8, 37):  # the mean from -1.22 (past the middle of R3's arc) to -1.67
+        pos = np.array([[1.9 * math.cos(-2.0), 1.9 * math.sin(-2.0)],
+                        [silent[1][0] * math.cos(silent[1][1]), silent[1][0] * math.sin(silent[1][1])],
+                        [silent[0][0] * math.cos(silent[0][1]), silent[0][0] * math.sin(silent[0][1])],
+                        [1.75 * math.cos(b4), 1.75 * math.sin(b4)]])
+        slots = empty_slots(4)
+        build_slots(0.0, 0.0, pos, valid, slots)
+        keep_clear(slots, pos, sent, valid, d, clear)
+        turned.append(slots[3][2])
+        assert min(np.hypot(*(_slot_points(slots, d) - pos[2]).T)) >= clear - 1e-9
+    assert np.ptp(turned) < 1e-12  # R4's slot is where it was, whichever way R4 has come
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -181,15 +218,11 @@ def test_soak_cases_with_faults_end_done():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open (found 2026-12-15): faults-soak seed 8939 times out since the even law "
-                   "spaces around the reported target")
 def test_two_survivors_beside_two_failed_ugvs_end_done():
-    """Faults-soak seed 8939: 4 UGVs, R3 and R2 fail at 12 and 18 s, region-nearest, 24 % loss. The two
-    survivors stay inside the circle, in COORD, for the rest of the 600 s, each wobbling short of its slot
-    of the 2-gon turned clear of the failed UGVs: index.keep_clear's turn of least size flips between the two
-    ends of its allowed arc (phi -1.80 <-> -0.69 rad) as the unturned phi wobbles by 0.03 rad about the arc's
-    middle, and the slots jump with it. It ended done at 27.3 s before the even law spaced around the
-    reported target. Strict: it fails here once mended."""
+    """Faults-soak seed 8939: 4 UGVs, R3 and R2 fail at 12 and 18 s, region-nearest, 24 % loss. The mean
+    2-gon of the survivors puts a slot on R3; the turned slots must hold while the survivors close in
+    (test_the_turned_slots_hold_while_the_other_survivor_closes_in). It timed out at 600 s when the turn of
+    least size flipped between the two ends of R3's arc."""
     row = repo_module("bench", "soak").run_case(8939, faults=True)
     assert row["passed"], row
 

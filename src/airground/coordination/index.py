@@ -292,16 +292,21 @@ def fell_silent(sent, valid, j):
 
 @kernel
 def keep_clear(slots, pos, sent, valid, d, clear):
-    """Turn the even slots of build_slots (on the circle of radius d) as little as possible so that no slot
-    lies within clear of a robot that fell silent (sent[j] >= 0: a message is held, and it is not valid:
-    too old): a failed robot stands where it stopped for ever, and a slot beside it would hold its robot
-    short, braking, and every other one with it. Where no turn clears them all (silent robots close
-    together, or many slots), the turn that keeps the slots as far from them as can be: the largest
-    clearance below clear that some turn keeps, by bisection."""
-    meta = slots[3]
+    """Turn the even slots of build_slots (on the circle of radius d) so that no slot lies within clear of
+    a robot that fell silent (sent[j] >= 0: a message is held, and it is not valid: too old): a failed
+    robot stands where it stopped for ever, and a slot beside it would hold its robot short, braking, and
+    every other one with it. No turn while none is needed; otherwise the clearing turn that brings the
+    slot of rank 0 (the valid robot of lowest index) nearest to that robot (_clear_turn says why). Where no
+    turn clears them all (silent robots close together, or many slots), the turn that keeps the slots as
+    far from them as can be: the largest clearance below clear that some turn keeps, by bisection."""
+    rank, _, bearing, meta = slots
     m = int(meta[3])
     if m < 1:
         return
+    ref = 0.0
+    for j in range(pos.shape[0]):
+        if rank[j] == 0:
+            ref = bearing[j]
     n_silent = 0
     for j in range(pos.shape[0]):
         if fell_silent(sent, valid, j):
@@ -310,13 +315,13 @@ def keep_clear(slots, pos, sent, valid, d, clear):
         return
     lo = np.empty(n_silent)
     length = np.empty(n_silent)
-    best = _clear_turn(meta, pos, sent, valid, d, clear, lo, length)
+    best = _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length)
     if best == math.inf:
         low, high = 0.0, clear  # no clearance at all: every turn keeps it, the first of them no turn
         best = 0.0
         for _ in range(40):
             mid = 0.5 * (low + high)
-            tau = _clear_turn(meta, pos, sent, valid, d, mid, lo, length)
+            tau = _clear_turn(meta, ref, pos, sent, valid, d, mid, lo, length)
             if tau < math.inf:
                 low, best = mid, tau
             else:
@@ -325,14 +330,21 @@ def keep_clear(slots, pos, sent, valid, d, clear):
 
 
 @kernel
-def _clear_turn(meta, pos, sent, valid, d, clear, lo, length):
-    """The turn of least size of the slots (meta of build_slots) that keeps every slot at least clear from
-    every silent robot (keep_clear), or inf when there is none. lo, length: scratch, one per silent robot.
+def _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length):
+    """The turn of the slots (meta of build_slots) that keeps every slot at least clear from every silent
+    robot (keep_clear), or inf when there is none: 0 if it clears them, else the one that brings the slot
+    of rank 0 nearest to bearing ref, its robot's. lo, length: scratch, one per silent robot.
 
     A silent robot at distance r from the centre, bearing beta, is closer than clear to the slot at bearing
     theta when |theta - beta| < alpha, cos alpha = (r^2 + d^2 - clear^2) / (2 r d). With slots every
     delta = 2 pi / m, a turn tau clears it when (beta - phi - tau) mod delta lies in [alpha, delta - alpha]:
-    an arc of allowed turns. The smallest |tau| on every arc is at 0 or at an end of one of them."""
+    an arc of allowed turns. The best turn on every arc is at 0 or at an end of one of them.
+
+    Why rank 0's robot and not the turn of least size: phi is a mean over the robots, and it moves as they
+    move. With the least turn, a robot that stands past its slot's end moves the mean towards the other
+    end as it closes in, until the slots jump there, and back: two survivors beside two failed UGVs chased
+    slots jumping 0.55 rad twice a second for ever. A robot that closes in on its slot only brings the
+    slot's end nearer to itself, so the choice, once made, holds."""
     m = int(meta[3])
     cx, cy, phi = meta[0], meta[1], meta[2]
     delta = 2.0 * math.pi / m
@@ -354,22 +366,26 @@ def _clear_turn(meta, pos, sent, valid, d, clear, lo, length):
                 length[q] = delta - 2.0 * alpha
         q += 1
     best = math.inf
+    best_miss = math.inf
     for c in range(2 * q + 1):
-        # Candidates: no turn, then both ends of every arc, each as the turn of least size.
+        # Candidates: no turn, then both ends of every arc.
         tau = 0.0
         if c > 0:
             k = (c - 1) // 2
             tau = lo[k] if c % 2 == 1 else lo[k] + length[k]
             tau = (tau + 0.5 * delta) % delta - 0.5 * delta
-        if abs(tau) >= abs(best):
-            continue
         ok = True
         for k in range(q):
             if not _arc_holds(tau, lo[k], length[k], delta):
                 ok = False
                 break
-        if ok:
-            best = tau
+        if not ok:
+            continue
+        if c == 0:
+            return 0.0
+        miss = abs((phi + tau - ref + 0.5 * delta) % delta - 0.5 * delta)
+        if miss < best_miss:
+            best, best_miss = tau, miss
     return best
 
 
