@@ -94,3 +94,48 @@ def test_random_teams_dock_within_the_measured_ratio(k):
     assert s["t_done_over_t_bound"] <= 4.0, s["t_done_over_t_bound"]
     neighbour, radius, heading = final_formation(r)
     assert neighbour <= 0.1 and radius <= 1e-3 and heading <= 0.5
+
+
+def _team_at(starts, d_targ=2.0):
+    """paper-3 with its UGVs starting at starts (x, y) around a target at the origin, on a circle of d_targ."""
+    poses = [[float(x), float(y), 0.0] for x, y in starts]
+    return load_scenario("paper-3").replace(**{"ugv.poses": poses, "formation.d_targ": d_targ,
+                                               "formation.d_relax": d_targ + 1.0, "target.position": [0.0, 0.0],
+                                               "paper": None})
+
+
+def test_t_reach_is_zero_on_the_slots_and_the_longest_best_way_elsewhere():
+    """metrics.t_reach_of against a search here over every assignment of 4 UGVs and 20,000 turns: the longest
+    straight way to its slot of the best polygon, at v_max."""
+    import itertools
+    import math
+
+    from airground.metrics import t_reach_of
+
+    d = 2.0
+    on_slots = [(d * math.cos(0.3 + k * math.pi / 2), d * math.sin(0.3 + k * math.pi / 2)) for k in range(4)]
+    sc = _team_at(on_slots)
+    assert t_reach_of(sc) <= 1e-4 / sc.ugv.v_max
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        # Crowded on one side of the circle: some UGV must go round to the far side.
+        a = np.linspace(-0.6, 0.6, 4) + rng.uniform(-0.05, 0.05, 4)
+        r = rng.uniform(3.0, 5.0, 4)
+        starts = np.c_[r * np.cos(a), r * np.sin(a)]
+        sc = _team_at(starts)
+        best = math.inf
+        for theta in np.linspace(0, math.pi / 2, 20_000, endpoint=False):
+            slots = d * np.c_[np.cos(theta + np.arange(4) * math.pi / 2), np.sin(theta + np.arange(4) * math.pi / 2)]
+            for perm in itertools.permutations(range(4)):
+                best = min(best, max(np.hypot(*(starts - slots[list(perm)]).T)))
+        radial = (max(r) - d) / sc.ugv.v_max
+        t = t_reach_of(sc)
+        assert t == pytest.approx(best / sc.ugv.v_max, abs=2e-4 / sc.ugv.v_max)
+        assert t > 1.5 * radial  # t_bound's reach term does not see the way round
+
+
+def test_t_reach_is_none_where_the_circle_or_the_polygon_changes():
+    from airground.metrics import t_reach_of
+
+    assert t_reach_of(load_scenario("failure")) is None
+    assert t_reach_of(load_scenario("moving-target")) is None

@@ -8,7 +8,9 @@ README comparing two laws.
 
 A run writes one row per team: n, seed, status, t_formation, t_uav_on_target and the formation errors;
 the ratio is computed when plotting, by this checkout's metrics.t_bound_of, so that an older source tree
-(without t_bound) can be measured the same way.
+(without t_bound) can be measured the same way. The figure also marks, for every team, the time no law
+can finish before, over t_bound: the larger of t_bound and metrics.t_reach_of (the longest straight way to
+a slot of the best even polygon, at v_max); the plot prints how far above that the new law finished.
 """
 
 import argparse
@@ -62,6 +64,24 @@ def ratios(path: Path) -> list[tuple[int, float]]:
     return out
 
 
+def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
+    """(n, max(t_bound, t_reach) / t_bound, t_formation / max(t_bound, t_reach)) of every team of a run's
+    CSV: how far above t_bound no law can finish (metrics.t_reach_of counts the way along the circle to a
+    free slot, which t_bound does not), and how far the law finished above that."""
+    from airground.metrics import t_bound_of, t_reach_of
+
+    out = []
+    for row in csv.DictReader(open(path)):
+        sc = team(int(row["k"]))
+        bound = t_bound_of(sc, float(row["t_uav_on_target"]) if row["t_uav_on_target"] else None)
+        if not bound:
+            continue
+        low = max(bound, t_reach_of(sc))
+        done = row["status"] == "done" and row["t_formation"]
+        out.append((int(row["n"]), low / bound, float(row["t_formation"]) / low if done else math.inf))
+    return out
+
+
 def plot(old: Path, new: Path, figure: Path) -> None:
     import matplotlib
 
@@ -80,6 +100,15 @@ def plot(old: Path, new: Path, figure: Path) -> None:
                    label=f"{label}: median {median:.2f}, worst {max(finite):.2f}, {len(finite)}/{len(rs)} done")
         print(f"{path}: {len(finite)}/{len(rs)} done, median {sorted(finite)[len(finite) // 2]:.2f}, "
               f"worst {max(finite):.2f}")
+    low = lower_bounds(new)
+    above = sum(r > 1.5 for _, r, _ in low)
+    top = max(top, max(r for _, r, _ in low))
+    ax.scatter([n for n, _, _ in low], [r for _, r, _ in low], s=18, marker="_", color="black", lw=1.0,
+               label=f"no law earlier: max(t_bound, t_reach) / t_bound; above 1.5 on {above} of {len(low)}")
+    worst = max(x for _, _, x in low)
+    print(f"{new}: no law could finish within 1.5 t_bound on {above}/{len(low)} teams; "
+          f"t_formation / max(t_bound, t_reach): median {sorted(x for _, _, x in low)[len(low) // 2]:.2f}, "
+          f"worst {worst:.2f}")
     ax.axhline(1.5, color="grey", lw=0.8, ls="--", label="issue 16's goal, 1.5")
     ax.set_xlabel("UGVs")
     ax.set_ylabel("time to DONE / t_bound")

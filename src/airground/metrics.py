@@ -110,7 +110,7 @@ def tracking(result: SimResult, rows: slice | np.ndarray = slice(None)) -> np.nd
 
 
 def t_bound(result: SimResult) -> float | None:
-    """The earliest any law could finish the formation, s (issue 16): the UGVs park on the UAV's park flag,
+    """A time before which no law can finish the formation, s (issue 16): the UGVs park on the UAV's park flag,
     which cannot arrive before the UAV is over the target and its broadcast has come, none is faster than
     v_max, and a failure is known only once its silence has lasted ugv_timeout_s:
 
@@ -131,6 +131,60 @@ def t_bound_of(sc, t_on_target: float | None) -> float | None:
     for f in sc.failures:
         bound = max(bound, f.at + sc.network.ugv_timeout_s)
     return float(bound)
+
+
+def t_reach_of(sc, tol: float = 1e-4) -> float | None:
+    """The earliest every UGV can stand on its own slot of one even polygon on the circle, s: from its start,
+    straight at v_max, whatever the polygon's turn and whichever UGV takes which slot. No law finishes
+    before it, nor before t_bound; unlike t_bound it counts a UGV's way along the circle to a free slot.
+    (A UGV that starts where the others crowd must go round to the far side.)
+
+    The smallest over turns theta of the bottleneck assignment (the longest way of the best assignment),
+    by branch and bound: it changes by at most d_targ |dtheta| as the polygon turns by dtheta, so an
+    interval of turns whose centre's value less d_targ times its half-width is not below the best found
+    holds no better turn. The value returned is that lower end, within tol / v_max s below the true one.
+    None for a moving target or a scenario with failures (the circle or the polygon changes on the way)."""
+    if sc.target.moves or sc.failures:
+        return None
+    from scipy.optimize import linear_sum_assignment
+
+    start = np.array([p[:2] for p in sc.ugv.poses], dtype=float) - np.asarray(sc.target.position, dtype=float)
+    n, d = len(start), sc.formation.d_targ
+    slots = 2 * math.pi * np.arange(n) / n
+
+    def longest(theta: float) -> float:
+        a = slots + theta
+        dist = np.hypot(start[:, None, 0] - d * np.cos(a)[None], start[:, None, 1] - d * np.sin(a)[None])
+        # The bottleneck assignment: the smallest of the distances such that every UGV has a slot of its own
+        # no farther (an assignment of cost 0 when the ways longer cost 1), by bisection.
+        values = np.unique(dist)
+        lo, hi = 0, len(values) - 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            allowed = np.where(dist <= values[mid], 0.0, 1.0)
+            rows, cols = linear_sum_assignment(allowed)
+            if allowed[rows, cols].sum() == 0.0:
+                hi = mid
+            else:
+                lo = mid + 1
+        return float(values[lo])
+
+    period = 2 * math.pi / n
+    half = period / 64
+    intervals = [(half * (2 * k + 1), half) for k in range(32)]
+    best = math.inf
+    low_end = math.inf
+    while intervals:
+        values = [(longest(c), c, h) for c, h in intervals]
+        best = min(best, min(v for v, _, _ in values))
+        intervals = []
+        for v, c, h in values:
+            lower = v - d * h
+            if lower >= best - tol:  # nothing on it below best - tol
+                low_end = min(low_end, lower)
+            else:
+                intervals += [(c - h / 2, h / 2), (c + h / 2, h / 2)]
+    return max(0.0, min(low_end, best)) / sc.ugv.v_max
 
 
 TRACKING_ROWS = 20_000  # UGV rows (logged times x team size) of tracking errors computed at a time
