@@ -103,7 +103,7 @@ def plot(old: Path, new: Path, figure: Path) -> None:
     low = lower_bounds(new)
     above = sum(r > 1.5 for _, r, _ in low)
     top = max(top, max(r for _, r, _ in low))
-    ax.scatter([n for n, _, _ in low], [r for _, r, _ in low], s=18, marker="_", color="black", lw=1.0,
+    ax.scatter([n for n, _, _ in low], [r for _, r, _ in low], s=18, marker="_", color="black", lw=1.0, zorder=3,
                label=f"no law earlier: max(t_bound, t_reach) / t_bound; above 1.5 on {above} of {len(low)}")
     worst = max(x for _, _, x in low)
     print(f"{new}: no law could finish within 1.5 t_bound on {above}/{len(low)} teams; "
@@ -112,7 +112,7 @@ def plot(old: Path, new: Path, figure: Path) -> None:
     ax.axhline(1.5, color="grey", lw=0.8, ls="--", label="issue 16's goal, 1.5")
     ax.set_xlabel("UGVs")
     ax.set_ylabel("time to DONE / t_bound")
-    ax.set_ylim(1.0, 1.0 + 1.3 * (top - 1.0))  # room above the points for the legend
+    ax.set_ylim(0.9, 1.0 + 1.3 * (top - 1.0))  # room above the points for the legend, and below for the dashes at 1
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Even spacing on random teams (tools/even_speed.py)", fontsize=9)
     fig.tight_layout()
