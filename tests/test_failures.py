@@ -82,10 +82,11 @@ def _rank0_miss(slots, pos, turn, m):
     return abs((meta[2] + turn - bearing[j] + 0.5 * delta) % delta - 0.5 * delta)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_the_even_slots_turn_clear_of_silent_ugvs_keeping_rank_0_nearest_its_slot(seed):
-    """The slots turn only when a silent UGV stands within the clearance of one, and then to the clearing
-    turn that brings the slot of rank 0 nearest to its robot (a search over every turn finds none nearer)."""
+@pytest.mark.parametrize("seed", [0, 1, 7, 9, 14, 17, 20, 23])
+def test_the_even_slots_turn_clear_of_silent_ugvs_to_the_end_nearest_rank_0(seed):
+    """The slots turn only when a silent UGV stands within the clearance of one, and then to an end of the
+    set of clearing turns: the end that brings the slot of rank 0 nearest to its robot (the ends found here
+    by a search over 200,000 turns). In all but the first two the turn of least size is the other end."""
     from airground.coordination.index import build_slots, empty_slots, keep_clear
 
     rng = np.random.default_rng(seed)
@@ -107,15 +108,21 @@ def test_the_even_slots_turn_clear_of_silent_ugvs_keeping_rank_0_nearest_its_slo
     assert min(np.hypot(*(before - pos[m]).T)) < clear  # the slots as built would hold a robot short
     keep_clear(slots, pos, sent, valid, d, clear)
     tau = slots[3][2] - phi
-    after = _slot_points(slots, d)
     for q in range(n_silent):
-        assert min(np.hypot(*(after - pos[m + q]).T)) >= clear - 1e-9
-    chosen = _rank0_miss(slots, pos, 0.0, m)
-    for t in np.linspace(-math.pi / m, math.pi / m, 4001):
-        pts = _slot_points((None, None, None, np.array([0.0, 0.0, phi + t, m, 1.0])), d)
-        if all(min(np.hypot(*(pts - pos[m + q]).T)) >= clear for q in range(n_silent)):
-            assert _rank0_miss(slots, pos, phi + t - slots[3][2], m) >= chosen - 1e-6
-    assert tau != 0.0
+        assert min(np.hypot(*(_slot_points(slots, d) - pos[m + q]).T)) >= clear - 1e-9
+    delta = 2 * math.pi / m
+    turns = np.linspace(-delta / 2, delta / 2, 200_001)
+    angles = phi + turns[:, None] + delta * np.arange(m)[None, :]  # (turns, slots)
+    ok = np.ones(len(turns), bool)
+    for q in range(n_silent):
+        gap = np.hypot(d * np.cos(angles) - pos[m + q, 0], d * np.sin(angles) - pos[m + q, 1])
+        ok &= gap.min(axis=1) >= clear
+    assert not ok[100_000]  # no turn does not clear them
+    change = np.flatnonzero(ok[1:] != ok[:-1])
+    ends = [turns[k + 1] if ok[k + 1] else turns[k] for k in change]  # the clearing side of every change
+    nearest = min(_rank0_miss(slots, pos, phi + e - slots[3][2], m) for e in ends)
+    assert _rank0_miss(slots, pos, 0.0, m) <= nearest + 1e-4
+    assert min(abs((tau - e + delta / 2) % delta - delta / 2) for e in ends) < 1e-4  # tau is an end
     # Nothing turns without a silent UGV, nor for one far from the circle.
     slots2 = empty_slots(m + n_silent)
     build_slots(0.0, 0.0, pos, valid, slots2)

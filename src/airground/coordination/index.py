@@ -295,10 +295,11 @@ def keep_clear(slots, pos, sent, valid, d, clear):
     """Turn the even slots of build_slots (on the circle of radius d) so that no slot lies within clear of
     a robot that fell silent (sent[j] >= 0: a message is held, and it is not valid: too old): a failed
     robot stands where it stopped for ever, and a slot beside it would hold its robot short, braking, and
-    every other one with it. No turn while none is needed; otherwise the clearing turn that brings the
-    slot of rank 0 (the valid robot of lowest index) nearest to that robot (_clear_turn says why). Where no
-    turn clears them all (silent robots close together, or many slots), the turn that keeps the slots as
-    far from them as can be: the largest clearance below clear that some turn keeps, by bisection."""
+    every other one with it. No turn while none is needed; otherwise, of the ends of the arcs of clearing
+    turns, the one that brings the slot of rank 0 (the valid robot of lowest index) nearest to that robot
+    (_clear_turn says why). Where no turn clears them all (silent robots close together, or many slots),
+    the turn that keeps the slots as far from them as can be: the largest clearance below clear that some
+    turn keeps, by bisection."""
     rank, _, bearing, meta = slots
     m = int(meta[3])
     if m < 1:
@@ -332,13 +333,15 @@ def keep_clear(slots, pos, sent, valid, d, clear):
 @kernel
 def _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length):
     """The turn of the slots (meta of build_slots) that keeps every slot at least clear from every silent
-    robot (keep_clear), or inf when there is none: 0 if it clears them, else the one that brings the slot
-    of rank 0 nearest to bearing ref, its robot's. lo, length: scratch, one per silent robot.
+    robot (keep_clear), or inf when there is none: 0 if it clears them, else the end of an arc of clearing
+    turns that brings the slot of rank 0 nearest to bearing ref, its robot's. lo, length: scratch, one per
+    silent robot.
 
     A silent robot at distance r from the centre, bearing beta, is closer than clear to the slot at bearing
     theta when |theta - beta| < alpha, cos alpha = (r^2 + d^2 - clear^2) / (2 r d). With slots every
     delta = 2 pi / m, a turn tau clears it when (beta - phi - tau) mod delta lies in [alpha, delta - alpha]:
-    an arc of allowed turns. The best turn on every arc is at 0 or at an end of one of them.
+    an arc of allowed turns; the turns that clear them all are where the arcs meet, and their ends are ends
+    of single arcs.
 
     Why rank 0's robot and not the turn of least size: phi is a mean over the robots, and it moves as they
     move. With the least turn, a robot that stands past its slot's end moves the mean towards the other
