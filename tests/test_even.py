@@ -123,11 +123,11 @@ def test_t_reach_is_zero_on_the_slots_and_the_longest_best_way_elsewhere():
         r = rng.uniform(3.0, 5.0, 4)
         starts = np.c_[r * np.cos(a), r * np.sin(a)]
         sc = _team_at(starts)
-        best = math.inf
-        for theta in np.linspace(0, math.pi / 2, 20_000, endpoint=False):
-            slots = d * np.c_[np.cos(theta + np.arange(4) * math.pi / 2), np.sin(theta + np.arange(4) * math.pi / 2)]
-            for perm in itertools.permutations(range(4)):
-                best = min(best, max(np.hypot(*(starts - slots[list(perm)]).T)))
+        theta = np.linspace(0, math.pi / 2, 20_000, endpoint=False)[:, None] + np.arange(4) * math.pi / 2
+        # dist[t, i, k]: UGV i to slot k of the polygon turned by theta[t].
+        dist = np.hypot(starts[None, :, None, 0] - d * np.cos(theta)[:, None, :],
+                        starts[None, :, None, 1] - d * np.sin(theta)[:, None, :])
+        best = min(dist[:, range(4), list(perm)].max(axis=1).min() for perm in itertools.permutations(range(4)))
         radial = (max(r) - d) / sc.ugv.v_max
         t = t_reach_of(sc)
         assert t == pytest.approx(best / sc.ugv.v_max, abs=2e-4 / sc.ugv.v_max)
