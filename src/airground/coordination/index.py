@@ -304,16 +304,16 @@ def keep_clear(slots, pos, sent, valid, d, clear):
     m = int(meta[3])
     if m < 1:
         return
-    ref = 0.0
-    for j in range(pos.shape[0]):
-        if rank[j] == 0:
-            ref = bearing[j]
     n_silent = 0
     for j in range(pos.shape[0]):
         if fell_silent(sent, valid, j):
             n_silent += 1
     if n_silent == 0:
         return
+    ref = 0.0  # the bearing of the robot of rank 0
+    for j in range(pos.shape[0]):
+        if rank[j] == 0:
+            ref = bearing[j]
     lo = np.empty(n_silent)
     length = np.empty(n_silent)
     best = _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length)
