@@ -346,10 +346,13 @@ def test_a_ugv_node_killed_mid_run_is_a_failure_and_the_others_respace(tmp_path)
 
 @pytest.mark.slow
 def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_path):
+    """Started with SIGINT ignored, as a script's background job is: airground takes it all the same (Python
+    would keep the ignoring, and the launcher would run on)."""
     port = free_port()
     out = tmp_path / "deployed"
     proc = subprocess.Popen([*CLI, "launch", "paper-3", "--out", str(out), "--no-figures", "--port", str(port)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     first = launched_line(proc.stderr)
     progress = Progress(port)
     try:

@@ -942,10 +942,12 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from .sim.io import DamagedRunError, ResultsExistError, ResultsFolderError
 
-    try:  # SIGTERM does what Ctrl-C does, in every command
+    try:  # SIGTERM does what Ctrl-C does, in every command; and SIGINT does it even where the shell that
+        # started airground ignored it (a background job of a script), which Python would otherwise keep
         previous = signal.signal(signal.SIGTERM, _sigterm_as_ctrl_c)
+        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread
-        previous = None
+        previous = previous_int = None
     try:
         with _compile_notice(getattr(args, "quiet", False) or not getattr(args, "compiles", True)):
             return args.func(args)
@@ -966,6 +968,7 @@ def main(argv=None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":
