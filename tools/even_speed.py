@@ -51,14 +51,19 @@ def run(teams: int, out: Path) -> None:
         w.writerows(rows)
 
 
-def ratios(path: Path) -> list[tuple[int, float]]:
-    """(n, t_formation / t_bound) of every team of a run's CSV, inf when it did not end done."""
+def _teams(path: Path):
+    """(row, scenario, t_bound) of every team of a run's CSV (t_bound None when the UAV never came on target)."""
     from airground.metrics import t_bound_of
 
-    out = []
     for row in csv.DictReader(open(path)):
         sc = team(int(row["k"]))
-        bound = t_bound_of(sc, float(row["t_uav_on_target"]) if row["t_uav_on_target"] else None)
+        yield row, sc, t_bound_of(sc, float(row["t_uav_on_target"]) if row["t_uav_on_target"] else None)
+
+
+def ratios(path: Path) -> list[tuple[int, float]]:
+    """(n, t_formation / t_bound) of every team of a run's CSV, inf when it did not end done."""
+    out = []
+    for row, _, bound in _teams(path):
         done = row["status"] == "done" and row["t_formation"] and bound
         out.append((int(row["n"]), float(row["t_formation"]) / bound if done else math.inf))
     return out
@@ -68,12 +73,10 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
     """(n, max(t_bound, t_reach) / t_bound, t_formation / max(t_bound, t_reach)) of every team of a run's
     CSV: how far above t_bound no law can finish (metrics.t_reach_of counts the way along the circle to a
     free slot, which t_bound does not), and how far the law finished above that."""
-    from airground.metrics import t_bound_of, t_reach_of
+    from airground.metrics import t_reach_of
 
     out = []
-    for row in csv.DictReader(open(path)):
-        sc = team(int(row["k"]))
-        bound = t_bound_of(sc, float(row["t_uav_on_target"]) if row["t_uav_on_target"] else None)
+    for row, sc, bound in _teams(path):
         if not bound:
             continue
         low = max(bound, t_reach_of(sc))
