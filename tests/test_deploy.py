@@ -302,6 +302,8 @@ def test_wall_clock_ends_done_within_the_in_process_bounds(tmp_path, name):
     assert s["uav_final_error"] <= 0.05
     report = json.loads((tmp_path / "deployed" / "deploy.json").read_text())
     assert report["clock"] == "wall" and report["speed"] == 2.0 and report["detected_failures"] == []
+    assert report["nodes_without_counters"] == []
+    assert set(report["nodes"]) == {"world", "uav", *load_scenario(name).ugv_names}
     assert report["ugv_command_rtt"]["samples"] > 0 and report["nodes"]["uav"]["skipped"] == 0
 
 
