@@ -30,8 +30,10 @@ from airground.brain.records import (
 )
 from airground.sim.io import load_result, save_result
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("zenoh") is None,
-                                reason="needs the extra 'deploy' (eclipse-zenoh)")
+pytestmark = [pytest.mark.skipif(importlib.util.find_spec("zenoh") is None,
+                                 reason="needs the extra 'deploy' (eclipse-zenoh)"),
+              # In two test processes (README), the launches take turns: each is seven processes of its own.
+              pytest.mark.xdist_group("deploy")]
 
 CLI = [sys.executable, "-m", "airground.cli"]
 SAME = ["ugv.csv", "uav.csv", "summary.json", "broadcasts.csv", "tracking.csv", "scenario.toml"]

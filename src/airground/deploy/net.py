@@ -48,6 +48,7 @@ def check_endpoint(endpoint: str, option: str) -> str:
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+LINGER_S = 30.0  # s of wall time at most a node stays on the network after sending its counters (Node.finish)
 
 
 @contextmanager
@@ -277,6 +278,11 @@ class Node:
             log(f"{self.name}: the world went away; stopping.")
         else:
             self.send_stats(counts)
+            # Stay on the network until the world has gone (it goes once it has every node's counters and
+            # has written the results), so that closing the session cannot cut the counters off on their way.
+            deadline = time.monotonic() + LINGER_S
+            while "world" not in self.gone and time.monotonic() < deadline:
+                self.next(0.1)
         sentence = self.refused_sentence()
         if sentence:
             log(sentence)

@@ -44,7 +44,7 @@ WATCHDOG_S = 0.25  # s of simulated time without a command after which a UGV's b
 UAV_SILENCE_WALL_S = 2.0  # s of wall time without a rotor command after which the run ends (wall clock)
 MAX_LAG_S = 0.02  # s of wall time behind the clock after which the world's clock slips (wall clock)
 FAIL_WALL_S = 1.0  # a UGV is recorded failed only after this much wall time of silence as well
-COUNTERS_WAIT_S = 10.0  # s of wall time the world waits after its STOP for the counters of the nodes still running
+COUNTERS_WAIT_S = 10.0  # s of wall time the world waits after its STOP for the counters of the nodes running then
 # (it goes on as soon as all have come; a node slowed by a loaded machine took over 1.5 s)
 LOCKSTEP_PATIENCE = 10.0  # s of wall time the lockstep world waits for a node that is still on the network
 MAX_SAMPLES = 200_000
@@ -547,16 +547,14 @@ class World:
         data = wire.encode(wire.KIND_STOP, wire.WORLD_SENDER, self.run, stop)
         self.node.put(self.keys.stop, data)
         deadline = time.monotonic() + COUNTERS_WAIT_S
+        # The nodes running at the STOP; each sends its counters, then goes (its token may go away before
+        # its counters arrive: they come on another channel).
+        self.counted = set(self.team) - self.node.gone - {d["ugv"] for d in self.detected}
         n_bcast = int(st["n_bcast"])
-        while time.monotonic() < deadline and (self._counters_missing() or (
+        while time.monotonic() < deadline and (not self.counted <= set(self.node_stats) or (
                 self.lockstep and len(self.bcasts) < n_bcast)):
             self._pump_one(0.05)
         return self._save(out, force)
-
-    def _counters_missing(self) -> list[str]:
-        """The nodes still running whose counters (stats/<node>) have not come since the STOP."""
-        gone = self.node.gone | {d["ugv"] for d in self.detected}
-        return sorted(n for n in self.team if n not in gone and n not in self.node_stats)
 
     def _save(self, out, force: bool):
         from ..sim.io import save_result
@@ -597,7 +595,7 @@ class World:
             "patience_s": None if self.lockstep else self.patience,
             "steps_waited_for_a_late_command": None if self.lockstep else self.waited,
             "nodes": {"world": self.node.stats(), **self.node_stats},
-            "nodes_without_counters": self._counters_missing(),
+            "nodes_without_counters": sorted(getattr(self, "counted", set()) - set(self.node_stats)),
         }
 
     def close(self) -> None:
