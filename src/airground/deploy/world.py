@@ -45,7 +45,7 @@ UAV_SILENCE_WALL_S = 2.0  # s of wall time without a rotor command after which t
 MAX_LAG_S = 0.02  # s of wall time behind the clock after which the world's clock slips (wall clock)
 FAIL_WALL_S = 1.0  # a UGV is recorded failed only after this much wall time of silence as well
 COUNTERS_WAIT_S = 10.0  # s of wall time the world waits after its STOP for the counters of the nodes running then
-# (it goes on as soon as all have come; a node slowed by a loaded machine took over 1.5 s)
+# (it goes on as soon as all have come)
 LOCKSTEP_PATIENCE = 10.0  # s of wall time the lockstep world waits for a node that is still on the network
 MAX_SAMPLES = 200_000
 
@@ -78,6 +78,7 @@ class World:
         self.uav_arrival = -math.inf
         self.bcasts: dict[int, np.void] = {}
         self.node_stats: dict[str, dict] = {}
+        self.counted: set[str] = set()  # the nodes running at the STOP, whose counters the world waits for (end)
         self.detected: list[dict] = []  # failures the world detected: {"ugv", "at", "how", "detected_at"}
         self.sent_at_ugv = np.zeros(self.n)  # wall time each UGV's sensed message of the step went out
         self.sent_at_uav = {}
@@ -595,7 +596,7 @@ class World:
             "patience_s": None if self.lockstep else self.patience,
             "steps_waited_for_a_late_command": None if self.lockstep else self.waited,
             "nodes": {"world": self.node.stats(), **self.node_stats},
-            "nodes_without_counters": sorted(getattr(self, "counted", set()) - set(self.node_stats)),
+            "nodes_without_counters": sorted(self.counted - set(self.node_stats)),
         }
 
     def close(self) -> None:
