@@ -272,8 +272,9 @@ class Node:
             pass
 
     def finish(self, stopped: str, counts: dict, log) -> int:
-        """A brain node's end: say why it stopped (the world went away) or send its counters, say what it
-        refused, and return the exit code (0 when the world told it to stop)."""
+        """A brain node's end: say why it stopped (the world went away) or send its counters and stay on the
+        network until the world has gone (LINGER_S at most), say what it refused, and return the exit code (0
+        when the world told it to stop)."""
         if stopped == "gone":
             log(f"{self.name}: the world went away; stopping.")
         else:

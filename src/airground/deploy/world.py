@@ -78,7 +78,7 @@ class World:
         self.uav_arrival = -math.inf
         self.bcasts: dict[int, np.void] = {}
         self.node_stats: dict[str, dict] = {}
-        self.counted: set[str] = set()  # the nodes running at the STOP, whose counters the world waits for (end)
+        self.counted: set[str] = set()  # the nodes running at the STOP, whose counters end() waits for
         self.detected: list[dict] = []  # failures the world detected: {"ugv", "at", "how", "detected_at"}
         self.sent_at_ugv = np.zeros(self.n)  # wall time each UGV's sensed message of the step went out
         self.sent_at_uav = {}
