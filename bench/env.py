@@ -148,14 +148,14 @@ def profile(scenario, seconds):
             kernels._advance(team, team.st[0].k + 1, team.medium.seed)
 
     @njit
-    def uav_only(x, mem, path, cu_arr, n, n_sub, uav_dt, out):
+    def uav_only(x, mem, path, work, cu_arr, n, n_sub, uav_dt, out):
         cu = cu_arr[0]
         for k in range(n):
             for sub in range(n_sub):
                 tu = (k * n_sub + sub) * uav_dt
                 uav_mission(tu, mem[0], x, path, cu, out)
                 uav_control(tu, mem[0], x, path, cu)
-                rk4_step(x, mem[0].w, uav_dt, cu)
+                rk4_step(x, mem[0].w, uav_dt, cu, work)
 
     @njit
     def observe_only(teams, extras, p_arr, n, obs, rew, term, trunc):
@@ -179,8 +179,8 @@ def profile(scenario, seconds):
 
     def uav_part():
         st = engine.init(run.scenario)
-        uav_only(st.uav.x, st.uav.mem, st.uav.path, np.array([st.cu]), steps, int(cw["n_sub"]), float(cw["uav_dt"]),
-                 bcast)
+        uav_only(st.uav.x, st.uav.mem, st.uav.path, st.uav.work, np.array([st.cu]), steps, int(cw["n_sub"]),
+                 float(cw["uav_dt"]), bcast)
 
     uav_part()
     calls, _, cpu = _timed(uav_part, seconds)

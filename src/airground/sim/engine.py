@@ -92,8 +92,9 @@ World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near ove
 # it, the UAV link's outages, the seed of the link draws; the shared inbox's scratch; and the way the UGVs
 # hear and decide (decide_path).
 Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard decide_path")
-# The UAV: its plant state (12,), its memory (UAV_MEMORY array of one) and its reference path.
-Uav = namedtuple("Uav", "x mem path")
+# The UAV: its plant state (12,), its memory (UAV_MEMORY array of one), its reference path and the plant's
+# scratch for a step (uav.dynamics.rk4_step).
+Uav = namedtuple("Uav", "x mem path work")
 Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
 
 # The four ways the UGVs hear and decide: one inbox for all (the links do not differ) or one per receiver
@@ -459,7 +460,7 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
             st.sat_steps += uav_control(tu, uav.mem[0], uav.x, uav.path, cu) > 0
             if sub == 0 and k % logs.uav_every == 0:
                 _log_uav(st, t, uav.x, uav.mem[0], logs)
-            rk4_step(uav.x, uav.mem[0].w, uav_dt, cu)
+            rk4_step(uav.x, uav.mem[0].w, uav_dt, cu, uav.work)
         end_step(all_done, st, mem, uav, world, cw, obstacles)
         k = st.k
     if st.status != RUNNING:
@@ -531,7 +532,7 @@ class State:
         x[:3] = sc.uav.position
         uav_mem = np.zeros(1, UAV_MEMORY)
         uav_mem[0]["t_on_target"] = math.nan
-        self.uav = Uav(x, uav_mem, path)
+        self.uav = Uav(x, uav_mem, path, np.empty((5, 12)))
         fail_t = np.full(n, np.inf)
         for f in sc.failures:
             fail_t[sc.ugv_names.index(f.ugv)] = f.at

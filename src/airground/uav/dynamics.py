@@ -88,13 +88,17 @@ def rhs(x, w, p, out):
 
 
 @kernel
-def rk4_step(x, w, dt, p):
-    """One classical Runge-Kutta step of eqs 7-8 with the rotor speeds w held over the step; in place."""
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    tmp = np.empty(12)
+def rk4_step(x, w, dt, p, work=None):
+    """One classical Runge-Kutta step of eqs 7-8 with the rotor speeds w held over the step; in place.
+    work: scratch (5, 12) for the four slopes and the stage state, which a caller that steps many times
+    passes to save their allocation each step (about half of the step's time); the numbers are the same."""
+    if work is None:
+        work = np.empty((5, 12))
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    tmp = work[4]
     rhs(x, w, p, k1)
     for i in range(12):
         tmp[i] = x[i] + 0.5 * dt * k1[i]

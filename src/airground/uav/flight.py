@@ -15,10 +15,11 @@ from .path import min_jerk_duration
 @kernel
 def _fly(mem, x, path, n_steps, dt, p, log_x, log_w, log_ref, log_att):
     saturated = 0
+    work = np.empty((5, 12))
     for i in range(n_steps):
         log_x[i] = x
         saturated += uav_control(i * dt, mem, x, path, p) > 0
-        rk4_step(x, mem.w, dt, p)
+        rk4_step(x, mem.w, dt, p, work)
         log_w[i] = mem.w
         log_ref[i] = mem.ref
         log_att[i] = mem.att
