@@ -128,6 +128,22 @@ def test_rk4_at_1ms_agrees_with_solve_ivp():
     assert np.max(np.abs(x[3:6])) > 0.05  # the manoeuvre really rotated the vehicle
 
 
+def test_rk4_with_a_scratch_is_rk4_without():
+    """The engine steps the quadrotor with its own scratch (Uav.work); the numbers are those of a step that
+    allocates its own, bit for bit, whatever the scratch held before."""
+    p = uav_record(P)
+    x = np.zeros(12)
+    x[2], x[3], x[10] = 3.0, 0.2, -0.4
+    y = x.copy()
+    work = np.full((5, 12), np.nan)
+    for seg in range(len(MANOEUVRE)):
+        w = P.hover_rotor_speed + MANOEUVRE[seg]
+        for _ in range(50):
+            rk4_step(x, w, 1e-3, p)
+            rk4_step(y, w, 1e-3, p, work)
+    assert np.array_equal(x, y) and np.abs(x - [0, 0, 3.0, 0.2, 0, 0, 0, 0, 0, 0, -0.4, 0]).max() > 0.01
+
+
 @pytest.mark.parametrize("name", ["bresciani", "os4"])
 def test_closed_loop_transfer(name):
     p = quadrotor_params(name)
