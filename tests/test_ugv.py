@@ -115,18 +115,37 @@ def test_reference_inputs_follow_the_coordination_velocity():
     assert reference_inputs(0.0, 0.0, 1.0, 1.0, 1.0, 3.0, 0.9) == (0.0, 0.0)
 
 
-@pytest.mark.parametrize("offset,psi,psig", [((0.0, 0.002), 0.0, 0.0), ((-0.03, 0.01), 0.3, 1.0),
-                                             ((0.02, -0.04), 2.5, -2.0), ((0.5, 0.3), 0.0, math.pi),
-                                             ((-0.8, 0.0), 0.0, 0.0)])
-def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig):
+@pytest.mark.parametrize("offset,psi,psig,within_s", [((0.0, 0.002), 0.0, 0.0, 5.5), ((-0.03, 0.01), 0.3, 1.0, 4.8),
+                                                      ((0.02, -0.04), 2.5, -2.0, 5.6), ((0.5, 0.3), 0.0, math.pi, 6.3),
+                                                      ((-0.8, 0.0), 0.0, 0.0, 4.6)])
+def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig, within_s):
     """A pose 2 mm straight to the side, behind, ahead or 0.8 m behind facing away: within 0.24 mm and
-    0.5 mrad in 20 s at the unicycle's limits (closer than 0.24 mm it turns in place)."""
+    0.5 mrad at the unicycle's limits (closer than 0.24 mm it turns in place), in the time given. With the
+    turn clipped alone instead of both inputs scaled, the first took 7.0 s and the fourth 10.7 s."""
     from airground.ugv.control import dock_law
 
     goal = np.array(offset)
     x, y, th = 0.0, 0.0, psi
-    for _ in range(2000):
-        u1, u2 = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4)
-        x, y, th = unicycle_step(x, y, th, float(np.clip(u1, -1, 1)), float(np.clip(u2, -1.047, 1.047)), 0.01)
-    assert np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4
-    assert abs(math.remainder(th - psig, 2 * math.pi)) < 5e-4
+    for step in range(2000):
+        if np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4 and abs(math.remainder(th - psig, 2 * math.pi)) < 5e-4:
+            break
+        u1, u2 = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4, 1.0, 1.047)
+        assert abs(u1) <= 1.0 + 1e-12 and abs(u2) <= 1.047 + 1e-12
+        x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
+    assert step * 0.01 <= within_s
+
+
+def test_dock_law_scales_both_inputs_together_within_the_limits():
+    """Scaling (u1, u2) by one factor keeps the curvature u2 / u1 of the unlimited law (the unicycle has no
+    drift, so the path is the same, only slower); within the limits nothing changes."""
+    from airground.ugv.control import dock_law
+
+    for dx, dy, psi, psig in [(0.0, 0.002, 0.0, 0.0), (0.5, 0.3, 0.0, math.pi), (0.3, -0.2, 1.0, 0.5),
+                              (1e-4, 0.0, 0.5, 0.0)]:
+        free = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, math.inf, math.inf)
+        held = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, 0.3, 0.5)
+        assert abs(held[0]) <= 0.3 + 1e-12 and abs(held[1]) <= 0.5 + 1e-12
+        assert max(abs(held[0]) / 0.3, abs(held[1]) / 0.5) == pytest.approx(1.0) or held == free
+        assert held[0] * free[1] == pytest.approx(held[1] * free[0], abs=1e-15)
+        assert held[0] * free[0] >= 0.0 and held[1] * free[1] >= 0.0
+    assert dock_law(0.01, 0.0, 0.0, 0.0, 2.0, 2.4e-4, 1.0, 1.0) == (0.02, 0.0)  # within: the law as it is

@@ -85,7 +85,11 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
     return out
 
 
-def plot(old: Path, new: Path, figure: Path) -> None:
+# What the README's figure compares: the law before and after its last change (--labels to name others).
+LABELS = ("before (the dock clipped its turn alone at w_max)", "after (the dock scales both inputs together)")
+
+
+def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,8 +97,7 @@ def plot(old: Path, new: Path, figure: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
     top = 1.0
-    for path, label, marker in ((old, "before (spacing around the UAV's ground projection while it flies)", "x"),
-                                (new, "after (spacing around the target the broadcast reports)", "o")):
+    for path, label, marker in ((old, labels[0], "x"), (new, labels[1], "o")):
         rs = ratios(path)
         finite = [r for _, r in rs if math.isfinite(r)]
         median = sorted(finite)[len(finite) // 2]
@@ -128,9 +131,10 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("results/even-speed.csv"))
     ap.add_argument("--plot", nargs=2, type=Path, metavar=("OLD", "NEW"))
     ap.add_argument("--figure", type=Path, default=Path("docs/even-speed.png"))
+    ap.add_argument("--labels", nargs=2, metavar=("OLD", "NEW"), default=LABELS, help="legend of the two runs")
     args = ap.parse_args()
     if args.plot:
-        plot(*args.plot, args.figure)
+        plot(*args.plot, args.figure, args.labels)
     else:
         run(args.teams, args.out)
     return 0

@@ -198,7 +198,8 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
             # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.
             close = 0.25 * c.gap_tol * c.d_targ * 2.0 * math.pi / m_slots  # a quarter of the spacing test's
-            u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close)
+            u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close, c.v_max,
+                              c.w_max)
             mem.xr, mem.yr, mem.psir = px, py, psi
         elif phase == COORD:
             if host:

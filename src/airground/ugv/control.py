@@ -35,7 +35,7 @@ def parking_law(e1, e2, e3, t, k3, k4):
 
 
 @kernel
-def dock_law(dx, dy, psi, psig, k, near):
+def dock_law(dx, dy, psi, psig, k, near, v_max, w_max):
     """Dock onto a pose: the point (dx, dy) away in the world frame, arriving with heading psig, forwards or
     backwards, whichever faces the point (the polar-coordinates law of Aicardi et al. 1995, as in Siegwart and
     Nourbakhsh). rho = |(dx, dy)|, alpha the angle of the point off the robot's axis (off its back when it is
@@ -44,14 +44,24 @@ def dock_law(dx, dy, psi, psig, k, near):
     s^2 + 2 k s + k^2 = 0 and rho decays at k: every error at the one rate k, the robot meeting the goal
     heading as it arrives instead of turning in place after. Closer than near (where the angles lose their
     meaning, and where the turn-rate limit may have left the heading behind) it turns in place to psig at
-    3 k, correcting only the distance along its axis, which a turn does not change."""
+    3 k, correcting only the distance along its axis, which a turn does not change.
+
+    Within the limits |u1| <= v_max, |u2| <= w_max both inputs are scaled by one factor: for the unicycle,
+    which has no drift, that only slows time down, so the robot follows the very path of the unlimited law.
+    (Clipping the turn alone bends the path instead: a few millimetres from the slot, where the angles are
+    large and u2 asks many times w_max, the robot swung about at w_max for seconds.)"""
     rho = math.hypot(dx, dy)
     if rho < near:
-        return k * (dx * math.cos(psi) + dy * math.sin(psi)), 3.0 * k * wrap(psig - psi)
-    a = wrap(math.atan2(dy, dx) - psi)
-    way = 1.0
-    if abs(a) > 0.5 * math.pi:
-        a = wrap(a + math.pi)
-        way = -1.0
-    b = wrap(psig - psi - a)
-    return way * k * rho * math.cos(a), 3.0 * k * a - k * b
+        u1 = k * (dx * math.cos(psi) + dy * math.sin(psi))
+        u2 = 3.0 * k * wrap(psig - psi)
+    else:
+        a = wrap(math.atan2(dy, dx) - psi)
+        way = 1.0
+        if abs(a) > 0.5 * math.pi:
+            a = wrap(a + math.pi)
+            way = -1.0
+        b = wrap(psig - psi - a)
+        u1 = way * k * rho * math.cos(a)
+        u2 = 3.0 * k * a - k * b
+    scale = min(1.0, v_max / abs(u1) if u1 != 0.0 else 1.0, w_max / abs(u2) if u2 != 0.0 else 1.0)
+    return scale * u1, scale * u2
