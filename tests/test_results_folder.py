@@ -66,6 +66,56 @@ def test_the_lock_is_held_from_before_the_run_to_the_last_file(tmp_path, monkeyp
     assert hidden(tmp_path) == []  # no lock, fresh or old folder left beside the run
 
 
+
+@pytest.mark.parametrize("where", ["flock", "ftruncate", "write"])
+def test_ctrl_c_while_taking_the_lock_leaves_no_lock_file(tmp_path, monkeypatch, where):
+    """A KeyboardInterrupt at any call of the lock's acquisition, after its file was made (before it is
+    locked, once locked, while writing the pid): the file goes; the next writer takes the folder."""
+    import fcntl
+
+    real = {"flock": fcntl.flock, "ftruncate": os.ftruncate, "write": os.write}[where]
+    calls = []
+
+    def interrupted_once(*args):
+        if not calls:
+            calls.append(args)
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(fcntl if where == "flock" else os, where, interrupted_once)
+    with pytest.raises(KeyboardInterrupt):
+        ResultsWriter(tmp_path / "run").__enter__()
+    assert calls and hidden(tmp_path) == []
+    monkeypatch.undo()
+    with ResultsWriter(tmp_path / "run"):
+        assert locks(tmp_path) == [".run.lock"]
+    assert hidden(tmp_path) == []
+
+
+def locks(folder):
+    return [n for n in hidden(folder) if n.endswith(".lock")]
+
+
+def test_ctrl_c_while_another_writer_holds_the_lock_leaves_its_lock_file(tmp_path, monkeypatch):
+    """Interrupted before its own flock, a writer whose folder another one holds removes nothing of the
+    other's."""
+    import fcntl
+
+    real = fcntl.flock
+
+    def interrupted_once(fd, op):
+        monkeypatch.setattr(fcntl, "flock", real)
+        raise KeyboardInterrupt
+
+    with ResultsWriter(tmp_path / "run"):
+        monkeypatch.setattr(fcntl, "flock", interrupted_once)
+        with pytest.raises(KeyboardInterrupt):
+            ResultsWriter(tmp_path / "run").__enter__()
+        assert locks(tmp_path) == [".run.lock"]
+        with pytest.raises(ResultsFolderError, match="another airground process"):
+            ResultsWriter(tmp_path / "run").__enter__()
+    assert hidden(tmp_path) == []
+
 @pytest.mark.slow
 def test_two_concurrent_runs_one_wins_the_other_refuses(tmp_path):
     out = tmp_path / "run"

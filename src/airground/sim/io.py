@@ -126,33 +126,48 @@ class _Lock:
     def acquire(self):
         import fcntl
 
-        while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                raise ResultsFolderError(f"{self.shown} is being written by another airground process (lock "
-                                         f"{self.path}); wait for it to finish or choose another --out.") from None
-            try:
-                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:  # not a lock file that its holder removed while we waited
-                os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}\n".encode())
-                self.fd = fd
-                return self
-            os.close(fd)
+        try:
+            while True:
+                self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+                try:
+                    fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    os.close(self.fd)
+                    self.fd = None
+                    raise ResultsFolderError(f"{self.shown} is being written by another airground process (lock "
+                                             f"{self.path}); wait for it to finish or choose another --out.") from None
+                if self._names_ours():  # not a lock file that its holder removed while we waited
+                    os.ftruncate(self.fd, 0)
+                    os.write(self.fd, f"{os.getpid()}\n".encode())
+                    return self
+                os.close(self.fd)
+                self.fd = None
+        except BaseException:  # Ctrl-C between creating the file and holding it: leave no lock file behind
+            self.release()
+            raise
+
+    def _names_ours(self) -> bool:
+        """Whether the lock's path is still the file of the descriptor held."""
+        try:
+            return os.stat(self.path).st_ino == os.fstat(self.fd).st_ino
+        except FileNotFoundError:
+            return False
 
     def release(self):
-        if self.fd is not None:
-            try:
+        """Remove the lock file if this process holds its lock (or can take it: nobody does), then close it.
+        Safe at any point of acquire: a file another process holds is left alone."""
+        import fcntl
+
+        if self.fd is None:
+            return
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # held already, or free
+            if self._names_ours():
                 os.unlink(self.path)
-            except FileNotFoundError:
-                pass
-            os.close(self.fd)
-            self.fd = None
+        except (BlockingIOError, FileNotFoundError):
+            pass
+        os.close(self.fd)
+        self.fd = None
 
 
 class ResultsWriter:
