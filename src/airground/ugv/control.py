@@ -46,8 +46,9 @@ def dock_law(dx, dy, psi, psig, k, near, v_max, w_max):
     meaning, and where the turn-rate limit may have left the heading behind) it turns in place to psig at
     3 k, correcting only the distance along its axis, which a turn does not change.
 
-    Within the limits |u1| <= v_max, |u2| <= w_max both inputs are scaled by one factor: for the unicycle,
-    which has no drift, that only slows time down, so the robot follows the very path of the unlimited law.
+    Where the law asks for more than |u1| <= v_max or |u2| <= w_max, both inputs are scaled down by one
+    factor: for the unicycle, which has no drift, that only slows time, so the robot follows the very path
+    of the unlimited law.
     (Clipping the turn alone bends the path instead: a few millimetres from the slot, where the angles are
     large and u2 asks many times w_max, the robot swung about at w_max for seconds.)"""
     rho = math.hypot(dx, dy)
