@@ -121,7 +121,7 @@ def test_two_concurrent_runs_one_wins_the_other_refuses(tmp_path):
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
     sc = load_scenario("paper-3").replace(**{"sim.uav_dt": 1e-5, "parking.neigh_tol": 1e-9, "name": "slow",
-                                              "duration": 20.0})
+                                              "duration": 300.0})
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     first = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out),
                               "--no-figures"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
