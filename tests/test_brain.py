@@ -155,6 +155,32 @@ def test_even_law_parks_only_facing_the_target():
     assert team.mem[0]["phase"] == COORD
 
 
+def test_within_the_spacing_test_a_docking_ugv_turns_in_place_to_face_the_target():
+    """Half the spacing test along the circle from its slot, facing 0.3 rad away: it passes the test where it
+    stands, so it turns in place (brain.ugv.TURN_IN_PLACE) and parks facing the target within a second
+    (0.73 s). The polar law, which it followed down to a quarter of the test, first turned it further away,
+    to 1.9 rad, and parked it after 3.8 s."""
+    from airground.ugv.kinematics import unicycle_step
+
+    team = Team(_on_circle(3, offset=0.1))
+    test = C["gap_tol"] * 2 * np.pi * D / 3  # the spacing test's distance, m
+    a = 0.1 + 0.5 * test / D
+    team.pose[0] = [D * np.cos(a), D * np.sin(a), a + np.pi + 0.3]
+    start = team.pose[0].copy()
+    off = []
+    for k in range(300):
+        t = 10.0 + k * C["dt"]
+        team.tell(t)
+        u1, u2 = team.step(0, t, [_broadcast(t - 0.5, 1)] if k == 0 else [])
+        if team.mem[0]["phase"] != COORD:
+            break
+        team.pose[0] = unicycle_step(*team.pose[0], u1, u2, C["dt"])
+        off.append(math.remainder(team.pose[0, 2] - (a + np.pi), 2 * np.pi))
+    assert team.mem[0]["phase"] == PARK and k * C["dt"] < 1.0, (k, team.mem[0]["phase"])
+    assert all(0.0 <= x <= 0.3 for x in off)  # it turned straight back, no swing
+    assert np.hypot(*(team.pose[0, :2] - start[:2])) < 0.5 * test
+
+
 def test_coord_to_park_only_with_the_flag_on_the_slot():
     team = Team(_on_circle(3, offset=0.1))
     team.tell(10.0)

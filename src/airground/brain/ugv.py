@@ -36,6 +36,11 @@ from .records import COORD, DONE, FAILED, ORIENT, PARK
 Sensed = namedtuple("Sensed", "x y psi vx vy near m obstacles")
 
 
+# Within this fraction of the spacing test's distance from its slot (well inside it) a docking UGV turns in
+# place to face the target (ugv.control.dock_law's near): its place already passes the test, and the
+# polar law would swing it about for a slot that moves by less than that.
+TURN_IN_PLACE = 0.9
+
 # How far from the tangent, towards away, a UGV held beside another one while docking drives past it, rad.
 SLIDE_ANGLE = 0.1
 
@@ -197,7 +202,7 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         if dock:
             # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
             # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.
-            close = 0.25 * c.gap_tol * c.d_targ * 2.0 * math.pi / m_slots  # a quarter of the spacing test's
+            close = TURN_IN_PLACE * c.gap_tol * c.d_targ * 2.0 * math.pi / m_slots
             u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close, c.v_max,
                               c.w_max)
             mem.xr, mem.yr, mem.psir = px, py, psi
