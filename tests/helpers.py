@@ -96,3 +96,15 @@ def repo_module(folder: str, name: str):
         return importlib.import_module(name)
     finally:
         sys.path.remove(path)
+
+
+def slow_scenario(base: str = "paper-3", **changes):
+    """A run that lasts: about 45 s of CPU for paper-3 (900 s simulated, the UAV at 10 us, never quite on
+    target, so that no UGV parks and the team never stalls). Tests that stop a run part-way start this one;
+    at 300 s simulated it took 15 s of CPU on 2026-12-20, and each faster engine step eats into a test's
+    margin before its signal, hence the length."""
+    from airground import load_scenario
+
+    return load_scenario(base).replace(**{
+        "sim.uav_dt": 1e-5, "parking.paper_rule": "neighbours", "parking.neigh_tol": 1e-9, "parking.gap_tol": 1e-12,
+        "uav.on_target_tol": 1e-9, "duration": 900.0, "name": "slow", **changes})

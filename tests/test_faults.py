@@ -14,7 +14,7 @@ import tomli_w
 from airground import Status, load_scenario, simulate
 from airground.sim import engine
 from airground.sim.io import load_result, save_result
-from helpers import wait_for_cpu
+from helpers import slow_scenario, wait_for_cpu
 
 
 def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch, tmp_path):
@@ -32,16 +32,11 @@ def test_nan_in_a_state_stops_the_run_as_diverged_naming_the_vehicle(monkeypatch
 
 
 def _slow_run(tmp_path, extra=(), **changes):
-    """The CLI on a run of about 45 s of CPU for paper-3 (900 s simulated, the UAV at 10 us, never quite on
-    target, so that no UGV parks and the team never stalls), started once the kernels are cached; returns
-    the process, its out folder and scenario. The tests stop it long before its end (at 300 s simulated it
-    took 15 s of CPU on 2026-12-20, with 6 s of it spent before the signal: each faster engine step eats
-    into that margin, hence the length)."""
+    """The CLI on helpers.slow_scenario, started once the kernels are cached; returns the process, its out
+    folder and scenario."""
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
-    sc = load_scenario(changes.pop("base", "paper-3")).replace(**{
-        "sim.uav_dt": 1e-5, "parking.paper_rule": "neighbours", "parking.neigh_tol": 1e-9, "parking.gap_tol": 1e-12,
-        "uav.on_target_tol": 1e-9, "duration": 900.0, "name": "slow", **changes})
+    sc = slow_scenario(changes.pop("base", "paper-3"), **changes)
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     simulate(sc.replace(duration=0.01))  # compiled kernels in the cache before the clock starts
     p = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out), *extra],

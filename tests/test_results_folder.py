@@ -15,6 +15,7 @@ from airground import load_scenario
 from airground.cli import main
 from airground.sim import engine
 from airground.sim.io import ResultsExistError, ResultsFolderError, ResultsWriter, save_result
+from helpers import slow_scenario
 
 
 @pytest.fixture
@@ -120,8 +121,7 @@ def test_ctrl_c_while_another_writer_holds_the_lock_leaves_its_lock_file(tmp_pat
 def test_two_concurrent_runs_one_wins_the_other_refuses(tmp_path):
     out = tmp_path / "run"
     slow = tmp_path / "slow.toml"
-    sc = load_scenario("paper-3").replace(**{"sim.uav_dt": 1e-5, "parking.neigh_tol": 1e-9, "name": "slow",
-                                              "duration": 300.0})
+    sc = slow_scenario()
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     first = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out),
                               "--no-figures"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
