@@ -60,8 +60,22 @@ def in_process(scenario, out: Path) -> Path:
 
 
 def launch(scenario, out: Path, *options, timeout=900):
-    return subprocess.run([*CLI, "launch", str(scenario), "--out", str(out), "--no-figures", *options],
-                          capture_output=True, text=True, timeout=timeout)
+    """`airground launch` to its end. Past timeout it gets SIGTERM, as from Ctrl-C, so that it stops every node
+    it started (each runs in a session of its own, which killing the launcher alone would leave running), and
+    the test fails."""
+    proc = subprocess.Popen([*CLI, "launch", str(scenario), "--out", str(out), "--no-figures", *options],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.terminate()
+        try:
+            stdout, stderr = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        pytest.fail(f"launch {scenario} did not end within {timeout} s; its stderr ends: {stderr[-2000:]}")
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
 def assert_same_files(a: Path, b: Path) -> None:
@@ -147,6 +161,32 @@ def test_every_message_is_the_brain_header_then_its_record_and_others_are_refuse
         with pytest.raises(WireError) as e:
             wire.decode(bad, run + (1 if bad is b else 0))
         assert wire.refusal_reason(e.value) == reason
+
+
+def test_a_node_waits_for_a_message_no_longer_than_asked():
+    """Node.next(timeout) returns None once timeout has passed, whatever its inbox went through before (items
+    put and taken), and hands items over in order. Its inbox is a queue.Queue: queue.SimpleQueue.get(timeout)
+    can wait for ever once the deadline passes while it takes its lock (net.Node), which stalled a wall-clock
+    run of paper-3 at t = 40 s on a loaded machine, the world and every node waiting on each other."""
+    import queue
+
+    from airground.deploy import wire
+    from airground.deploy.net import Node
+
+    node = Node("probe", wire.Keys("probe-test"), 1, f"tcp/127.0.0.1:{free_port()}", None)
+    try:
+        assert type(node.inbox) is queue.Queue
+        t0 = time.monotonic()
+        for round_ in range(200):
+            for j in range(3):
+                node.inbox.put(("probe", bytes([j]), None, 0.0))
+            assert [node.next(0.01)[1] for _ in range(3)] == [b"\x00", b"\x01", b"\x02"]
+            assert node.next(1e-6) is None and node.next(0) is None
+        assert time.monotonic() - t0 < 10.0
+        t = time.monotonic()
+        assert node.next(0.05) is None and 0.04 <= time.monotonic() - t < 5.0
+    finally:
+        node.close()
 
 
 def test_deploy_defines_no_kernel():
