@@ -310,7 +310,7 @@ class World:
             self.st["sat_steps"] += int(rec["clipped"] > 0)
         if sub == 0 and int(self.st["k"]) % s.logs.uav_every == 0:
             engine.log_uav(self.st, t, s.uav.x, m, s.logs)
-        rk4_step(s.uav.x, m["w"], self.uav_dt, s.cu)
+        rk4_step(s.uav.x, m["w"], self.uav_dt, s.cu, s.uav.work)  # the engine's scratch, as run_steps passes it
 
     def _end_step(self) -> None:
         s = self.state
