@@ -181,6 +181,39 @@ def test_within_the_spacing_test_a_docking_ugv_turns_in_place_to_face_the_target
     assert np.hypot(*(team.pose[0, :2] - start[:2])) < 0.5 * test
 
 
+def _drive_from_behind(spacing, steps):
+    """UGV 0 of three, 3 d_targ out and facing straight away from the target, after the first broadcast;
+    its path (steps + 1, 3) under the given spacing law (the others stand on the circle)."""
+    from airground.ugv.kinematics import unicycle_step
+
+    c = ugv_params(SC.replace(**{"formation.spacing": spacing}))
+    poses = _on_circle(3)
+    poses[0] = [3 * D, 0.0, 0.0]
+    team = Team(poses, c)
+    path = [team.pose[0].copy()]
+    for k in range(steps):
+        t = 10.0 + k * c["dt"]
+        team.tell(t)
+        u1, u2 = team.step(0, t, [_broadcast(t - 0.5, 0)] if k == 0 else [])
+        team.pose[0] = unicycle_step(*team.pose[0], u1, u2, c["dt"])
+        path.append(team.pose[0].copy())
+    return np.array(path)
+
+
+def test_the_even_law_turns_in_place_towards_a_way_behind_it_and_the_papers_law_loops():
+    """Facing away from the way it must go, an even-law UGV turns on the spot (brain.ugv.TURN_FIRST) until
+    the way lies within 90 degrees of its heading, then drives. The paper's law, the reproduction, keeps its
+    reference robot driving while it turns, so the robot first loops outwards."""
+    even = _drive_from_behind("even", 400)
+    ahead = np.abs(np.angle(np.exp(1j * (even[:, 2] - np.pi)))) < 0.5 * np.pi  # T lies ahead of its heading
+    first = int(np.argmax(ahead))
+    assert 0 < first < 400
+    assert np.hypot(*(even[first, :2] - even[0, :2])) < 0.02  # turned on the spot
+    assert np.hypot(*even[-1, :2]) < 3 * D - 1.0  # then drove in
+    paper = _drive_from_behind("paper", first)
+    assert np.hypot(*paper[-1, :2]) > 3 * D + 0.2  # the loop carried it outwards
+
+
 def test_coord_to_park_only_with_the_flag_on_the_slot():
     team = Team(_on_circle(3, offset=0.1))
     team.tell(10.0)

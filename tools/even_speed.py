@@ -86,7 +86,7 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
 
 
 # What the README's figure compares: the law before and after its last change (--labels to name others).
-LABELS = ("before (the dock clipped its turn alone at w_max)", "after (the dock scales both inputs together)")
+LABELS = ("before (the reference robot drives a loop)", "after (it turns in place towards a way behind it)")
 
 
 def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:

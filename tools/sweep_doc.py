@@ -54,13 +54,15 @@ def text(rows: list[dict]) -> str:
     def spread(column):  # largest difference between the medians of the delays, over the team sizes
         return max(np.ptp([_median(rows, column, n_ugv=n, **{DELAY: d}) for d in delays]) for n in sizes)
 
+    lo, hi = f"{min(slopes):.2f}", f"{max(slopes):.2f}"
+    slope_range = lo if lo == hi else f"{lo} to {hi}"
     return "\n".join([
         fill(f"Measured by `python tools/sweep_doc.py`, which runs the sweep and rewrites this part (a test keeps "
         f"it current): {done} of {len(rows)} runs end `done`. Medians over the seeds:"),
         "",
         *table,
         "",
-        fill(f"Each second of UAV delay adds {min(slopes):.2f} to {max(slopes):.2f} s to the median formation "
+        fill(f"Each second of UAV delay adds {slope_range} s to the median formation "
         f"time (least-squares slope over the {len(delays)} delays, for each team size). The delay leaves the "
         f"spacing and the closest approach as they are: for a team size, the medians of the {len(delays)} "
         f"delays differ by at most {spread('max_neighbour_error_pct'):.3f} % and "

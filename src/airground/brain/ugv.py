@@ -41,6 +41,10 @@ Sensed = namedtuple("Sensed", "x y psi vx vy near m obstacles")
 # polar law would swing it about for a slot that moves by less than that.
 TURN_IN_PLACE = 0.9
 
+# The even law's reference robot turns in place, rather than drive a loop, while the velocity it steers along
+# lies farther than this from its heading, rad (behind it): the robot turns on the spot with it.
+TURN_FIRST = 0.5 * math.pi
+
 # How far from the tangent, towards away, a UGV held beside another one while docking drives past it, rad.
 SLIDE_ANGLE = 0.1
 
@@ -128,6 +132,8 @@ def _track(px, py, psi, vx, vy, mem, inbox, sensed, c):
     vx, vy = avoid(px, py, psi, sensed.vx, sensed.vy, vx, vy, sensed.near, sensed.m, inbox.t, inbox.valid,
                    sensed.obstacles, c)
     u1r, u2r = reference_inputs(vx, vy, mem.psir, c.v_max, c.w_max, c.k_psi, c.ref_fraction)
+    if c.spacing == EVEN and u1r > 0.0 and abs(wrap(math.atan2(vy, vx) - mem.psir)) > TURN_FIRST:
+        u1r = 0.0  # the way lies behind: turn in place first (the paper's law, the reproduction, drives on)
     e1, e2, e3 = robot_frame_errors(px, py, psi, mem.xr, mem.yr, mem.psir)
     u1, u2 = tracking_law(e1, e2, e3, u1r, u2r, c.k1, c.k2)
     return vx, vy, u1r, u2r, u1, u2
