@@ -214,6 +214,18 @@ def test_the_even_law_turns_in_place_towards_a_way_behind_it_and_the_papers_law_
     assert np.hypot(*paper[-1, :2]) > 3 * D + 0.2  # the loop carried it outwards
 
 
+def test_the_reference_robot_runs_at_the_limits_under_the_even_law_and_at_0_9_under_the_papers():
+    """tracking.ref_fraction's default is the spacing law's (scenario.REF_FRACTION); a file's value wins. An
+    even-law UGV far from its slot drives at v_max."""
+    for spacing, frac in (("paper", 0.9), ("even", 1.0)):
+        sc = SC.replace(**{"formation.spacing": spacing})
+        assert sc.ref_fraction == frac and ugv_params(sc)["ref_fraction"] == frac
+        assert ugv_params(sc.replace(**{"tracking.ref_fraction": 0.5}))["ref_fraction"] == 0.5
+    even = _drive_from_behind("even", 400)
+    speed = np.hypot(*np.diff(even[:, :2], axis=0).T) / C["dt"]
+    assert 0.99 * SC.ugv.v_max < speed.max() <= SC.ugv.v_max * (1 + 1e-12)
+
+
 def test_coord_to_park_only_with_the_flag_on_the_slot():
     team = Team(_on_circle(3, offset=0.1))
     team.tell(10.0)

@@ -86,7 +86,8 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
 
 
 # What the README's figure compares: the law before and after its last change (--labels to name others).
-LABELS = ("before (the reference robot drives a loop)", "after (it turns in place towards a way behind it)")
+LABELS = ("before (the reference drives loops, at 0.9 v_max)",
+          "after (it turns in place towards a way behind it, at v_max)")
 
 
 def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:

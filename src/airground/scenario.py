@@ -117,12 +117,19 @@ class UGV:
     radius: float = key(0.2, "body radius, m; two UGVs closer than 2 radius have collided", gt=0, le=MAX_COORD)
 
 
+# The reference robot's default fraction of v_max and w_max, by spacing law: the paper's law leaves eq 5 a
+# margin to catch up; the even law's reference runs at the limits (the unicycle has no drift: a robot
+# that lags behind it only arrives a little later), which brought the random teams 6 % nearer t_bound.
+REF_FRACTION = {"paper": 0.9, "even": 1.0}
+
+
 @dataclass(frozen=True)
 class Tracking:
     k1: float = key(1.0, "longitudinal gain of eq 5, 1/s", gt=0)
     k2: float = key(2.0, "heading gain of eq 5, 1/s", gt=0)
     k_psi: float = key(3.0, "heading gain of the virtual reference robot, 1/s", gt=0)
-    ref_fraction: float = key(0.9, "the reference robot uses this fraction of v_max and w_max", gt=0, le=1)
+    ref_fraction: float | None = key(None, "the reference robot uses this fraction of v_max and w_max; default "
+                                     "0.9 under the paper's law, 1 under the even law (docs/design.md)", gt=0, le=1)
     dock_radius: float = key(1.0, "even spacing: this close to its slot (and within 0.3 of the polygon's side) a UGV "
                              "docks onto it, arriving there facing the target (a pose law, forwards or backwards), "
                              "instead of tracking, m", ge=0, le=MAX_COORD)
@@ -331,6 +338,14 @@ class Scenario:
         if self.formation.d_neigh is not None:
             return self.formation.d_neigh
         return chord(self.formation.d_targ, self.n_ugv)
+
+    @property
+    def ref_fraction(self) -> float:
+        """The reference robot's fraction of v_max and w_max: the file's, or the spacing law's default
+        (REF_FRACTION)."""
+        if self.tracking.ref_fraction is not None:
+            return self.tracking.ref_fraction
+        return REF_FRACTION[self.formation.spacing]
 
     @property
     def ugv_names(self) -> list[str]:

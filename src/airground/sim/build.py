@@ -99,7 +99,7 @@ def ugv_params(sc: Scenario) -> np.void:
         time_horizon=av.time_horizon_s, cbf_gamma=av.cbf_gamma, safe_distance=2.0 * ug.radius + av.safety_margin,
         sense_radius=sense_radius(sc), grid_cell=sense_radius(sc) if uses_grid(sc) else 0.0,
         v_max=ug.v_max, w_max=ug.w_max, radius=ug.radius, k1=tr.k1, k2=tr.k2, k_psi=tr.k_psi,
-        ref_fraction=tr.ref_fraction, dock_radius=tr.dock_radius, dock_gain=tr.dock_gain, k3=pk.k3, k4=pk.k4,
+        ref_fraction=sc.ref_fraction, dock_radius=tr.dock_radius, dock_gain=tr.dock_gain, k3=pk.k3, k4=pk.k4,
         radius_tol=pk.radius_tol, paper_rule=PAPER_PARKING.code(pk.paper_rule), settle_tol=pk.settle_tol,
         settle_s=pk.settle_s, neigh_tol=pk.neigh_tol, gap_tol=pk.gap_tol, fallback_s=pk.fallback_s,
         fallback=FALLBACK.code(pk.fallback), turn_tol=pk.turn_tol, heading_tol=pk.heading_tol,
