@@ -119,7 +119,8 @@ class UGV:
 
 # The reference robot's default fraction of v_max and w_max, by spacing law: the paper's law leaves eq 5 a
 # margin to catch up; the even law's reference runs at the limits (the unicycle has no drift: a robot
-# that lags behind it only arrives a little later), which brought the random teams 6 % nearer t_bound.
+# that lags behind it only arrives a little later), which took the median of 500 random teams from 1.45 to
+# 1.36 t_bound (docs/design.md, "The even law: docking onto the slot").
 REF_FRACTION = {"paper": 0.9, "even": 1.0}
 
 

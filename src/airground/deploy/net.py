@@ -125,9 +125,9 @@ class Node:
         # A queue.Queue, not a SimpleQueue: SimpleQueue.get(timeout=...) can wait for ever. When it takes its
         # lock at once but finds the queue empty, it recomputes the time left, and if the deadline passed
         # meanwhile (a timeout of microseconds, a preempted thread) that is negative, which its lock wait
-        # reads as "no timeout". A world waiting so for a message that only its own next step would cause
-        # stalls the whole team (CPython 3.11's Modules/_queuemodule.c; Queue waits on a Condition, which
-        # checks the time left in Python).
+        # reads as "no timeout" (CPython 3.11, Modules/_queuemodule.c). A world that waits so for a message
+        # that only its own next step would bring stalls the whole team. Queue waits on a Condition, which
+        # checks the time left in Python.
         self.inbox: queue.Queue = queue.Queue()
         self.alive: set[str] = set()
         self.ready: set[str] = set()
