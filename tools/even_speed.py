@@ -86,8 +86,8 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
 
 
 # What the README's figure compares: the law before and after its last change (--labels to name others).
-LABELS = ("before (the reference drives loops, at 0.9 v_max)",
-          "after (it turns in place towards a way behind it, at v_max)")
+LABELS = ("before (k_lin 0.5 /s, dock_gain 2 /s)",
+          "after (k_lin 0.9 of the turn rate, dock_gain 3 /s)")
 
 
 def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:
