@@ -45,9 +45,10 @@ def test_ugvs_that_hear_nobody_believe_they_are_done_but_the_world_says_stalled(
     assert final_formation(r)[0] > 10  # indeed far from even
 
 
-# failure with R2 failing at 25 s instead of 20: the built-in now ends DONE at 28.4 s, inside the stall
-# window, and this keeps a run with a failure that lasts longer than it (33.4 s).
-@pytest.mark.parametrize("name,changes", [("paper-3", {}), ("even-50", {}),
+# Runs that last longer than the stall window. failure with R2 failing at 25 s instead of 20: the built-in
+# ends DONE at 27.5 s, inside the window, and this one at 33.4 s. even-50 with UGVs at 0.8 m/s: the built-in
+# ends at 28.5 s, this one at 34.3 s.
+@pytest.mark.parametrize("name,changes", [("paper-3", {}), ("even-50", {"ugv.v_max": 0.8}),
                                           ("failure", {"failures": [{"ugv": "R2", "at": 25.0}]}),
                                           ("moving-target", {})])
 def test_built_in_runs_are_done_by_the_worlds_verdict_too(name, changes, request):
