@@ -353,8 +353,8 @@ def test_wall_clock_ends_done_within_the_in_process_bounds(tmp_path, name):
 
 @pytest.mark.slow
 def test_a_ugv_node_killed_mid_run_is_a_failure_and_the_others_respace(tmp_path):
-    """SIGKILL of R2 at t ~ 15 s: the world records it failed from its last command on, the others notice its
-    silence (the brain's failure path) and space evenly for five."""
+    """SIGKILL of R2 at t ~ 10 s (the six, undisturbed, form at 15.4 s): the world records it failed from its
+    last command on, the others notice its silence (the brain's failure path) and space evenly for five."""
     path = scenario_file(tmp_path, "failure", failures=[], name="kill")
     port = free_port()
     out = tmp_path / "deployed"
@@ -364,7 +364,7 @@ def test_a_ugv_node_killed_mid_run_is_a_failure_and_the_others_respace(tmp_path)
     first = launched_line(proc.stderr)
     progress = Progress(port)
     try:
-        progress.wait_for(15.0, timeout=300, proc=proc)
+        progress.wait_for(10.0, timeout=300, proc=proc)
         killed_at = progress.t
         subprocess.run(["kill", "-KILL", str(pids(first)["R2"])], check=True)
         stdout, stderr = proc.communicate(timeout=600)
