@@ -23,6 +23,10 @@ from airground.env import (  # noqa: E402
     parallel_env,
 )
 
+# In two test processes (README) the environment's tests share one: a cold cache then compiles its kernels
+# (the batch's step and the observations, about a minute) once, not in each process.
+pytestmark = pytest.mark.xdist_group("env")
+
 FIELDS = observation_fields(4, 4)
 F = {name: k for k, name in enumerate(FIELDS)}
 
