@@ -127,10 +127,11 @@ REF_FRACTION = {"paper": 0.9, "even": 1.0}
 
 # The gain k_lin of eqs 1-2 when the file sets none: the paper's 0.5 1/s under its law and for a moving target
 # (at 0.94 1/s the moving-target built-in ended 0.103 % off the even polygon); under the even law around a
-# fixed target EVEN_K_LIN of the reference robot's turn rate. Steering at k_lin e towards a point e away, the reference
-# robot sees the point's bearing turn at up to k_lin (when it passes beside it); past its own turn rate it
-# cannot keep up and orbits the point. Just under that bound, the median of 500 random teams went from 1.36
-# to 1.22 t_bound; at 1.15 times the bound one team orbited (docs/design.md, "The even law: gains").
+# fixed target, EVEN_K_LIN of the reference robot's turn rate. Steering at k_lin e towards a point e away, the
+# reference robot sees the point's bearing turn at up to k_lin (when it passes beside it); past its own turn
+# rate it cannot keep up and orbits the point. Just under that bound the median of 500 random teams went from
+# 1.36 to 1.21 t_bound; at 1.15 times the bound one team orbited (docs/design.md, "The even law: docking onto
+# the slot").
 PAPER_K_LIN = 0.5
 EVEN_K_LIN = 0.9
 
