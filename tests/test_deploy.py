@@ -4,6 +4,7 @@ world killed, Ctrl-C on launch)."""
 
 import importlib.util
 import json
+import os
 import re
 import signal
 import socket
@@ -419,6 +420,40 @@ def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_pat
     assert r.status.label == "interrupted" and 1.0 <= r.t_end < 300.0
     check = subprocess.run([*CLI, "check", str(out)], capture_output=True, text=True)
     assert check.returncode in (0, 1) and "Traceback" not in check.stderr
+
+
+@pytest.mark.slow
+def test_a_launcher_killed_mid_run_ends_the_run_and_every_node(tmp_path):
+    """SIGKILL of airground launch, which cannot pass it on: the world sees its launcher gone (it passes
+    --launcher), ends the run as on Ctrl-C and writes what has run so far; the other nodes end with it."""
+    port = free_port()
+    out = tmp_path / "deployed"
+    proc = subprocess.Popen([*CLI, "launch", "paper-3", "--out", str(out), "--no-figures", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = launched_line(proc.stderr)
+    nodes = pids(first)
+    progress = Progress(port)
+    try:
+        progress.wait_for(1.0, timeout=300, proc=proc)
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 30.0
+        alive = dict(nodes)
+        while alive and time.monotonic() < deadline:
+            alive = {n: p for n, p in alive.items() if Path(f"/proc/{p}").exists()
+                     and "zombie" not in Path(f"/proc/{p}/status").read_text()}
+            time.sleep(0.1)
+    finally:
+        progress.close()
+        for p in nodes.values():  # never leave a node behind, whatever failed above
+            try:
+                os.kill(p, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert not alive, f"still running 30 s after the launcher was killed: {sorted(alive)}"
+    r = load_result(out)
+    assert r.status.label == "interrupted" and 1.0 <= r.t_end < 300.0
+    assert json.loads((out / "deploy.json").read_text())["stopped_because"] == f"the launcher (pid {proc.pid}) is gone"
 
 
 @pytest.mark.slow

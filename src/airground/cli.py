@@ -476,7 +476,7 @@ def _node(args) -> int:
             from .deploy import world
 
             result = world.run(sc, seed, args.listen, out, args.clock, args.speed, args.prefix, args.wait, args.force,
-                               patience=args.patience, log=_log)
+                               patience=args.patience, log=_log, launcher=args.launcher)
             if not args.no_figures:
                 _write_views(result, out)
             _log(f"world: {sc.name} {result.status.label} at t = {result.t_end:.2f} s; wrote {out}/")
@@ -881,6 +881,9 @@ def build_parser() -> argparse.ArgumentParser:
             r.add_argument("--patience", type=float, default=0.1,
                            help="wall clock: how long to wait for a late UGV command before the robot keeps its last "
                                 "one, s of wall time (the clock slips by the wait); 0: never wait (default 0.1)")
+            r.add_argument("--launcher", type=int, metavar="PID",
+                           help="end the run as Ctrl-C does once the process PID, this node's parent, is gone "
+                                "(airground launch passes its own; default: none)")
         else:
             r.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the world's endpoint")
             r.add_argument("--listen", default="tcp/127.0.0.1:0",

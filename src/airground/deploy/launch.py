@@ -57,7 +57,8 @@ class Launch:
         common = [arg, "--clock", clock, "--prefix", prefix] + ([] if seed is None else ["--seed", str(seed)])
         base = [sys.executable, "-m", "airground.cli", "node"]
         self.cmds = {"world": base + ["world", *common, "--listen", self.endpoint, "--out", str(out), "--speed",
-                                      repr(speed), "--wait", repr(wait), "--patience", repr(patience), "--no-figures"]
+                                      repr(speed), "--wait", repr(wait), "--patience", repr(patience), "--no-figures",
+                                      "--launcher", str(os.getpid())]
                      + (["--force"] if force else [])}
         peer = ["--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0", "--timeout", "20"]
         self.cmds["uav"] = base + ["uav", *common, *peer]

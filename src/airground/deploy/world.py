@@ -26,6 +26,7 @@ Clocks:
 
 import json
 import math
+import os
 import signal
 import threading
 import time
@@ -48,6 +49,7 @@ COUNTERS_WAIT_S = 10.0  # s of wall time the world waits after its STOP for the 
 # (it goes on as soon as all have come)
 LOCKSTEP_PATIENCE = 10.0  # s of wall time the lockstep world waits for a node that is still on the network
 MAX_SAMPLES = 200_000
+LAUNCHER_POLL_S = 0.5  # s of wall time between two looks whether the launcher is still there
 
 
 class World:
@@ -607,16 +609,28 @@ class World:
         self.node.close()
 
 
+def _watch_launcher(world, pid: int) -> None:
+    """End the run as Ctrl-C does once the launcher (the world's parent, pid) is gone, killed for instance:
+    the world then writes what has run so far, and the other nodes end with it. Each node has a session of its
+    own, so no signal to the launcher reaches them."""
+    while os.getppid() == pid:
+        time.sleep(LAUNCHER_POLL_S)
+    world._end_run(f"the launcher (pid {pid}) is gone")
+
+
 def run(sc, seed: int, listen: str, out, clock: str, speed: float, prefix: str, wait: float, force: bool,
-        patience: float = 0.1, log=print):
+        patience: float = 0.1, log=print, launcher: int | None = None):
     """The world node's life: listen, wait for the team, run the mission, end it, write the results; returns
-    the SimResult (or raises DeployError)."""
+    the SimResult (or raises DeployError). launcher: the pid of the airground launch that started it, whose
+    end ends the run (_watch_launcher)."""
     world = World(sc, seed, clock, speed, wire.Keys(prefix), listen, wait, patience, log)
 
     def flag(signum, frame):
         world.stop_flag = True
 
     previous = [signal.signal(sig, flag) for sig in (signal.SIGINT, signal.SIGTERM)]
+    if launcher is not None:
+        threading.Thread(target=_watch_launcher, args=(world, launcher), daemon=True).start()
     try:
         world.warm_up()
         log(f"world: listening on {listen}; waiting for {', '.join(world.team)}")
