@@ -181,13 +181,14 @@ def test_within_the_spacing_test_a_docking_ugv_turns_in_place_to_face_the_target
     assert np.hypot(*(team.pose[0, :2] - start[:2])) < 0.5 * test
 
 
-def _drive(c, start, steps):
-    """UGV 0 of three (the others stand on the circle) from pose start, after the first broadcast: its path
-    (steps + 1, 3) under the parameters c."""
+def _drive_from_behind(spacing, steps):
+    """UGV 0 of three, 3 d_targ out and facing straight away from the target, after the first broadcast;
+    its path (steps + 1, 3) under the given spacing law (the others stand on the circle)."""
     from airground.ugv.kinematics import unicycle_step
 
+    c = ugv_params(SC.replace(**{"formation.spacing": spacing}))
     poses = _on_circle(3)
-    poses[0] = start
+    poses[0] = [3 * D, 0.0, 0.0]
     team = Team(poses, c)
     path = [team.pose[0].copy()]
     for k in range(steps):
@@ -197,12 +198,6 @@ def _drive(c, start, steps):
         team.pose[0] = unicycle_step(*team.pose[0], u1, u2, c["dt"])
         path.append(team.pose[0].copy())
     return np.array(path)
-
-
-def _drive_from_behind(spacing, steps):
-    """UGV 0 of three, 3 d_targ out and facing straight away from the target: its path under the given
-    spacing law (_drive)."""
-    return _drive(ugv_params(SC.replace(**{"formation.spacing": spacing})), [3 * D, 0.0, 0.0], steps)
 
 
 def test_the_even_law_turns_in_place_towards_a_way_behind_it_and_the_papers_law_loops():
@@ -229,30 +224,6 @@ def test_the_reference_robot_runs_at_the_limits_under_the_even_law_and_at_0_9_un
     even = _drive_from_behind("even", 400)
     speed = np.hypot(*np.diff(even[:, :2], axis=0).T) / C["dt"]
     assert 0.99 * SC.ugv.v_max < speed.max() <= SC.ugv.v_max * (1 + 1e-12)
-
-
-def test_the_even_law_steers_to_its_slot_within_the_reference_robots_turn_rate_and_orbits_past_it():
-    """k_lin's default is the spacing law's: 0.5 under the paper's, scenario.EVEN_K_LIN of the reference
-    robot's turn rate under the even law around a fixed target; a file's value wins. Steering at k_lin e
-    towards a slot e away, the reference sees the slot's bearing turn at up to k_lin: a UGV beside its slot,
-    80 degrees off its heading, reaches it under the default, and orbits it at 1.3 times the turn rate
-    (docking only within 5 cm, so that tracking must bring it there)."""
-    from airground.scenario import EVEN_K_LIN, PAPER_K_LIN
-
-    even = SC.replace(**{"coordination.k_lin": None})  # paper-3's file sets the paper's 0.5
-    assert even.replace(**{"formation.spacing": "paper"}).k_lin == PAPER_K_LIN == 0.5
-    assert load_scenario("escort").replace(**{"coordination.k_lin": None}).k_lin == PAPER_K_LIN  # it moves
-    assert even.k_lin == EVEN_K_LIN * SC.ugv.w_max == ugv_params(even)["k_lin"]
-    half = even.replace(**{"tracking.ref_fraction": 0.5, "ugv.w_max": 0.8})
-    assert ugv_params(half)["k_lin"] == pytest.approx(EVEN_K_LIN * 0.5 * 0.8, rel=1e-15)
-    assert ugv_params(half.replace(**{"coordination.k_lin": 2.0}))["k_lin"] == 2.0
-    x, y = D * math.cos(0.3), D * math.sin(0.3)  # 0.3 rad round the circle from its slot, (D, 0)
-    start = [x, y, math.atan2(-y, D - x) + math.radians(80)]
-    near = even.replace(**{"tracking.dock_radius": 0.05})
-    for k_lin, reaches in ((None, True), (1.3 * SC.ugv.w_max, False)):
-        c = ugv_params(near if k_lin is None else near.replace(**{"coordination.k_lin": k_lin}))
-        miss = np.hypot(*(_drive(c, start, 3000)[-1000:, :2] - [D, 0.0]).T)  # its last 10 of 30 s
-        assert (miss.max() < 0.005) if reaches else (miss.min() > 0.05), (k_lin, miss.min(), miss.max())
 
 
 def test_coord_to_park_only_with_the_flag_on_the_slot():

@@ -46,8 +46,8 @@ def test_ugvs_that_hear_nobody_believe_they_are_done_but_the_world_says_stalled(
 
 
 # Runs that last longer than the stall window. failure with R2 failing at 25 s instead of 20: the built-in
-# ends DONE at 27.5 s, inside the window, and this one at 33.4 s. even-50 with UGVs at 0.8 m/s: the built-in
-# ends at 28.5 s, this one at 34.3 s.
+# ends DONE at 27.5 s, inside the window, and this one at 32.5 s. even-50 with UGVs at 0.8 m/s: the built-in
+# ends at 29.8 s, this one at 35.4 s.
 @pytest.mark.parametrize("name,changes", [("paper-3", {}), ("even-50", {"ugv.v_max": 0.8}),
                                           ("failure", {"failures": [{"ugv": "R2", "at": 25.0}]}),
                                           ("moving-target", {})])

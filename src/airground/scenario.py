@@ -89,9 +89,7 @@ class Formation:
 
 @dataclass(frozen=True)
 class Coordination:
-    k_lin: float | None = key(None, "gain of eqs 1-2, 1/s; default 0.5 under the paper's law or for a moving target, "
-                              "else 0.9 of the reference robot's turn rate (tracking.ref_fraction ugv.w_max) "
-                              "(docs/design.md)", gt=0)
+    k_lin: float = key(0.5, "gain of eqs 1-2, 1/s", gt=0)
     eps: float = key(0.05, "regulariser of the adaptive coefficients k_VL, k_neigh", gt=0)
 
 
@@ -124,16 +122,6 @@ class UGV:
 # that lags behind it only arrives a little later), which took the median of 500 random teams from 1.45 to
 # 1.36 t_bound (docs/design.md, "The even law: docking onto the slot").
 REF_FRACTION = {"paper": 0.9, "even": 1.0}
-
-# The gain k_lin of eqs 1-2 when the file sets none: the paper's 0.5 1/s under its law and for a moving target
-# (at 0.94 1/s the moving-target built-in ended 0.103 % off the even polygon); under the even law around a
-# fixed target, EVEN_K_LIN of the reference robot's turn rate. Steering at k_lin e towards a point e away, the
-# reference robot sees the point's bearing turn at up to k_lin (when it passes beside it); past its own turn
-# rate it cannot keep up and orbits the point. Just under that bound the median of 500 random teams went from
-# 1.36 to 1.21 t_bound; at 1.15 times the bound one team orbited (docs/design.md, "The even law: docking onto
-# the slot").
-PAPER_K_LIN = 0.5
-EVEN_K_LIN = 0.9
 
 
 @dataclass(frozen=True)
@@ -359,15 +347,6 @@ class Scenario:
         if self.tracking.ref_fraction is not None:
             return self.tracking.ref_fraction
         return REF_FRACTION[self.formation.spacing]
-
-    @property
-    def k_lin(self) -> float:
-        """The gain of eqs 1-2, 1/s: the file's, or the spacing law's default (PAPER_K_LIN, EVEN_K_LIN)."""
-        if self.coordination.k_lin is not None:
-            return self.coordination.k_lin
-        if self.formation.spacing == "paper" or self.target.moves:
-            return PAPER_K_LIN
-        return EVEN_K_LIN * self.ref_fraction * self.ugv.w_max
 
     @property
     def ugv_names(self) -> list[str]:

@@ -78,10 +78,9 @@ def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
     """Even spacing (our design): towards the circle of radius d_targ around the known target (eq 1) and
     along it towards the robot's slot (index.build_slots, from the received positions), k_lin d_targ times
     the angle to the slot. Every robot steers to the same even polygon, so the angular errors all decay at
-    the rate k_lin whatever the team size, and the robots keep their order around the circle. (k_lin below
-    the reference robot's turn rate, scenario.EVEN_K_LIN: the slot's bearing seen from the reference turns at
-    up to k_lin, and faster than the reference can turn it would orbit the slot. Close in, the UGV docks onto
-    its slot instead: brain.ugv, ugv.control.dock_law.)
+    the rate k_lin whatever the team size, and the robots keep their order around the circle. (Not faster:
+    at full speed the reference robot turns on a circle of about v_max / w_max and would orbit a slot
+    nearer than that. Close in, the UGV docks onto its slot instead: brain.ugv, ugv.control.dock_law.)
 
     Returns (vx, vy, d_i2VL, spaced): spaced when the robot is closer to its slot's point on the circle than
     tol_scale parking.gap_tol of the arc between two slots, 2 pi d_targ / m, m the robots in the slots (those

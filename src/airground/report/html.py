@@ -54,7 +54,7 @@ def _parameters(sc, s: dict) -> str:
             ("target T (m)", f"({sc.target.position[0]:g}, {sc.target.position[1]:g})"),
             ("d_targ (m)", f"{sc.formation.d_targ:g}"), ("d_neigh (m)", f"{sc.d_neigh:.3f}"),
             ("d_relax (m)", f"{sc.formation.d_relax:g}"), ("spacing law", sc.formation.spacing),
-            ("k_lin (1/s)", f"{sc.k_lin:g}"), ("collision avoidance", sc.avoidance.method),
+            ("k_lin (1/s)", f"{sc.coordination.k_lin:g}"), ("collision avoidance", sc.avoidance.method),
             ("UGV v_max (m/s), w_max (rad/s)", f"{sc.ugv.v_max:g}, {sc.ugv.w_max:.4g}"),
             ("UAV start (m)", "(" + ", ".join(f"{v:g}" for v in sc.uav.position) + ")"),
             ("UAV altitude (m), parameters", f"{sc.uav.altitude:g}, {sc.uav.params}"),
