@@ -70,6 +70,15 @@ def paper_sweep_team(n: int, seed: int, spacing: str = "paper", duration: float 
     }, f"paper sweep team n={n} seed={seed}")
 
 
+def alive(pid: int) -> bool:
+    """Whether process pid is running (Linux /proc): false once it has ended, a zombie included."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
 def wait_for_cpu(pid: int, seconds: float, timeout: float = 300.0) -> None:
     """Wait until process pid has used this much CPU time (Linux /proc): past its imports and the loading of
     the compiled kernels, however loaded the machine is."""

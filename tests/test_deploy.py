@@ -30,6 +30,7 @@ from airground.brain.records import (
     new_record,
 )
 from airground.sim.io import load_result, save_result
+from helpers import alive
 
 pytestmark = [pytest.mark.skipif(importlib.util.find_spec("zenoh") is None,
                                  reason="needs the extra 'deploy' (eclipse-zenoh)"),
@@ -414,7 +415,7 @@ def test_ctrl_c_on_launch_stops_every_node_and_leaves_an_interrupted_run(tmp_pat
     assert "terminating" not in stderr  # every node ended by itself once the world had stopped
     assert took < 15.0
     for pid in pids(first).values():
-        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+        assert not alive(pid)
     assert stdout.startswith("paper-3: interrupted at t = ")
     r = load_result(out)
     assert r.status.label == "interrupted" and 1.0 <= r.t_end < 300.0
@@ -438,10 +439,9 @@ def test_a_launcher_killed_mid_run_ends_the_run_and_every_node(tmp_path):
         proc.kill()
         proc.wait()
         deadline = time.monotonic() + 30.0
-        alive = dict(nodes)
-        while alive and time.monotonic() < deadline:
-            alive = {n: p for n, p in alive.items() if Path(f"/proc/{p}").exists()
-                     and "zombie" not in Path(f"/proc/{p}/status").read_text()}
+        running = dict(nodes)
+        while running and time.monotonic() < deadline:
+            running = {n: p for n, p in running.items() if alive(p)}
             time.sleep(0.1)
     finally:
         progress.close()
@@ -450,7 +450,7 @@ def test_a_launcher_killed_mid_run_ends_the_run_and_every_node(tmp_path):
                 os.kill(p, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-    assert not alive, f"still running 30 s after the launcher was killed: {sorted(alive)}"
+    assert not running, f"still running 30 s after the launcher was killed: {sorted(running)}"
     r = load_result(out)
     assert r.status.label == "interrupted" and 1.0 <= r.t_end < 300.0
     assert json.loads((out / "deploy.json").read_text())["stopped_because"] == f"the launcher (pid {proc.pid}) is gone"

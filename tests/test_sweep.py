@@ -21,7 +21,7 @@ from airground.sweep import (
     run_one,
     run_sweep,
 )
-from helpers import repo_module
+from helpers import alive, repo_module
 
 # 2 team sizes x 2 seeds; even spacing finishes in about 40 s of simulated time (a few ms per run).
 SMALL = """
@@ -358,14 +358,6 @@ def _workers_of(pid: int) -> list[int]:
     return out
 
 
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
 def test_the_workers_of_a_sweep_end_with_their_parent(tmp_path, how):
@@ -393,9 +385,9 @@ def test_the_workers_of_a_sweep_end_with_their_parent(tmp_path, how):
         if how == "SIGTERM":
             assert p.returncode == 130 and "Traceback" not in err, err
         deadline = time.monotonic() + 20
-        while any(map(_alive, workers)) and time.monotonic() < deadline:
+        while any(map(alive, workers)) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not any(map(_alive, workers))
+        assert not any(map(alive, workers))
     finally:
         if p.poll() is None:
             p.kill()

@@ -86,8 +86,7 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
 
 
 # What the README's figure compares: the law before and after its last change (--labels to name others).
-LABELS = ("before (dock_gain 2 /s)",
-          "after (dock_gain 3 /s)")
+LABELS = ("before (dock_gain 2 /s)", "after (dock_gain 3 /s)")
 
 
 def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:
