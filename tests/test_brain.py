@@ -143,8 +143,20 @@ def test_every_broadcast_reports_where_the_target_is_at_its_send_time(name):
 def test_silence_longer_than_the_timeout_means_gone():
     valid = np.zeros(3, dtype=np.bool_)
     sent = np.array([9.5, 8.9, -1.0])  # R2 silent for 1.1 s, R3 never heard from
-    assert heard(sent, 10.0, valid, 1.0) == 1 and list(valid) == [True, False, False]
-    assert heard(np.array([-1.0, -1.0]), 0.5, np.zeros(2, dtype=np.bool_), 1.0) == 2  # at the start all count
+    every = np.arange(3)
+    assert heard(sent, 10.0, valid, 1.0, every) == 1 and list(valid) == [True, False, False]
+    assert heard(np.array([-1.0, -1.0]), 0.5, np.zeros(2, dtype=np.bool_), 1.0, every[:2]) == 2  # at the start, all
+
+
+def test_rows_an_inbox_does_not_list_hold_nothing_and_count_as_such():
+    """An inbox that lists only some rows (where the medium limits the range) counts the others as holding
+    nothing: in the team until the timeout, then gone; never valid, parked or in the slots."""
+    sent = np.array([9.5, -1.0, 9.8, -1.0, -1.0])
+    for t, want in ((0.5, 5), (10.0, 2)):
+        full, part = np.zeros(5, dtype=np.bool_), np.zeros(5, dtype=np.bool_)
+        t0 = sent.copy() if t > 1 else np.array([0.2, -1.0, 0.4, -1.0, -1.0])
+        assert heard(t0, t, full, 1.0, np.arange(5)) == heard(t0, t, part, 1.0, np.array([0, 2])) == want
+        assert list(full) == list(part)
 
 
 def test_even_law_parks_only_facing_the_target():

@@ -110,7 +110,8 @@ def _circle(n, r, offsets=None):
 
 def _slots(pos, centre=(0.0, 0.0), valid=None):
     slots = empty_slots(len(pos))
-    build_slots(centre[0], centre[1], pos, np.ones(len(pos), bool) if valid is None else valid, slots)
+    build_slots(centre[0], centre[1], pos, np.ones(len(pos), bool) if valid is None else valid, np.arange(len(pos)),
+                slots)
     return slots
 
 

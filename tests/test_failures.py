@@ -98,7 +98,7 @@ def test_the_even_slots_turn_clear_of_silent_ugvs_to_the_end_nearest_rank_0(seed
     sent = np.full(m + n_silent, 5.0)
     valid = np.r_[np.ones(m, bool), np.zeros(n_silent, bool)]
     slots = empty_slots(m + n_silent)
-    build_slots(0.0, 0.0, pos, valid, slots)
+    build_slots(0.0, 0.0, pos, valid, np.arange(len(pos)), slots)
     phi = slots[3][2]
     # Silent UGVs stopped just inside the circle, beside (the first within 0.1 rad of) a slot.
     for q in range(n_silent):
@@ -106,7 +106,7 @@ def test_the_even_slots_turn_clear_of_silent_ugvs_to_the_end_nearest_rank_0(seed
         pos[m + q] = (d - 0.4) * math.cos(a), (d - 0.4) * math.sin(a)
     before = _slot_points(slots, d)
     assert min(np.hypot(*(before - pos[m]).T)) < clear  # the slots as built would hold a robot short
-    keep_clear(slots, pos, sent, valid, d, clear)
+    keep_clear(slots, pos, sent, valid, np.arange(len(pos)), d, clear)
     tau = slots[3][2] - phi
     for q in range(n_silent):
         assert min(np.hypot(*(_slot_points(slots, d) - pos[m + q]).T)) >= clear - 1e-9
@@ -125,9 +125,9 @@ def test_the_even_slots_turn_clear_of_silent_ugvs_to_the_end_nearest_rank_0(seed
     assert min(abs((tau - e + delta / 2) % delta - delta / 2) for e in ends) < 1e-4  # tau is an end
     # Nothing turns without a silent UGV, nor for one far from the circle.
     slots2 = empty_slots(m + n_silent)
-    build_slots(0.0, 0.0, pos, valid, slots2)
+    build_slots(0.0, 0.0, pos, valid, np.arange(len(pos)), slots2)
     pos[m:] = 20.0
-    keep_clear(slots2, pos, sent, valid, d, clear)
+    keep_clear(slots2, pos, sent, valid, np.arange(len(pos)), d, clear)
     assert slots2[3][2] == phi
 
 
@@ -150,8 +150,8 @@ def test_the_turned_slots_hold_while_the_other_survivor_closes_in():
                         [silent[0][0] * math.cos(silent[0][1]), silent[0][0] * math.sin(silent[0][1])],
                         [1.75 * math.cos(b4), 1.75 * math.sin(b4)]])
         slots = empty_slots(4)
-        build_slots(0.0, 0.0, pos, valid, slots)
-        keep_clear(slots, pos, sent, valid, d, clear)
+        build_slots(0.0, 0.0, pos, valid, np.arange(len(pos)), slots)
+        keep_clear(slots, pos, sent, valid, np.arange(len(pos)), d, clear)
         turned.append(slots[3][2])
         assert min(np.hypot(*(_slot_points(slots, d) - pos[2]).T)) >= clear - 1e-9
     assert np.ptp(turned) < 1e-12  # R4's slot is where it was, whichever way R4 has come
@@ -176,7 +176,7 @@ def test_where_no_turn_keeps_clear_the_slots_keep_as_far_as_they_can(seed):
     sent = np.full(m + 2, 5.0)
     valid = np.r_[np.ones(m, bool), np.zeros(2, bool)]
     slots = empty_slots(m + 2)
-    build_slots(0.0, 0.0, pos, valid, slots)
+    build_slots(0.0, 0.0, pos, valid, np.arange(len(pos)), slots)
     phi = slots[3][2]
 
     def nearest_silent(turn):
@@ -186,7 +186,7 @@ def test_where_no_turn_keeps_clear_the_slots_keep_as_far_as_they_can(seed):
     turns = np.linspace(-math.pi / m, math.pi / m, 4001)
     best = max(nearest_silent(t) for t in turns)
     assert best < clear  # no turn clears them both
-    keep_clear(slots, pos, sent, valid, d, clear)
+    keep_clear(slots, pos, sent, valid, np.arange(len(pos)), d, clear)
     assert nearest_silent(slots[3][2] - phi) >= best - 1e-6
 
 

@@ -13,9 +13,11 @@ from airground.network.links import (
     keep_silent,
     link_delay,
     lost,
+    new_link_scratch,
     new_ring,
     publish,
     receive_links,
+    senders_grid,
     track_moves,
 )
 from airground.scenario import delay_steps
@@ -32,27 +34,41 @@ def _row(j, k, moving):
 
 
 def _received_run(n, steps, loss=0.0, jitter=0.0, reach=math.inf, delay=0.1, seed=0, timeout=1.0, moving=False,
-                  silent=lambda j, k: False):
+                  silent=lambda j, k: False, sparse=False):
     """Drive links.receive_links for steps, UGVs sending every step (but when silent(j, k)), with the ring the
     engine keeps (it covers the timeout); return the step each receiver's newest message from each sender was
-    sent at, -1 none, at every step (steps, n, n)."""
+    sent at, -1 none, at every step (steps, n, n). sparse: through the senders' grid, as the engine does with
+    a range limit, each receiver starting from an empty inbox; its rows listed must be ascending, and the
+    others stay empty."""
     c = new_record(LINK_PARAMS, dt=DT, ugv_delay=delay, loss=loss, jitter=jitter, ugv_range=reach,
                    ugv_delay_steps=delay_steps(delay, DT))
     n_slots = max(delay_steps(delay + jitter, DT) + 1, delay_steps(timeout, DT) + 2)
-    ring, moved = new_ring(n_slots, n), np.zeros(n_slots)
+    ring, lk = new_ring(n_slots, n), new_link_scratch(1, n, n_slots)
     pos, phase, team, sent = np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+    rows = np.zeros(n, np.int64)
     out = np.empty((steps, n, n), dtype=np.int64)
+    listed = 0
     for k in range(steps):
         for j in range(n):
             if silent(j, k):
                 keep_silent(ring, k, j)
             else:
                 publish(ring, k, k * DT, j, *_row(j, k, moving), 0, n)
-        track_moves(k, ring.pos, moved)
+        track_moves(k, ring.pos, ring.t, lk.moved, lk.hist)
+        if sparse:
+            senders_grid(k, ring.pos, lk.moved, reach, lk.everyone, lk.senders)
         for i in range(n):
-            receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, moved, seed, DT, c["ugv_delay_steps"], loss,
-                          delay, jitter, reach, pos, phase, team, sent)
+            sent[:] = -1.0
+            m = receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist, seed, DT,
+                              c["ugv_delay_steps"], loss, delay, jitter, reach, lk.senders, sparse, pos, phase, team,
+                              sent, rows)
+            assert list(rows[:m]) == sorted(set(rows[:m])) and i in rows[:m]
+            assert sparse or m == n
+            assert np.all(sent[np.setdiff1d(np.arange(n), rows[:m])] == -1.0)
+            listed += m
             out[k, i] = np.where(sent >= 0, np.round(sent / DT), -1)
+    if sparse and not moving:
+        assert listed < steps * n * n  # the senders far out of range were never looked at
     return out
 
 
@@ -107,6 +123,8 @@ def test_stateless_inboxes_are_the_stateful_ones_wherever_a_receiver_counts_a_se
                dict(loss=0.5, reach=10.0, delay=0.0)):
         args = dict(kw, moving=True, silent=silent, seed=3)
         new, old = _received_run(5, 600, timeout=timeout, **args), _stateful_run(5, 600, **args)
+        # Through the senders' grid (a range limit), the same inboxes.
+        assert np.array_equal(_received_run(5, 600, timeout=timeout, sparse=True, **args), new), kw
         k = np.arange(600)[:, None, None]
         counted = (old >= 0) & ((k - old) * DT <= timeout + 1e-9)
         assert np.array_equal(new[counted], old[counted]), kw
@@ -140,6 +158,7 @@ def test_loss_rate_and_range():
     assert abs((fresh > 0).mean() - 0.7) < 0.03
     far = _received_run(3, 50, reach=15.0)  # UGVs 10 m apart: neighbours hear each other, the ends do not
     assert far[-1, 0, 1] >= 0 and far[-1, 0, 2] == -1 and far[-1, 2, 0] == -1 and far[-1, 1, 2] >= 0
+    assert np.array_equal(_received_run(3, 50, reach=15.0, sparse=True), far)
 
 
 def test_seeded_links_repeat_bit_for_bit_and_other_seeds_differ():

@@ -42,7 +42,8 @@ def _cell(v, v0, h):
 
 @kernel
 def sort_rows(raw, order):
-    """Sort order (a permutation of the rows) by (raw[row], row), in place.
+    """Sort order (distinct rows of raw: all of them, or the rows an inbox holds) by (raw[row], row), in
+    place.
 
     Robots move little between steps, so last step's order is nearly sorted: insertion sort finishes in
     about N moves. When it would take more than 4 N, a full stable sort takes over. Either way the result
@@ -59,10 +60,11 @@ def sort_rows(raw, order):
             m -= 1
             moves += 1
             if moves > budget:
-                order[m + 1] = j  # a permutation again, then sort it all
-                srt = np.argsort(raw, kind="mergesort")
+                order[m + 1] = j  # the same rows again, then sort them all: by row, then stably by raw
+                rows = np.sort(order)
+                srt = np.argsort(raw[rows], kind="mergesort")
                 for q in range(n):
-                    order[q] = srt[q]
+                    order[q] = rows[srt[q]]
                 return
         order[m + 1] = j
 
@@ -232,30 +234,30 @@ def in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
 
 
 @kernel
-def build_slots(cx, cy, pos, valid, slots):
-    """The even slots on a circle around (cx, cy) for the valid rows of pos (N, 2), into slots = (rank,
-    order, bearing, meta) from empty_slots.
+def build_slots(cx, cy, pos, valid, rows, slots):
+    """The even slots on a circle around (cx, cy) for the valid rows of pos (N, 2) among rows (those an
+    inbox may hold: brain.inbox.Inbox.rows), into slots = (rank, order, bearing, meta) from empty_slots.
 
     rank[j]: place of robot j in the counter-clockwise order of bearings, counted from the valid robot of
-    lowest index (-1 if not valid); meta = [cx, cy, phi, m, 1] with m the number of valid robots and phi
-    the circular mean of bearing_j - 2 pi rank_j / m. The slot of robot j is phi + 2 pi rank_j / m: the even
-    m-gon nearest (in the mean) to where the robots are, keeping their order around the circle. Every robot
-    that received the same messages computes the same slots. order holds last call's order (a permutation
-    of the rows), so the sort is nearly done already."""
+    lowest index (-1 if not valid; the rows not in rows must hold -1 already); meta = [cx, cy, phi, m, 1]
+    with m the number of valid robots and phi the circular mean of bearing_j - 2 pi rank_j / m. The slot of
+    robot j is phi + 2 pi rank_j / m: the even m-gon nearest (in the mean) to where the robots are, keeping
+    their order around the circle. Every robot that received the same messages computes the same slots.
+    order[:len(rows)] holds the same rows in last call's order, so the sort is nearly done already."""
     rank, order, bearing, meta = slots
-    n = pos.shape[0]
     first = -1
     m = 0
-    for j in range(n):
+    for q in range(rows.shape[0]):
+        j = rows[q]
         rank[j] = -1
         if valid[j]:
             bearing[j] = math.atan2(pos[j, 1] - cy, pos[j, 0] - cx)
             m += 1
-            if first < 0:
+            if first < 0 or j < first:
                 first = j
         else:
             bearing[j] = math.inf
-    sort_rows(bearing, order)
+    sort_rows(bearing, order[:rows.shape[0]])
     k0 = 0
     for k in range(m):
         if order[k] == first:
@@ -291,7 +293,7 @@ def fell_silent(sent, valid, j):
 
 
 @kernel
-def keep_clear(slots, pos, sent, valid, d, clear):
+def keep_clear(slots, pos, sent, valid, rows, d, clear):
     """Turn the even slots of build_slots (on the circle of radius d) so that no slot lies within clear of
     a robot that fell silent (sent[j] >= 0: a message is held, and it is not valid: too old): a failed
     robot stands where it stopped for ever, and a slot beside it would hold its robot short, braking, and
@@ -305,24 +307,24 @@ def keep_clear(slots, pos, sent, valid, d, clear):
     if m < 1:
         return
     n_silent = 0
-    for j in range(pos.shape[0]):
-        if fell_silent(sent, valid, j):
+    for q in range(rows.shape[0]):
+        if fell_silent(sent, valid, rows[q]):
             n_silent += 1
     if n_silent == 0:
         return
     ref = 0.0  # the bearing of the robot of rank 0
-    for j in range(pos.shape[0]):
-        if rank[j] == 0:
-            ref = bearing[j]
+    for q in range(rows.shape[0]):
+        if rank[rows[q]] == 0:
+            ref = bearing[rows[q]]
     lo = np.empty(n_silent)
     length = np.empty(n_silent)
-    best = _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length)
+    best = _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length)
     if best == math.inf:
         low, high = 0.0, clear  # no clearance at all: every turn keeps it, the first of them no turn
         best = 0.0
         for _ in range(40):
             mid = 0.5 * (low + high)
-            tau = _clear_turn(meta, ref, pos, sent, valid, d, mid, lo, length)
+            tau = _clear_turn(meta, ref, pos, sent, valid, rows, d, mid, lo, length)
             if tau < math.inf:
                 low, best = mid, tau
             else:
@@ -331,9 +333,9 @@ def keep_clear(slots, pos, sent, valid, d, clear):
 
 
 @kernel
-def _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length):
+def _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length):
     """The turn of the slots (meta of build_slots) that keeps every slot at least clear from every silent
-    robot (keep_clear), or inf when there is none: 0 if it clears them, else the end of an arc of clearing
+    robot among rows (keep_clear), or inf when there is none: 0 if it clears them, else the end of an arc of clearing
     turns that brings the slot of rank 0 nearest to bearing ref, its robot's. lo, length: scratch, one per
     silent robot.
 
@@ -352,7 +354,8 @@ def _clear_turn(meta, ref, pos, sent, valid, d, clear, lo, length):
     cx, cy, phi = meta[0], meta[1], meta[2]
     delta = 2.0 * math.pi / m
     q = 0
-    for j in range(pos.shape[0]):
+    for r in range(rows.shape[0]):
+        j = rows[r]
         if not fell_silent(sent, valid, j):
             continue
         r = math.hypot(pos[j, 0] - cx, pos[j, 1] - cy)

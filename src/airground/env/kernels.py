@@ -34,7 +34,7 @@ Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # distance of each UGV to its nearest other one (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
 _MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard",
-           "decide_path")
+           "rows", "decide_path")
 assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
 Extras = namedtuple("Extras", "phi slots who sensed near valid dist alive waypoints nearest")
 
@@ -103,13 +103,14 @@ def _frame(dx, dy, c, s):
 def _received(medium, per_link, cl, k, i):
     """What UGV i received at its last decision (control step k - 1): the newest status message of each
     sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none). Per-link: made again from the ring,
-    into the first scratch row (valid until the next call). cl: the link parameters (network.links)."""
+    every row, into the first scratch row (valid until the next call; observe_team empties it again, as the
+    engine expects it). cl: the link parameters (network.links)."""
     ring = medium.ring
     if per_link:
         lk = medium.links
-        receive_links(k - 1, i, ring.pos, ring.phase, ring.team, ring.t, lk.moved, medium.seed, cl.dt,
-                      cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.pos[0], lk.phase[0],
-                      lk.team[0], lk.t[0])
+        receive_links(k - 1, i, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist, medium.seed, cl.dt,
+                      cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.senders, False,
+                      lk.pos[0], lk.phase[0], lk.team[0], lk.t[0], lk.rows[0])
         return lk.pos[0], lk.phase[0], lk.t[0]
     slot = received_slot(k - 1, cl.ugv_delay_steps, ring.t.shape[0]) if k > 0 else -1
     if slot < 0:
@@ -146,12 +147,12 @@ def _next_nearest(d, ids, m, last_d, last_j):
 
 
 @kernel
-def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, sgrid, near, valid, dist, obstacles,
-                   p, out):
+def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, rows, sensed, sgrid, near, valid, dist,
+                   obstacles, p, out):
     """Agent i's observation at time t into out (D,): what its brain knows (mem: its memory record; pos,
-    phase, sent: what it received at its last decision, at t_decided) and senses (the engine's sensor over
-    sensed (N, 4), grid sgrid) (module OWN .. OBSTACLE); valid (N,) and dist (N,) are scratch. Returns the
-    distance to its nearest sensed robot."""
+    phase, sent: what it received at its last decision, at t_decided, in every one of rows) and senses (the
+    engine's sensor over sensed (N, 4), grid sgrid) (module OWN .. OBSTACLE); valid (N,) and dist (N,) are
+    scratch. Returns the distance to its nearest sensed robot."""
     x, y, psi = pose[i, 0], pose[i, 1], pose[i, 2]
     cs_ = math.cos(psi)
     sn = math.sin(psi)
@@ -181,7 +182,7 @@ def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, s
     out[q + 1] = t / p.duration
     q += 2
     # Received status messages: the k_msg nearest valid senders other than itself, by received position.
-    heard(sent, t_decided, valid, c.ugv_timeout)
+    heard(sent, t_decided, valid, c.ugv_timeout, rows)
     for j in range(pos.shape[0]):
         dist[j] = math.hypot(pos[j, 0] - x, pos[j, 1] - y) if j != i and valid[j] else math.inf
     taken = 0
@@ -250,9 +251,10 @@ def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, sensed, s
 
 
 @kernel
-def _potentials(tx, ty, pose, mem, c, alive, slots, who, dist, slot_dist):
+def _potentials(tx, ty, pose, mem, c, alive, rows, slots, who, dist, slot_dist):
     """Distances of every working UGV to the circle around the true target (tx, ty) and to its even slot
-    (the one of build_slots around it, by the UGVs' order of bearings); who[rank] the UGV of each slot.
+    (the one of build_slots around it, by the UGVs' order of bearings; rows: every UGV); who[rank] the UGV of
+    each slot.
     Returns (m, d_neigh): how many work, and their desired neighbour distance."""
     n = pose.shape[0]
     m = 0
@@ -260,7 +262,7 @@ def _potentials(tx, ty, pose, mem, c, alive, slots, who, dist, slot_dist):
         alive[i] = mem[i].phase != FAILED
         if alive[i]:
             m += 1
-    build_slots(tx, ty, pose[:, :2], alive, slots)
+    build_slots(tx, ty, pose[:, :2], alive, rows, slots)
     rank = slots[0]
     phi = slots[3][2]
     for i in range(n):
@@ -323,12 +325,14 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
     for i in range(n):
         if per_link:
             pos, phase, sent = _received(medium, per_link, cl, k, i)
-        nearest[i] = _observe_agent(i, t, t_decided, pose, u, mem[i], c, pos, phase, sent, sensed, sgrid, near, valid,
-                                    ex.dist, obstacles, p, obs[i])
+        nearest[i] = _observe_agent(i, t, t_decided, pose, u, mem[i], c, pos, phase, sent, medium.rows, sensed, sgrid,
+                                    near, valid, ex.dist, obstacles, p, obs[i])
+    if per_link:
+        medium.links.t[0][:] = -1.0  # the engine's per-link scratch holds nothing between receivers
     dist = np.empty(n)
     slot_dist = np.empty(n)
     tx, ty = target_now(t, ex.waypoints, team.cu[0])
-    m, d_neigh = _potentials(tx, ty, pose, mem, c, alive, slots, who, dist, slot_dist)
+    m, d_neigh = _potentials(tx, ty, pose, mem, c, alive, medium.rows, slots, who, dist, slot_dist)
     status = st.status
     ended = status != RUNNING
     elapsed = t - t_before
@@ -427,7 +431,7 @@ def command(world, u):
 def _with_seed(m, seed):
     """The medium m with another seed for its link draws (the same arrays)."""
     return Medium(m.ring, m.links, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard,
-                  m.decide_path)
+                  m.rows, m.decide_path)
 
 
 @kernel

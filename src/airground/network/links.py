@@ -16,7 +16,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..coordination.index import empty_grid, empty_slots
+from ..coordination.index import _cells_around, _members, build_grid, empty_grid, empty_slots
 from ..jit import kernel
 
 LINK_PARAMS = np.dtype([
@@ -147,12 +147,35 @@ def received_slot(k, delay_steps, n_slots):
 
 
 @kernel
-def newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach):
-    """The step at which j sent the newest of its messages in the ring (ring_pos, ring_t: Ring columns) that
-    has reached receiver i by control step k, or -1. A message reaches i unless it was lost on the link or
-    i and j were farther apart than reach when it was sent, at its send time + base + a jitter draw; a
-    receiver always hears itself, without loss or jitter. loss_hash, delay_hash: link_hash of the link's two
-    kinds of draw.
+def _last_in_reach(apart, lo, hi, travel, i, j, reach):
+    """The newest step s in (lo, hi) at which i and j may have been within reach, or lo: their distance then
+    is at least apart + travel[i, s] + travel[j, s] (track_moves), which only shrinks the older s is, so the
+    steps where it exceeds reach are the newest ones, found by bisection. NaN counts as within reach."""
+    n_slots = travel.shape[1]
+    if not apart + travel[i, (hi - 1) % n_slots] + travel[j, (hi - 1) % n_slots] > reach:
+        return hi - 1
+    hi -= 1  # apart at hi exceeds reach; lo is past the ring, or apart there does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if apart + travel[i, mid % n_slots] + travel[j, mid % n_slots] > reach:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+@kernel(_nrt=False)
+def newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach):
+    """The step at which j sent the newest of its messages in the ring (ring_t: Ring.t; hist: the ring by
+    sender, track_moves, which a range limit reads) that has reached receiver i by control step k, or -1. A
+    message reaches i unless it was lost on the link or i and j were farther apart than reach when it was
+    sent, at its send time + base + a jitter draw; a receiver always hears itself, without loss or jitter.
+    loss_hash, delay_hash: link_hash of the link's two kinds of draw.
+
+    With a range limit the messages sent while i and j were surely too far apart are not looked at: from a
+    step at which they were apart by d, the older steps where d less how far each has moved in between
+    (travel, track_moves) still exceeds reach (_last_in_reach). Pairs out of range, now or for a while,
+    cost a few looks instead of one per message.
 
     This is the whole per-link state: keeping, step after step, the newest arrival that is newer than the one
     held gives the same message, since every message arrives within the ring's length of its sending and is
@@ -164,71 +187,140 @@ def newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_s
     oldest = max(k - n_slots, -1)
     if newest <= oldest:
         return -1
-    slot = newest % n_slots
     now = k * dt + 1e-9
-    for s in range(newest, oldest, -1):
-        if ring_t[slot, j] == s * dt:  # else j sent nothing at step s
-            if i == j:
-                return s
-            if not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
-                # (a range check against an unlimited range can only fail on NaN, which it lets through)
-                if reach == math.inf or not (math.hypot(ring_pos[slot, i, 0] - ring_pos[slot, j, 0],
-                                                        ring_pos[slot, i, 1] - ring_pos[slot, j, 1]) > reach):
+    if reach == math.inf or i == j:
+        # Every message is in range (a range check can only fail on NaN, which it lets through).
+        slot = newest % n_slots
+        for s in range(newest, oldest, -1):
+            if ring_t[slot, j] == s * dt:  # else j sent nothing at step s
+                if i == j:
+                    return s
+                if not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
                     delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
                     if not (s * dt + delay > now):
                         return s
-        slot = slot - 1 if slot > 0 else n_slots - 1
+            slot = slot - 1 if slot > 0 else n_slots - 1
+        return -1
+    hpos, ht, travel = hist
+    margin = 1e-9 * (1.0 + reach)  # for the rounding of the distances and the travel
+    cur = k % n_slots
+    d = math.hypot(hpos[i, cur, 0] - hpos[j, cur, 0], hpos[i, cur, 1] - hpos[j, cur, 1])
+    s = _last_in_reach(d - travel[i, cur] - travel[j, cur] - margin, oldest, newest + 1, travel, i, j, reach)
+    while s > oldest:
+        slot = s % n_slots
+        if ht[j, slot] == s * dt:  # else j sent nothing at step s
+            d = math.hypot(hpos[i, slot, 0] - hpos[j, slot, 0], hpos[i, slot, 1] - hpos[j, slot, 1])
+            if d > reach:
+                s = _last_in_reach(d - travel[i, slot] - travel[j, slot] - margin, oldest, s, travel, i, j, reach)
+                continue
+            delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
+            if not (s * dt + delay > now) and not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
+                return s
+        s -= 1
     return -1
 
 
 @kernel
-def track_moves(k, ring_pos, moved):
+def track_moves(k, ring_pos, ring_t, moved, hist):
     """moved[k % R]: the farthest any UGV's message of step k lies from its message of step k - 1, m (0 at
-    k = 0). Their sum over the ring bounds how far a UGV has moved since any message the ring holds."""
+    k = 0). Their sum over the ring bounds how far a UGV has moved since any message the ring holds.
+    hist = (pos (N, R, 2), t (N, R), travel (N, R)): the ring by sender, so that one link's messages lie
+    together (pos, t: Ring columns transposed), and how far UGV j's messages have moved in all to step k,
+    travel[j, k % R], m: the difference of two steps is how far it moved between them."""
+    hpos, ht, travel = hist
     slot = k % moved.shape[0]
+    prev = (k - 1) % ring_pos.shape[0]
     best = 0.0
-    if k > 0:
-        prev = (k - 1) % ring_pos.shape[0]
-        cur = k % ring_pos.shape[0]
-        for j in range(ring_pos.shape[1]):
-            d = math.hypot(ring_pos[cur, j, 0] - ring_pos[prev, j, 0], ring_pos[cur, j, 1] - ring_pos[prev, j, 1])
+    for j in range(ring_pos.shape[1]):
+        hpos[j, slot, 0] = ring_pos[slot, j, 0]
+        hpos[j, slot, 1] = ring_pos[slot, j, 1]
+        ht[j, slot] = ring_t[slot, j]
+        d = 0.0
+        if k > 0:
+            d = math.hypot(ring_pos[slot, j, 0] - ring_pos[prev, j, 0], ring_pos[slot, j, 1] - ring_pos[prev, j, 1])
             if d > best:
                 best = d
+        travel[j, slot] = travel[j, prev] + d if k > 0 else 0.0
     moved[slot] = best
 
 
 @kernel
-def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, seed, dt, delay_steps, loss, base, jitter,
-                  reach, pos, phase, team, sent):
+def reach_now(reach, moved):
+    """How far from a receiver now a sender can be whose messages in the ring may have reached it, m: reach
+    plus twice the farthest anyone moved since the oldest message of the ring (moved, track_moves); inf for
+    an unlimited range."""
+    if reach == math.inf:
+        return math.inf
+    far = reach + 2.0 * moved.sum()
+    return far + 1e-9 * (1.0 + far)
+
+
+@kernel
+def senders_grid(k, ring_pos, moved, reach, everyone, grid):
+    """The grid (coordination.index) of the positions in the messages of step k (ring_pos: Ring.pos), with
+    cells of reach_now: the senders that may have reached a receiver are in the cells around its own."""
+    build_grid(ring_pos[k % ring_pos.shape[0]], everyone, reach_now(reach, moved), grid[0], grid[1], grid[2],
+               grid[3])
+
+
+@kernel
+def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, seed, dt, delay_steps, loss, base,
+                  jitter, reach, grid, sparse, pos, phase, team, sent, rows):
     """Receiver i's inbox at control step k on per-link delivery (brain.inbox.Inbox columns pos, phase, team,
     sent; sent -1: nothing held): from each sender, its newest message that has reached i (newest_arrived).
-    With a range limit a sender farther from i now than reach plus twice the farthest anyone moved since the
-    oldest message of the ring (moved, track_moves) cannot have been in range for any of them, and is not
-    visited message by message."""
-    n_slots = ring_t.shape[0]
-    cur = k % n_slots
+    Returns m, the number of rows it wrote, listed in ascending order in rows[:m] (Inbox.rows).
+
+    With a range limit a sender farther from i now than reach_now cannot have been in range for any of its
+    messages in the ring: it holds nothing. Without sparse, every row is written and listed. With sparse,
+    the senders are found through grid (senders_grid of this step), only the rows of senders near enough are
+    written and listed, and the others are left as they were: the caller keeps them holding nothing. Both
+    give the same inbox."""
+    n = ring_t.shape[1]
+    cur = k % ring_t.shape[0]
     px = ring_pos[cur, i, 0]
     py = ring_pos[cur, i, 1]
-    far = math.inf
-    if reach < math.inf:
-        far = reach + 2.0 * moved.sum()
-        far += 1e-9 * (1.0 + far)
+    far = reach_now(reach, moved)
     loss_i = _fold(_fold(np.uint64(seed), _LOSS_DRAW), i + 2)
     delay_i = _fold(_fold(np.uint64(seed), _DELAY_DRAW), i + 2)
-    for j in range(ring_t.shape[1]):
+    n_slots = ring_t.shape[0]
+    keys, order, meta, table = grid
+    full = not sparse or not far < math.inf or meta[2] != far
+    m = n
+    if not full:
+        m = 0
+        lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, far, meta)
+        for ix in range(lo_x, hi_x + 1):
+            for iy in range(lo_y, hi_y + 1):
+                lo, hi = _members(table, ix, iy, meta, n)
+                for q in range(lo, hi):
+                    j = order[q]
+                    # (a NaN distance is not farther: such a sender is visited, as in the scan)
+                    if not math.hypot(ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) > far:
+                        rows[m] = j
+                        m += 1
+        for q in range(int(meta[4]), n):  # the senders the grid does not hold: not at a finite position
+            rows[m] = order[q]
+            m += 1
+        sort_ints(rows[:m])
+    for q in range(m):
+        j = q
+        if full:
+            rows[q] = q
+        else:
+            j = rows[q]
         sent[j] = -1.0
-        if far < math.inf and math.hypot(ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) > far:
+        if full and far < math.inf and math.hypot(ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) > far:
             continue
         loss_hash = _fold(loss_i, j + 2) if loss > 0.0 else np.uint64(0)
         delay_hash = _fold(delay_i, j + 2) if jitter > 0.0 else np.uint64(0)
-        s = newest_arrived(k, i, j, ring_pos, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach)
+        s = newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach)
+        slot = cur
         if s < 0 and 0.0 <= ring_t[cur, j] <= (k - n_slots) * dt + 1e-9 and math.hypot(
                 ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) <= reach:
             # j fell silent before the oldest message of the ring: i keeps the last message j sent (the ring
             # holds no older history to tell whether that one was lost on this link). Too old to be valid,
             # it tells where j stopped (brain.inbox.receive keeps the even slots clear of it).
             s = int(round(ring_t[cur, j] / dt))
-            slot = cur
         elif s >= 0:
             slot = s % n_slots
         if s >= 0:
@@ -237,14 +329,32 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, seed, dt
             phase[j] = ring_phase[slot, j]
             team[j] = ring_team[slot, j]
             sent[j] = ring_t[slot, j]
+    return m
+
+
+@kernel
+def sort_ints(a):
+    """Sort a short array of integers in place (insertion sort; a library sort beyond 32)."""
+    if a.shape[0] > 32:
+        a[:] = np.sort(a)
+        return
+    for k in range(1, a.shape[0]):
+        v = a[k]
+        m = k - 1
+        while m >= 0 and a[m] > v:
+            a[m + 1] = a[m]
+            m -= 1
+        a[m + 1] = v
 
 
 # The stored messages, as columns: the ring of sent status messages, slot k % R holding those of step k
 # (R, N). Per-link delivery adds, per thread w, the scratch of one receiver's inbox at a time (row w of
 # LinkScratch: pos (W, N, 2), phase, team, t (W, N), valid (W, N), a grid and the even slots as columns
-# with a leading W; coordination.index), and moved (R,) (track_moves).
+# with a leading W; coordination.index; the rows it lists, rows (W, N)), moved (R,) and the ring by sender,
+# hist (track_moves), and with a range limit the senders' grid of each step (senders_grid) and its mask of
+# every row (N,).
 Ring = namedtuple("Ring", "pos phase team t")
-LinkScratch = namedtuple("LinkScratch", "pos phase team t valid grid slots moved")
+LinkScratch = namedtuple("LinkScratch", "pos phase team t valid grid slots rows moved hist senders everyone")
 
 
 def new_ring(n_slots: int, n: int) -> Ring:
@@ -258,4 +368,8 @@ def new_link_scratch(workers: int, n: int, n_slots: int) -> LinkScratch:
     slots = [np.stack([s] * workers) for s in empty_slots(max(n, 1))]
     return LinkScratch(np.zeros((workers, n, 2)), np.zeros((workers, n), np.int64), np.zeros((workers, n), np.int64),
                        np.full((workers, n), -1.0), np.zeros((workers, n), dtype=np.bool_), tuple(grid), tuple(slots),
-                       np.zeros(max(n_slots, 1)))
+                       np.zeros((workers, n), dtype=np.int64), np.zeros(max(n_slots, 1)),
+                       (np.zeros((n, max(n_slots, 1), 2)), np.full((n, max(n_slots, 1)), -1.0),
+                        np.zeros((n, max(n_slots, 1)))),
+                       empty_grid(max(n, 1)),
+                       np.ones(max(n, 1), dtype=np.bool_))

@@ -45,6 +45,7 @@ from ..network.links import (
     publish,
     receive_links,
     received_slot,
+    senders_grid,
     track_moves,
 )
 from ..scenario import Scenario
@@ -89,9 +90,9 @@ SENSED_NEIGHBOURS = 64  # rows of the buffer a UGV's sensed neighbours go into (
 World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command snapshot")
 # The medium's state: the ring of sent status messages, the per-link scratch (network.links.LinkScratch: one
 # receiver's inbox per thread, only when links differ), the broadcast log and what each UGV last received of
-# it, the UAV link's outages, the seed of the link draws; the shared inbox's scratch; and the way the UGVs
-# hear and decide (decide_path).
-Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard decide_path")
+# it, the UAV link's outages, the seed of the link draws; the shared inbox's scratch and rows (every UGV);
+# and the way the UGVs hear and decide (decide_path).
+Medium = namedtuple("Medium", "ring links bcast last got outages seed valid rgrid slots not_heard rows decide_path")
 # The UAV: its plant state (12,), its memory (UAV_MEMORY array of one), its reference path and the plant's
 # scratch for a step (uav.dynamics.rk4_step).
 Uav = namedtuple("Uav", "x mem path work")
@@ -228,14 +229,14 @@ RANGE = 32  # UGVs a thread takes at a time when they decide in parallel
 
 
 @kernel(parallel=True)
-def _decide_in_parallel(t, mem, pos, phase, team_of, sent, valid, rgrid, slots, team, parked, pose, u, nearest, fail_t,
-                        talking, sensed, sgrid, near, override, command, snapshot, obstacles, cs):
+def _decide_in_parallel(t, mem, pos, phase, team_of, sent, valid, rgrid, slots, rows, team, parked, pose, u, nearest,
+                        fail_t, talking, sensed, sgrid, near, override, command, snapshot, obstacles, cs):
     # numba's parallel loops take flat tuples and arrays only: the inbox and the world are put together again
     # inside, and the parameter record comes as an array of one.
     n = mem.shape[0]
     for r in prange((n + RANGE - 1) // RANGE):
         c = cs[0]
-        inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots)
+        inbox = Inbox(pos, phase, team_of, sent, valid, rgrid, slots, rows)
         _decide_range(r * RANGE, min(n, (r + 1) * RANGE), t, mem, inbox, team, parked, pose, sensed, sgrid, nearest,
                       u, talking, override, command, near[get_thread_id()], obstacles, c)
 
@@ -246,35 +247,57 @@ def decide_all(t, mem, inbox, team, parked, world, obstacles, cs):
     and senses, and writes only its own memory and command, so the order does not matter and the result is
     the same on any number of threads."""
     _decide_in_parallel(t, mem, inbox.pos, inbox.phase, inbox.team, inbox.t, inbox.valid, inbox.grid, inbox.slots,
-                        team, parked, world.pose, world.u, world.nearest, world.fail_t, world.talking, world.sensed,
-                        world.sgrid, world.near, world.override, world.command, world.snapshot, obstacles, cs)
+                        inbox.rows, team, parked, world.pose, world.u, world.nearest, world.fail_t, world.talking,
+                        world.sensed, world.sgrid, world.near, world.override, world.command, world.snapshot, obstacles,
+                        cs)
 
 
 @kernel
-def _hear_and_decide(i, w, k, t, mem, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps, loss, base, jitter, reach,
-                     pos, phase, team_of, sent, valid, lgrid, lslots, pose, sensed, sgrid, nearest, u, talking,
-                     override, command, near, obstacles, c):
-    """Per-link delivery: UGV i's inbox at step k, made from the ring in the scratch row w (its thread's), then
-    its receive rules, what it senses and its decision (_decide_range of one)."""
-    receive_links(k, i, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps, loss, base, jitter, reach, pos[w],
-                  phase[w], team_of[w], sent[w])
-    inbox = Inbox(pos[w], phase[w], team_of[w], sent[w], valid[w], (lgrid[0][w], lgrid[1][w], lgrid[2][w], lgrid[3][w]),
-                  (lslots[0][w], lslots[1][w], lslots[2][w], lslots[3][w]))
-    team, parked = ugv_receive(t, mem[i], inbox, c)
-    _decide_range(i, i + 1, t, mem, inbox, team, parked, pose, sensed, sgrid, nearest, u, talking, override, command,
-                  near[w], obstacles, c)
+def _hear_and_decide(lo, hi, w, k, t, mem, rpos, rphase, rteam, rt, moved, hist, seed, dt, delay_steps, loss, base,
+                     jitter, reach, senders, pos, phase, team_of, sent, valid, lgrid, lslots, lrows, pose, sensed,
+                     sgrid, nearest, u, talking, override, command, near, obstacles, c):
+    """Per-link delivery for the working UGVs lo .. hi - 1 (one call for a range, as _decide_range): each
+    one's inbox at step k, made from the ring in the scratch row w (its thread's), then its receive rules,
+    what it senses and its decision. With a range limit the inbox lists only the senders that can have been
+    in range (network.links.receive_links, through the senders' grid of this step), and its rows go back to
+    holding nothing afterwards, so that the next receiver on this thread finds the scratch empty
+    (brain.inbox.Inbox)."""
+    sparse = reach < math.inf
+    order = lslots[1][w]
+    rank = lslots[0][w]
+    for i in range(lo, hi):
+        if not talking[i]:
+            continue
+        m = receive_links(k, i, rpos, rphase, rteam, rt, moved, hist, seed, dt, delay_steps, loss, base, jitter,
+                          reach, senders, sparse, pos[w], phase[w], team_of[w], sent[w], lrows[w])
+        rows = lrows[w, :m]
+        if sparse:
+            order[:m] = rows  # the slots' order: a permutation of the rows listed
+        inbox = Inbox(pos[w], phase[w], team_of[w], sent[w], valid[w],
+                      (lgrid[0][w], lgrid[1][w], lgrid[2][w], lgrid[3][w]), (rank, order, lslots[2][w], lslots[3][w]),
+                      rows)
+        team, parked = ugv_receive(t, mem[i], inbox, c)
+        _sense_and_decide(i, t, mem, inbox, team, parked, pose, sensed, sgrid, nearest, u, override, command,
+                          near[w], obstacles, c)
+        if sparse:
+            for q in range(m):
+                j = rows[q]
+                sent[w, j] = -1.0
+                valid[w, j] = False
+                rank[j] = -1
 
 
 @kernel(parallel=True)
-def _hear_and_decide_in_parallel(k, t, mem, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps, loss, base, jitter,
-                                 reach, pos, phase, team_of, sent, valid, lgrid, lslots, pose, u, nearest, talking,
-                                 sensed, sgrid, near, override, command, obstacles, cs):
+def _hear_and_decide_in_parallel(k, t, mem, rpos, rphase, rteam, rt, moved, hist, seed, dt, delay_steps, loss, base,
+                                 jitter, reach, senders, pos, phase, team_of, sent, valid, lgrid, lslots, lrows, pose,
+                                 u, nearest, talking, sensed, sgrid, near, override, command, obstacles, cs):
     # Flat tuples and arrays only, as _decide_in_parallel: each thread fills and reads its own scratch row.
-    for i in prange(mem.shape[0]):
-        if talking[i]:
-            _hear_and_decide(i, get_thread_id(), k, t, mem, rpos, rphase, rteam, rt, moved, seed, dt, delay_steps,
-                             loss, base, jitter, reach, pos, phase, team_of, sent, valid, lgrid, lslots, pose, sensed,
-                             sgrid, nearest, u, talking, override, command, near, obstacles, cs[0])
+    n = mem.shape[0]
+    for r in prange((n + RANGE - 1) // RANGE):
+        _hear_and_decide(r * RANGE, min(n, (r + 1) * RANGE), get_thread_id(), k, t, mem, rpos, rphase, rteam, rt,
+                         moved, hist, seed, dt, delay_steps, loss, base, jitter, reach, senders, pos, phase, team_of,
+                         sent, valid, lgrid, lslots, lrows, pose, sensed, sgrid, nearest, u, talking, override,
+                         command, near, obstacles, cs[0])
 
 
 def _decide(k, t, mem, medium, world, obstacles, cs, cl, cw):
@@ -298,28 +321,29 @@ def _decide_path(k, t, mem, medium, world, obstacles, cs, cl, cw):
             # Each receiver's inbox is its own: made from the ring when it decides, on its thread's scratch.
             # The draws are hashes of (seed, link, message), so the order and the threads do not matter.
             lk = medium.links
-            track_moves(k, ring.pos, lk.moved)
+            track_moves(k, ring.pos, ring.t, lk.moved, lk.hist)
+            if cl.ugv_range < math.inf:
+                senders_grid(k, ring.pos, lk.moved, cl.ugv_range, lk.everyone, lk.senders)
             if parallel:
-                _hear_and_decide_in_parallel(k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved,
+                _hear_and_decide_in_parallel(k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist,
                                              medium.seed, cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay,
-                                             cl.jitter, cl.ugv_range, lk.pos, lk.phase, lk.team, lk.t, lk.valid,
-                                             lk.grid, lk.slots, world.pose, world.u, world.nearest, world.talking,
-                                             world.sensed, world.sgrid, world.near, world.override, world.command,
-                                             obstacles, cs)
+                                             cl.jitter, cl.ugv_range, lk.senders, lk.pos, lk.phase, lk.team, lk.t,
+                                             lk.valid, lk.grid, lk.slots, lk.rows, world.pose, world.u,
+                                             world.nearest, world.talking, world.sensed, world.sgrid, world.near,
+                                             world.override, world.command, obstacles, cs)
             else:
-                for i in range(n):
-                    if world.talking[i]:
-                        _hear_and_decide(i, 0, k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved,
-                                         medium.seed, cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter,
-                                         cl.ugv_range, lk.pos, lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots,
-                                         world.pose, world.sensed, world.sgrid, world.nearest, world.u,
-                                         world.talking, world.override, world.command, world.near, obstacles, c)
+                _hear_and_decide(0, n, 0, k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist,
+                                 medium.seed, cl.dt, cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range,
+                                 lk.senders, lk.pos, lk.phase, lk.team, lk.t, lk.valid, lk.grid, lk.slots, lk.rows,
+                                 world.pose, world.sensed, world.sgrid, world.nearest, world.u, world.talking,
+                                 world.override, world.command, world.near, obstacles, c)
         else:
             # Every UGV received the same messages, sent delay_steps ago: one shared inbox, indexed once.
             slot = received_slot(k, cl.ugv_delay_steps, ring.t.shape[0])
             s = max(slot, 0)
             sent = ring.t[s] if slot >= 0 else medium.not_heard
-            inbox = Inbox(ring.pos[s], ring.phase[s], ring.team[s], sent, medium.valid, medium.rgrid, medium.slots)
+            inbox = Inbox(ring.pos[s], ring.phase[s], ring.team[s], sent, medium.valid, medium.rgrid, medium.slots,
+                          medium.rows)
             first = 0
             while first < n - 1 and not world.talking[first]:
                 first += 1
@@ -548,7 +572,7 @@ class State:
                              np.full(n, -1, dtype=np.int64),
                              np.array(sc.network.outages, dtype=np.float64).reshape(-1, 2), np.int64(seed),
                              np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n), np.full(n, -1.0),
-                             decide_path(self.cw["per_link"], self.cw["parallel"]))
+                             np.arange(n, dtype=np.int64), decide_path(self.cw["per_link"], self.cw["parallel"]))
         ugv_every = _log_every(sc.log.ugv_rate_hz, sc.sim.ugv_dt)
         uav_every = _log_every(sc.log.uav_rate_hz, sc.sim.ugv_dt)
         # Logs fill a buffer of one chunk; each full one goes to the store (in memory while small, then on
@@ -645,9 +669,10 @@ def received(state: State, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     n = state.scenario.n_ugv
     if state.scenario.network.per_link:
         pos, phase, team, sent = np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
-        receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, state.medium.links.moved, state.medium.seed,
+        receive_links(k, i, ring.pos, ring.phase, ring.team, ring.t, state.medium.links.moved,
+                      state.medium.links.hist, state.medium.seed,
                       cl["dt"], cl["ugv_delay_steps"], cl["loss"], cl["ugv_delay"], cl["jitter"], cl["ugv_range"],
-                      pos, phase, team, sent)
+                      state.medium.links.senders, False, pos, phase, team, sent, np.zeros(n, np.int64))
         return pos, phase, team, sent
     slot = received_slot(k, int(cl["ugv_delay_steps"]), ring.t.shape[0]) if k >= 0 else -1
     if slot < 0:
