@@ -94,12 +94,13 @@ def run(ns, rounds: int, seconds: float, min_steps: int) -> dict:
 
 def print_table(res: dict) -> None:
     print()
-    print("| N | clean links, steps/s | loss 0.1 + jitter 0.1 s | and ugv_range 5 m | faulty / clean | goal |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    print("| N | clean links, steps/s | loss 0.1 + jitter 0.1 s | and ugv_range 5 m | faulty / clean "
+          "| ranged / clean | goal |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     for n, row in res["table"].items():
         goal = f"{row['target_faulty']:,.0f}" if row["target_faulty"] else ""
         print(f"| {n:,} | {row['clean']:,.1f} | {row['faulty']:,.1f} | {row['ranged']:,.1f} | "
-              f"{row['faulty_over_clean']:.3f} | {goal} |")
+              f"{row['faulty_over_clean']:.3f} | {row['ranged_over_clean']:.3f} | {goal} |")
 
 
 def main(argv=None) -> int:

@@ -15,7 +15,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..coordination.index import build_grid, build_slots, empty_grid, empty_slots, keep_clear
+from ..coordination.index import build_grid, build_slots, empty_grid, empty_slots, keep_clear, row_of
 from ..jit import kernel
 from ..strategies import EVEN, PAPER
 from .records import PARK
@@ -37,7 +37,7 @@ def heard(sent_t, t, valid, timeout, rows):
     not listed, which holds nothing, counts until the timeout)."""
     team = 0
     for q in range(rows.shape[0]):
-        j = rows[q]
+        j = row_of(rows, q, sent_t.shape[0])
         valid[j] = sent_t[j] >= 0.0 and t - sent_t[j] <= timeout + 1e-9
         if t - max(sent_t[j], 0.0) <= timeout + 1e-9:
             team += 1
@@ -58,7 +58,7 @@ def count_parked(inbox, my_team):
     """How many valid messages of the inbox say parked with this team count (parked_in_team)."""
     n = 0
     for q in range(inbox.rows.shape[0]):
-        j = inbox.rows[q]
+        j = row_of(inbox.rows, q, inbox.t.shape[0])
         if inbox.valid[j] and parked_in_team(inbox.phase[j], inbox.team[j], my_team):
             n += 1
     return n

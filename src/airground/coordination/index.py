@@ -233,6 +233,13 @@ def in_region(dx, dy, d, vx, vy, speed, radius, cos_half, guard):
         d < guard and approach > TANGENT_COS * d * speed)
 
 
+@kernel(inline="always")
+def row_of(rows, q, n):
+    """Row q of an inbox's ascending rows (brain.inbox.Inbox.rows) in a team of n: q itself when they are every
+    row, so that a loop over every row needs no look-up (and a compiler can vectorise it)."""
+    return q if rows.shape[0] == n else rows[q]
+
+
 @kernel
 def build_slots(cx, cy, pos, valid, rows, slots):
     """The even slots on a circle around (cx, cy) for the valid rows of pos (N, 2) among rows (those an
@@ -248,7 +255,7 @@ def build_slots(cx, cy, pos, valid, rows, slots):
     first = -1
     m = 0
     for q in range(rows.shape[0]):
-        j = rows[q]
+        j = row_of(rows, q, pos.shape[0])
         rank[j] = -1
         if valid[j]:
             bearing[j] = math.atan2(pos[j, 1] - cy, pos[j, 0] - cx)
@@ -308,14 +315,15 @@ def keep_clear(slots, pos, sent, valid, rows, d, clear):
         return
     n_silent = 0
     for q in range(rows.shape[0]):
-        if fell_silent(sent, valid, rows[q]):
+        if fell_silent(sent, valid, row_of(rows, q, pos.shape[0])):
             n_silent += 1
     if n_silent == 0:
         return
     ref = 0.0  # the bearing of the robot of rank 0
     for q in range(rows.shape[0]):
-        if rank[rows[q]] == 0:
-            ref = bearing[rows[q]]
+        j = row_of(rows, q, pos.shape[0])
+        if rank[j] == 0:
+            ref = bearing[j]
     lo = np.empty(n_silent)
     length = np.empty(n_silent)
     best = _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length)
@@ -355,7 +363,7 @@ def _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length):
     delta = 2.0 * math.pi / m
     q = 0
     for r in range(rows.shape[0]):
-        j = rows[r]
+        j = row_of(rows, r, pos.shape[0])
         if not fell_silent(sent, valid, j):
             continue
         r = math.hypot(pos[j, 0] - cx, pos[j, 1] - cy)
