@@ -362,8 +362,8 @@ def _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length):
     cx, cy, phi = meta[0], meta[1], meta[2]
     delta = 2.0 * math.pi / m
     q = 0
-    for r in range(rows.shape[0]):
-        j = row_of(rows, r, pos.shape[0])
+    for p in range(rows.shape[0]):
+        j = row_of(rows, p, pos.shape[0])
         if not fell_silent(sent, valid, j):
             continue
         r = math.hypot(pos[j, 0] - cx, pos[j, 1] - cy)
