@@ -260,16 +260,20 @@ def test_grid_queries_give_the_same_answers_as_a_full_scan(layout):
                 assert found[0] == found[1]
 
 
-@pytest.mark.parametrize("start", ["sorted", "near", "shuffled"])
+@pytest.mark.parametrize("start", ["sorted", "near", "shuffled", "shuffled subset"])
 def test_sort_rows_gives_the_stable_sort_from_any_starting_order(start):
+    """Every row, or the rows an inbox lists (a subset, in any order): sorted by (raw, row). The shuffled
+    starts take the full sort that replaces insertion sort past its budget, of every row or of the subset."""
     rng = np.random.default_rng(9)
     raw = np.round(rng.normal(size=500), 1)  # many ties
     stable = np.argsort(raw, kind="stable")
     order = {"sorted": stable.copy(), "shuffled": rng.permutation(500),
-             "near": stable.copy()}[start]
+             "near": stable.copy(), "shuffled subset": rng.permutation(500)[:300]}[start]
     if start == "near":
         raw = raw + rng.normal(0, 0.01, 500)  # last step's order, after a small move
         stable = np.argsort(raw, kind="stable")
+    if start == "shuffled subset":
+        stable = np.array(sorted(order, key=lambda j: (raw[j], j)))
     sort_rows(raw, order)
     assert np.array_equal(order, stable)
 

@@ -61,6 +61,9 @@ def sort_rows(raw, order):
             moves += 1
             if moves > budget:
                 order[m + 1] = j  # the same rows again, then sort them all: by row, then stably by raw
+                if n == raw.shape[0]:  # every row: they are 0 .. n - 1
+                    order[:] = np.argsort(raw, kind="mergesort")
+                    return
                 rows = np.sort(order)
                 srt = np.argsort(raw[rows], kind="mergesort")
                 for q in range(n):

@@ -164,6 +164,28 @@ def _last_in_reach(apart, lo, hi, travel, i, j, reach):
     return lo
 
 
+@kernel
+def _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter):
+    """newest_arrived (below) where every message is in range: no range limit, or i == j (a range check can
+    only fail on NaN, which it lets through). Called on its own for every link without a range limit, so
+    that the call carries no history it does not read."""
+    n_slots = ring_t.shape[0]
+    newest = k - delay_steps
+    oldest = max(k - n_slots, -1)
+    now = k * dt + 1e-9
+    slot = newest % n_slots
+    for s in range(newest, oldest, -1):
+        if ring_t[slot, j] == s * dt:  # else j sent nothing at step s
+            if i == j:
+                return s
+            if not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
+                delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
+                if not (s * dt + delay > now):
+                    return s
+        slot = slot - 1 if slot > 0 else n_slots - 1
+    return -1
+
+
 @kernel(_nrt=False)
 def newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach):
     """The step at which j sent the newest of its messages in the ring (ring_t: Ring.t; hist: the ring by
@@ -182,25 +204,14 @@ def newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps
     visited at its arrival step. The ring (held_steps) also covers ugv_timeout, so that a message older than
     it, which a stateful inbox could still hold, counts neither as valid nor in the team (brain.inbox.heard),
     as none at all does then."""
+    if reach == math.inf or i == j:
+        return _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter)
     n_slots = ring_t.shape[0]
     newest = k - delay_steps
     oldest = max(k - n_slots, -1)
     if newest <= oldest:
         return -1
     now = k * dt + 1e-9
-    if reach == math.inf or i == j:
-        # Every message is in range (a range check can only fail on NaN, which it lets through).
-        slot = newest % n_slots
-        for s in range(newest, oldest, -1):
-            if ring_t[slot, j] == s * dt:  # else j sent nothing at step s
-                if i == j:
-                    return s
-                if not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
-                    delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
-                    if not (s * dt + delay > now):
-                        return s
-            slot = slot - 1 if slot > 0 else n_slots - 1
-        return -1
     hpos, ht, travel = hist
     margin = 1e-9 * (1.0 + reach)  # for the rounding of the distances and the travel
     cur = k % n_slots
@@ -313,7 +324,11 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, se
             continue
         loss_hash = _fold(loss_i, j + 2) if loss > 0.0 else np.uint64(0)
         delay_hash = _fold(delay_i, j + 2) if jitter > 0.0 else np.uint64(0)
-        s = newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach)
+        if reach == math.inf:
+            s = _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter)
+        else:
+            s = newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter,
+                               reach)
         slot = cur
         if s < 0 and 0.0 <= ring_t[cur, j] <= (k - n_slots) * dt + 1e-9 and math.hypot(
                 ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) <= reach:
@@ -362,14 +377,17 @@ def new_ring(n_slots: int, n: int) -> Ring:
                 np.full((n_slots, n), -1.0))
 
 
-def new_link_scratch(workers: int, n: int, n_slots: int) -> LinkScratch:
-    """Scratch for workers receivers at a time in a team of n (n = 0: none, when every link is the same)."""
+def new_link_scratch(workers: int, n: int, n_slots: int, ranged: bool = True) -> LinkScratch:
+    """Scratch for workers receivers at a time in a team of n (n = 0: none, when every link is the same).
+    Without ranged (no range limit) the ring by sender, hist, holds no UGV: only a range limit reads it, and
+    the engine then does not call track_moves."""
+    h = n if ranged else 0
     grid = [np.stack([g] * workers) for g in empty_grid(max(n, 1))]
     slots = [np.stack([s] * workers) for s in empty_slots(max(n, 1))]
     return LinkScratch(np.zeros((workers, n, 2)), np.zeros((workers, n), np.int64), np.zeros((workers, n), np.int64),
                        np.full((workers, n), -1.0), np.zeros((workers, n), dtype=np.bool_), tuple(grid), tuple(slots),
                        np.zeros((workers, n), dtype=np.int64), np.zeros(max(n_slots, 1)),
-                       (np.zeros((n, max(n_slots, 1), 2)), np.full((n, max(n_slots, 1)), -1.0),
-                        np.zeros((n, max(n_slots, 1)))),
+                       (np.zeros((h, max(n_slots, 1), 2)), np.full((h, max(n_slots, 1)), -1.0),
+                        np.zeros((h, max(n_slots, 1)))),
                        empty_grid(max(n, 1)),
                        np.ones(max(n, 1), dtype=np.bool_))

@@ -321,8 +321,8 @@ def _decide_path(k, t, mem, medium, world, obstacles, cs, cl, cw):
             # Each receiver's inbox is its own: made from the ring when it decides, on its thread's scratch.
             # The draws are hashes of (seed, link, message), so the order and the threads do not matter.
             lk = medium.links
-            track_moves(k, ring.pos, ring.t, lk.moved, lk.hist)
-            if cl.ugv_range < math.inf:
+            if cl.ugv_range < math.inf:  # (moved and hist serve a range limit only)
+                track_moves(k, ring.pos, ring.t, lk.moved, lk.hist)
                 senders_grid(k, ring.pos, lk.moved, cl.ugv_range, lk.everyone, lk.senders)
             if parallel:
                 _hear_and_decide_in_parallel(k, t, mem, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist,
@@ -567,7 +567,8 @@ class State:
         n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
         workers = get_num_threads()
         self.medium = Medium(new_ring(held_steps(sc), n),
-                             new_link_scratch(workers, n if sc.network.per_link else 0, held_steps(sc)),
+                             new_link_scratch(workers, n if sc.network.per_link else 0, held_steps(sc),
+                                              sc.network.ugv_range is not None),
                              np.zeros(n_bcast, BROADCAST), np.full(n, -1, dtype=np.int64),
                              np.full(n, -1, dtype=np.int64),
                              np.array(sc.network.outages, dtype=np.float64).reshape(-1, 2), np.int64(seed),
