@@ -119,7 +119,7 @@ def build_grid(pos, valid, h, keys, order, meta, table):
 
 
 @kernel
-def _cell_members(table, cx, cy, rows):
+def _hashed_cell(table, cx, cy, rows):
     """Range [lo, hi) of the sorted robots in cell (cx, cy)."""
     if cx < 0 or cy < 0 or cx > _MAX_CELL or cy > _MAX_CELL:
         return 0, 0
@@ -179,7 +179,7 @@ def nearest_two(i, px, py, pos, valid, grid):
             for iy in range(cy - ring, cy + ring + 1):
                 if max(abs(ix - cx), abs(iy - cy)) != ring:
                     continue
-                lo, hi = _cell_members(table, ix, iy, meta[3])
+                lo, hi = _hashed_cell(table, ix, iy, meta[3])
                 for k in range(lo, hi):
                     seen += 1
                     j = order[k]
@@ -200,9 +200,10 @@ def _rings(radius, h):
 
 
 @kernel
-def _cells_around(px, py, radius, meta):
+def cells_around(px, py, radius, meta):
     """Cell ranges (x_lo, x_hi, y_lo, y_hi) that hold every robot within radius of (px, py); a single
-    pseudo-cell (everyone) when there is no grid."""
+    pseudo-cell (everyone) when there is no grid. With cell_members, the walk of a grid from meta = grid[2]:
+    gather's, and network.links.receive_links' over the senders' grid."""
     h = meta[2]
     if h == 0.0:
         return 0, 0, 0, 0
@@ -213,11 +214,11 @@ def _cells_around(px, py, radius, meta):
 
 
 @kernel
-def _members(table, ix, iy, meta, n):
+def cell_members(table, ix, iy, meta, n):
     """Range [lo, hi) into the grid's order of the robots in cell (ix, iy); all n when there is no grid."""
     if meta[2] == 0.0:
         return 0, n
-    return _cell_members(table, ix, iy, meta[3])
+    return _hashed_cell(table, ix, iy, meta[3])
 
 
 # The cosine below which a velocity runs along the edge of the safety disc rather than into it (in_region).
@@ -442,13 +443,13 @@ def gather(i, px, py, radius, pos, grid, out):
     Compiled without reference counting (it allocates nothing, nor may what it calls): it runs for every
     robot at every step, and counting the references of its six arrays cost more than the walk itself."""
     keys, order, meta, table = grid
-    lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, radius, meta)
+    lo_x, hi_x, lo_y, hi_y = cells_around(px, py, radius, meta)
     velocities = pos.shape[1] >= 4
     m = 0
     nearest = math.inf
     for ix in range(lo_x, hi_x + 1):
         for iy in range(lo_y, hi_y + 1):
-            lo, hi = _members(table, ix, iy, meta, pos.shape[0])
+            lo, hi = cell_members(table, ix, iy, meta, pos.shape[0])
             for k in range(lo, hi):
                 j = order[k]
                 if j == i:

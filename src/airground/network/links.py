@@ -16,7 +16,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..coordination.index import _cells_around, _members, build_grid, empty_grid, empty_slots
+from ..coordination.index import build_grid, cell_members, cells_around, empty_grid, empty_slots
 from ..jit import kernel
 
 LINK_PARAMS = np.dtype([
@@ -299,10 +299,10 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, se
     m = n
     if not full:
         m = 0
-        lo_x, hi_x, lo_y, hi_y = _cells_around(px, py, far, meta)
+        lo_x, hi_x, lo_y, hi_y = cells_around(px, py, far, meta)
         for ix in range(lo_x, hi_x + 1):
             for iy in range(lo_y, hi_y + 1):
-                lo, hi = _members(table, ix, iy, meta, n)
+                lo, hi = cell_members(table, ix, iy, meta, n)
                 for q in range(lo, hi):
                     j = order[q]
                     # (a NaN distance is not farther: such a sender is visited, as in the scan)
