@@ -103,7 +103,7 @@ def format_table(s: dict, paper) -> str:
 
 
 COMPILING = ("airground: compiling the simulator, once after installing, editing or checking it out "
-             "(under a minute)...")
+             "(one to two minutes on two cores)...")
 
 
 @contextmanager
@@ -510,8 +510,7 @@ def _cmd_launch(args) -> int:
     import zenoh  # noqa: F401  (fail here, with the extra's name, rather than in every node)
 
     if not cache_is_warm():
-        print("airground: compiling the simulator, once after installing or editing it (about half a minute)...",
-              file=sys.stderr)
+        print(COMPILING, file=sys.stderr)
     from .deploy import uav_node, ugv_node
 
     ugv_node.warm_up(sc)  # compile once here rather than in every node at the same time
