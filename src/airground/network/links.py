@@ -167,7 +167,8 @@ def _last_in_reach(apart, lo, hi, travel, i, j, reach):
 @kernel
 def _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter):
     """newest_arrived (below) where every message is in range: no range limit, or i == j (a range check can
-    only fail on NaN, which it lets through)."""
+    only fail on NaN, which it lets through). Called on its own for every link without a range limit, so
+    that the call carries no history it does not read."""
     n_slots = ring_t.shape[0]
     newest = k - delay_steps
     oldest = max(k - n_slots, -1)
@@ -323,7 +324,11 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, se
             continue
         loss_hash = _fold(loss_i, j + 2) if loss > 0.0 else np.uint64(0)
         delay_hash = _fold(delay_i, j + 2) if jitter > 0.0 else np.uint64(0)
-        s = newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach)
+        if reach == math.inf:
+            s = _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter)
+        else:
+            s = newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter,
+                               reach)
         slot = cur
         if s < 0 and 0.0 <= ring_t[cur, j] <= (k - n_slots) * dt + 1e-9 and math.hypot(
                 ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) <= reach:
