@@ -231,6 +231,25 @@ def test_the_estimate_bounds_what_a_run_takes(tmp_path):
     assert written <= est["output"] <= 1.5 * written
 
 
+@pytest.mark.parametrize("ugv_range", [None, 5.0])
+def test_the_estimate_bounds_the_rings_of_messages(ugv_range):
+    """The ring of sent messages, and under a range limit the ring by sender (network.links.track_moves), are
+    the arrays of a per-link run that grow with team x ugv_timeout_s: the estimate holds them (within 1.5
+    times), and without a range limit the ring by sender holds nothing."""
+    from airground.cli import estimate_run
+    from airground.sim import engine
+
+    sc = load_scenario("paper-5").replace(**{"ugv.poses": circle(200, 40.0).tolist(), "formation.d_targ": 40.0,
+                                             "network.loss": 0.1, "network.ugv_timeout_s": 20.0,
+                                             "network.ugv_range": ugv_range})
+    medium = engine.init(sc).medium
+    held = sum(a.nbytes for a in medium.ring) + sum(a.nbytes for a in medium.links.hist)
+    assert (medium.links.hist[0].size == 0) == (ugv_range is None)
+    parts = estimate_run(sc, figures=False)["parts"]
+    rings = sum(v for k, v in parts.items() if "ring" in k)
+    assert held <= rings <= 1.5 * held
+
+
 @pytest.mark.parametrize("change, words", [
     ({"ugv.poses": circle(100_000, 0.35 * 100_000 / math.pi).tolist(), "formation.d_targ": 0.35 * 100_000 / math.pi,
       "formation.spacing": "even"}, ["the figures (duration x log.ugv_rate_hz x team size)"]),

@@ -194,6 +194,9 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
         held = held_steps(sc) - ring
         parts["the ring's messages kept for network.ugv_timeout_s (as network.loss, jitter_s or ugv_range is set)"] = (
             held * n * 5 * 8)
+    if sc.network.ugv_range is not None:  # (per-link then)
+        parts["the ring by sender that network.ugv_range reads (positions, send times, travel)"] = (
+            held_steps(sc) * n * 4 * 8)
     if sc.target.moves:
         parts["the tracking errors of a moving target (a chunk of logged times at a time)"] = (
             min(t_ugv * n, TRACKING_ROWS + n) * TRACKING_MEMORY)
