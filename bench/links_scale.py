@@ -9,7 +9,8 @@ Three link settings per N, all else the swarm's defaults (`swarm_scenario(N)`):
 A measurement is engine.init, one untimed step, then engine.step over the next control steps until about
 --seconds of wall time have passed (at least --min-steps); from the start of the mission, so that the
 settings are timed over the same simulated seconds. Each setting is measured --rounds times, the settings
-interleaved (clean, faulty, ranged, clean, ...); the table shows medians and the ratio faulty / clean.
+interleaved (clean, faulty, ranged, clean, ...); the table shows medians and the ratios faulty / clean and
+ranged / clean, of wall-time rates and of CPU seconds per step (the steadier when the machine is shared).
 One untimed warm-up per process first (the kernels compile, or load from the cache).
 
     python bench/links_scale.py                       # N = 300, 1000, 10000; 3 rounds (about 10 minutes)
@@ -49,11 +50,14 @@ def steps_per_s(sc, seconds: float, min_steps: int) -> dict:
     engine.step(state, 1)
     steps = 0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     while (steps < min_steps or time.perf_counter() - t0 < seconds) and state.status.label == "running":
         engine.step(state, 1)
         steps += 1
     wall = time.perf_counter() - t0
-    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "t_end": state.t}
+    cpu = time.process_time() - c0
+    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "cpu_s_per_step": cpu / steps,
+            "t_end": state.t}
 
 
 def warm_up() -> float:
@@ -86,6 +90,10 @@ def run(ns, rounds: int, seconds: float, min_steps: int) -> dict:
         row = {s: median(m["steps_per_s"] for m in out[n][s]) for s in SETTINGS}
         row["faulty_over_clean"] = row["faulty"] / row["clean"]
         row["ranged_over_clean"] = row["ranged"] / row["clean"]
+        # The same ratios from CPU seconds per step (both threads): steadier than wall time on a shared machine.
+        cpu = {s: median(m["cpu_s_per_step"] for m in out[n][s]) for s in SETTINGS}
+        row["faulty_over_clean_cpu"] = cpu["clean"] / cpu["faulty"]
+        row["ranged_over_clean_cpu"] = cpu["clean"] / cpu["ranged"]
         row["target_faulty"] = TARGETS.get(n)
         table[n] = row
     return {"table": table, "rounds": {str(n): out[n] for n in ns}, "settings": SETTINGS,
@@ -95,12 +103,13 @@ def run(ns, rounds: int, seconds: float, min_steps: int) -> dict:
 def print_table(res: dict) -> None:
     print()
     print("| N | clean links, steps/s | loss 0.1 + jitter 0.1 s | and ugv_range 5 m | faulty / clean "
-          "| ranged / clean | goal |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+          "| ranged / clean | the same from CPU time | goal |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n, row in res["table"].items():
         goal = f"{row['target_faulty']:,.0f}" if row["target_faulty"] else ""
         print(f"| {n:,} | {row['clean']:,.1f} | {row['faulty']:,.1f} | {row['ranged']:,.1f} | "
-              f"{row['faulty_over_clean']:.3f} | {row['ranged_over_clean']:.3f} | {goal} |")
+              f"{row['faulty_over_clean']:.3f} | {row['ranged_over_clean']:.3f} | "
+              f"{row['faulty_over_clean_cpu']:.3f}, {row['ranged_over_clean_cpu']:.3f} | {goal} |")
 
 
 def main(argv=None) -> int:
