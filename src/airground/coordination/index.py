@@ -79,8 +79,9 @@ def _slot(key, mask):
 
 @kernel
 def build_grid(pos, valid, h, keys, order, meta, table):
-    """Fill (keys, order, meta, table) with a grid of cell size h over the valid rows of pos (N, 2); order
-    must hold a permutation of the rows (the last step's order, or any)."""
+    """Fill (keys, order, meta, table) with a grid of cell size h over the valid rows of pos (N, 2, or wider:
+    columns 0 and 1 are read, so that poses (N, 3) need no slice, which would compile a second copy of every
+    query for its strided layout); order must hold a permutation of the rows (the last step's order, or any)."""
     n = pos.shape[0]
     x0 = math.inf
     y0 = math.inf
@@ -415,9 +416,9 @@ def empty_slots(n):
 
 @kernel
 def closest_pair_below(pos, radius, grid):
-    """Smallest distance between two rows of pos (N, 2) if it is below radius, else inf: through the grid, each
-    row's nearest by gather (every pair is seen from both ends, which give the same distance); without one, or
-    for an infinite radius, a scan of every pair."""
+    """Smallest distance between two rows of pos (N, 2, or wider, as build_grid) if it is below radius, else
+    inf: through the grid, each row's nearest by gather (every pair is seen from both ends, which give the same
+    distance); without one, or for an infinite radius, a scan of every pair."""
     n = pos.shape[0]
     best = math.inf
     if grid[2][2] == 0.0 or not math.isfinite(radius):
@@ -472,8 +473,8 @@ def gather(i, px, py, radius, pos, grid, out):
 
 @kernel
 def closest_pair(pos, h, grid):
-    """Smallest distance between two rows of pos (N, 2): each row's nearest neighbour, found through a
-    grid of cell size h built here (h = 0: a scan of every pair)."""
+    """Smallest distance between two rows of pos (N, 2, or wider, as build_grid): each row's nearest
+    neighbour, found through a grid of cell size h built here (h = 0: a scan of every pair)."""
     n = pos.shape[0]
     everyone = np.ones(n, dtype=np.bool_)
     if h > 0.0:

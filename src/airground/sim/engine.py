@@ -154,7 +154,7 @@ def _separation(world, c, st):
     change it); True if two UGVs are closer than two body radii (a collision)."""
     d = world.nearest.min()
     if not d < c.sense_radius and st.min_sep > c.sense_radius:
-        d = closest_pair_below(world.pose[:, :2], st.min_sep, world.sgrid)
+        d = closest_pair_below(world.pose, st.min_sep, world.sgrid)
     if d < st.min_sep:
         st.min_sep = d
     return d < 2.0 * c.radius
@@ -189,7 +189,7 @@ def obstacle_clearance(pose, obstacles, c, st):
 def _grid_of_positions(world, c):
     keys, order, meta, table = world.sgrid
     if c.grid_cell > 0.0:
-        build_grid(world.pose[:, :2], np.ones(world.pose.shape[0], dtype=np.bool_), c.grid_cell, keys, order,
+        build_grid(world.pose, np.ones(world.pose.shape[0], dtype=np.bool_), c.grid_cell, keys, order,
                    meta, table)
 
 
@@ -419,7 +419,7 @@ def _stalled(t, mem, world, uav, cw):
 @kernel
 def finish(st, mem, uav, world, logs, grid, cw):
     """Check and log the final state once the run has stopped, whatever stopped it."""
-    d = closest_pair_below(world.pose[:, :2], max(st.min_sep, 2.0 * cw.radius), grid)
+    d = closest_pair_below(world.pose, max(st.min_sep, 2.0 * cw.radius), grid)
     if d < st.min_sep:
         st.min_sep = d
     if d < 2.0 * cw.radius and st.status != COLLISION:
@@ -590,7 +590,7 @@ class State:
         self.st = st
         s = st[0]
         grid = empty_grid(n)
-        s["min_sep"] = closest_pair(pose[:, :2], self.cw["grid_cell"], grid)
+        s["min_sep"] = closest_pair(pose, self.cw["grid_cell"], grid)
         obstacle_clearance(pose, self.obstacles, self.cw, s)
         _grid_of_positions(self.world, self.cw)
 
