@@ -449,18 +449,16 @@ def _advance(team, k_end, seed):
 
 
 @kernel
-def step_team(team, ex, seed, actions, p, obs, rew, term, trunc):
-    """One environment step of one team (its engine seed: seed): apply the actions (N, 2) for p.control_steps
-    control steps of the engine, then observe."""
+def step_team(team, seed, actions, p):
+    """Apply the actions (N, 2) of one team (its engine seed: seed) for p.control_steps control steps of the
+    engine."""
     st = team.st[0]
-    t0 = st.t_end
     if p.velocity:
         host_velocities(team.world.pose, team.mem, actions)
     else:
         command(team.world, actions)
     if st.status == RUNNING:
         _advance(team, st.k + p.control_steps, seed)
-    observe_team(team, ex, p, t0, False, obs, rew, term, trunc)
 
 
 @kernel(parallel=True)
@@ -473,9 +471,11 @@ def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc
         # (the record is taken inside the loop: numba passes a record into a parallel loop's body wrongly)
         b = np.int64(q)
         team = teams[b]
-        if mode[b] == 1:
-            step_team(team, extras[b], seeds[b], actions[b], p_arr[0], obs[b], rew[b], term[b], trunc[b])
-        elif mode[b] == 2:
-            observe_team(team, extras[b], p_arr[0], team.st[0].t_end, True, obs[b], rew[b], term[b], trunc[b])
+        if mode[b] != 0:
+            t0 = team.st[0].t_end
+            if mode[b] == 1:
+                step_team(team, seeds[b], actions[b], p_arr[0])
+            # (first is a value, not a constant: one compiled observe_team for both, and for observe)
+            observe_team(team, extras[b], p_arr[0], t0, mode[b] == 2, obs[b], rew[b], term[b], trunc[b])
         status[b] = team.st[0].status
         t[b] = team.st[0].t_end
