@@ -332,31 +332,35 @@ def test_schema_command_and_the_key_table(tmp_path, capsys, validator):
         "maximum": 1e6, "default": 2.0}
 
 
-@pytest.mark.slow
-def test_a_first_run_compiles_only_its_own_way_to_decide(tmp_path):
-    """In a fresh cache, a run of three UGVs on clean links compiles the engine's serial shared-inbox path
-    alone: neither the parallel loops nor the per-link inboxes (engine.decide_path), which are half of the
-    compile time."""
+def test_a_first_run_compiles_only_its_own_way_to_decide():
+    """A run of three UGVs on clean links needs the engine's serial shared-inbox path alone: neither the
+    parallel loops nor the per-link inboxes (engine.decide_path), which are half of a first run's compile
+    time. What a run needs is what it compiles in a fresh cache and what it loads from a warm one: engine.run_steps
+    is compiled here whatever the cache holds (its cache turned off), so every kernel it calls is compiled or
+    loaded for this run, and holds a signature afterwards; the others hold none. (A fresh cache would make the
+    test a minute's compile; the shared one makes it seconds once another test has filled it.)"""
     code = """
 import json
 from numba.core import event
+from numba.core.caching import NullCache
 from airground import simulate
 from airground.scenario import load_scenario
-names = []
+from airground.sim import engine
+compiled = []
 class Seen(event.Listener):
     def on_start(self, ev):
-        names.append(ev.data["dispatcher"].py_func.__name__)
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
     def on_end(self, ev):
         pass
 event.register("numba:compile", Seen())
+engine.run_steps._cache = NullCache()
 simulate(load_scenario("paper-3").replace(duration=0.1))
-print(json.dumps(names))
+needed = {name: len(getattr(engine, name).signatures) for name in ("_decide_range", *engine.DECIDE_PATH_KERNELS)}
+print(json.dumps([compiled, needed]))
 """
-    env = {**os.environ, "AIRGROUND_CACHE_DIR": str(tmp_path)}
-    env.pop("NUMBA_CACHE_DIR", None)
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    compiled, needed = json.loads(out.stdout.strip().splitlines()[-1])
     from airground.sim.engine import DECIDE_PATH_KERNELS
 
-    assert "run_steps" in compiled and compiled.count("_decide_range") == 1
-    assert not set(DECIDE_PATH_KERNELS) & set(compiled)
+    assert "run_steps" in compiled and compiled.count("_decide_range") <= 1
+    assert needed == {"_decide_range": 1, **{name: 0 for name in DECIDE_PATH_KERNELS}}
