@@ -115,37 +115,68 @@ def test_reference_inputs_follow_the_coordination_velocity():
     assert reference_inputs(0.0, 0.0, 1.0, 1.0, 1.0, 3.0, 0.9) == (0.0, 0.0)
 
 
-@pytest.mark.parametrize("offset,psi,psig,within_s", [((0.0, 0.002), 0.0, 0.0, 5.5), ((-0.03, 0.01), 0.3, 1.0, 4.8),
-                                                      ((0.02, -0.04), 2.5, -2.0, 5.6), ((0.5, 0.3), 0.0, math.pi, 6.3),
-                                                      ((-0.8, 0.0), 0.0, 0.0, 4.6)])
-def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig, within_s):
-    """A pose 2 mm straight to the side, behind, ahead or 0.8 m behind facing away: within 0.24 mm and
-    0.5 mrad at the unicycle's limits (closer than 0.24 mm it turns in place), in the time given. With the
-    turn clipped alone instead of both inputs scaled, the first took 7.0 s and the fourth 10.7 s."""
-    from airground.ugv.control import dock_law
+def _dock(offset, psi, psig):
+    """Dock a unicycle from the origin with heading psi onto the pose offset, psig at the limits v_max 1 m/s
+    and w_max 1.047 rad/s, the dock's rate 2 /s and near 0.24 mm: the time to within 0.24 mm and 0.5 mrad of
+    it, s."""
+    from airground.ugv.control import POLAR, dock_law
 
-    goal = np.array(offset)
-    x, y, th = 0.0, 0.0, psi
+    goal = np.array(offset, dtype=float)
+    x, y, th, way = 0.0, 0.0, psi, POLAR
     for step in range(2000):
         if np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4 and abs(math.remainder(th - psig, 2 * math.pi)) < 5e-4:
             break
-        u1, u2 = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4, 1.0, 1.047)
+        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4, way, 1.0, 1.047)
         assert abs(u1) <= 1.0 + 1e-12 and abs(u2) <= 1.047 + 1e-12
         x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
-    assert step * 0.01 <= within_s
+    return step * 0.01
+
+
+@pytest.mark.parametrize("offset,psi,psig,within_s", [((0.0, 0.002), 0.0, 0.0, 1.0), ((-0.03, 0.01), 0.3, 1.0, 4.0),
+                                                      ((0.02, -0.04), 2.5, -2.0, 4.3), ((0.5, 0.3), 0.0, math.pi, 5.8),
+                                                      ((-0.8, 0.0), 0.0, 0.0, 2.5), ((0.001, 0.0), 0.4, 0.0, 0.9)])
+def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig, within_s):
+    """A pose 2 mm straight to the side, behind, ahead, 0.8 m behind facing away, or 1 mm ahead with the heading
+    0.4 rad off: within 0.24 mm and 0.5 mrad at the unicycle's limits, in the time given (measured 0.62, 3.60,
+    3.79, 5.31, 1.92 and 0.55 s). Before the slot's line (dock_law), with the polar law down to 0.24 mm, the
+    first took 4.96 s, the second 4.23 s and the last 1.81 s; with the turn clipped alone instead of both
+    inputs scaled, the first took 7.0 s and the fourth 10.7 s."""
+    assert _dock(offset, psi, psig) <= within_s
+
+
+def test_dock_law_follows_a_slot_that_moves_sideways_by_millimetres():
+    """The polygon turns while the last robots arrive, so a docked robot's slot moves sideways: 1 mm/s for 2 s
+    then still, 2 mm along the circle. It shuttles along the slot's line and is there 0.6 s after the slot
+    stops (measured 0.24 s; with the polar law alone down to 0.24 mm it turned about at w_max and took 3.02 s)."""
+    from airground.ugv.control import POLAR, dock_law
+
+    x, y, th, way = 0.0, 0.0, 0.0, POLAR
+    goal = np.array([0.0, 0.0])
+    for step in range(200):
+        goal[1] += 0.001 * 0.01
+        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, 0.0, 2.0, 2.4e-4, way, 1.0, 1.047)
+        x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
+    t = 0.0
+    while not (np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4 and abs(th) < 5e-4):
+        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, 0.0, 2.0, 2.4e-4, way, 1.0, 1.047)
+        x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
+        t += 0.01
+        assert t < 0.6
+    assert abs(goal[1] - 0.002) < 1e-12
 
 
 def test_dock_law_scales_both_inputs_together_within_the_limits():
     """Scaling (u1, u2) by one factor keeps the curvature u2 / u1 of the unlimited law (the unicycle has no
     drift, so the path is the same, only slower); within the limits nothing changes."""
-    from airground.ugv.control import dock_law
+    from airground.ugv.control import ON_LINE, POLAR, dock_law
 
     for dx, dy, psi, psig in [(0.0, 0.002, 0.0, 0.0), (0.5, 0.3, 0.0, math.pi), (0.3, -0.2, 1.0, 0.5),
                               (1e-4, 0.0, 0.5, 0.0)]:
-        free = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, math.inf, math.inf)
-        held = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, 0.3, 0.5)
+        free = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, POLAR, math.inf, math.inf)
+        held = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, POLAR, 0.3, 0.5)
+        assert held[2] == free[2]
         assert abs(held[0]) <= 0.3 + 1e-12 and abs(held[1]) <= 0.5 + 1e-12
         assert max(abs(held[0]) / 0.3, abs(held[1]) / 0.5) == pytest.approx(1.0) or held == free
         assert held[0] * free[1] == pytest.approx(held[1] * free[0], abs=1e-15)
         assert held[0] * free[0] >= 0.0 and held[1] * free[1] >= 0.0
-    assert dock_law(0.01, 0.0, 0.0, 0.0, 2.0, 2.4e-4, 1.0, 1.0) == (0.02, 0.0)  # within: the law as it is
+    assert dock_law(0.01, 0.0, 0.0, 0.0, 2.0, 2.4e-4, POLAR, 1.0, 1.0) == (0.2, 0.0, ON_LINE)  # within: as it is

@@ -86,7 +86,7 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
 
 
 # What the README's figure compares: the law before and after its last change (--labels to name others).
-LABELS = ("before (dock_gain 2 /s)", "after (dock_gain 3 /s)")
+LABELS = ("before (the polar law down to 0.24 mm)", "after (the slot's line within 3 cm)")
 
 
 def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:

@@ -79,6 +79,7 @@ UGV_MEMORY = np.dtype([
     ("team", "i8"),                              # how many UGVs it counted in the team last step
     ("unsettled_t", "f8"),                       # paper, settled: the last time its law had not settled, s
     ("host_vx", "f8"), ("host_vy", "f8"),        # a desired velocity a host commands in COORD, m/s (NaN: none)
+    ("dock_way", "f8"),                          # the way it docked at the last step (ugv.control.dock_law)
 ])
 
 UAV_PARAMS = np.dtype([

@@ -25,7 +25,7 @@ from ..coordination.velocity import coordination_velocity, even_slot
 from ..geometry import chord, robot_frame_errors, sat, wrap
 from ..jit import kernel
 from ..strategies import DOUBLE_TOLERANCES, EVEN, PAPER, RESTORE_SECOND_NEIGHBOUR, SETTLED
-from ..ugv.control import dock_law, parking_law, reference_inputs, tracking_law
+from ..ugv.control import POLAR, dock_law, parking_law, reference_inputs, tracking_law
 from ..ugv.kinematics import unicycle_step
 from .inbox import parked_in_team, receive
 from .records import COORD, DONE, FAILED, ORIENT, PARK
@@ -36,9 +36,9 @@ from .records import COORD, DONE, FAILED, ORIENT, PARK
 Sensed = namedtuple("Sensed", "x y psi vx vy near m obstacles")
 
 
-# Within this fraction of the spacing test's distance from its slot (well inside it) a docking UGV turns in
-# place to face the target (ugv.control.dock_law's near): its place already passes the test, and the
-# polar law would swing it about for a slot that moves by less than that.
+# Within this fraction of the spacing test's distance from its slot's line, sideways (ugv.control.dock_law's
+# near), a docking UGV near its slot takes the slot's line for reached: it turns to face the target and
+# corrects only the distance along its axis, its place sideways already passing the test.
 TURN_IN_PLACE = 0.9
 
 # The even law's reference robot turns in place, rather than drive a loop, while the velocity it steers along
@@ -209,10 +209,12 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             # Within dock_radius of its slot: dock onto it facing the target, so that it arrives there in the
             # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.
             close = TURN_IN_PLACE * c.gap_tol * c.d_targ * 2.0 * math.pi / m_slots
-            u1, u2 = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close, c.v_max,
-                              c.w_max)
+            u1, u2, mem.dock_way = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close,
+                                            mem.dock_way, c.v_max, c.w_max)
             mem.xr, mem.yr, mem.psir = px, py, psi
-        elif phase == COORD:
+        else:
+            mem.dock_way = POLAR  # (it docks afresh next time)
+        if not dock and phase == COORD:
             if host:
                 vx, vy = mem.host_vx, mem.host_vy
             vx, vy, u1r, u2r, u1, u2 = _track(px, py, psi, vx, vy, mem, inbox, sensed, c)

@@ -34,17 +34,46 @@ def parking_law(e1, e2, e3, t, k3, k4):
     return -k3 * e1, -k4 * e3 + e2 * e2 * math.sin(t)
 
 
+# The dock law's ways (its memory between steps, brain.records.UGV_MEMORY dock_way): the polar law from afar;
+# within LINE_REACH of the slot, on the slot's line, or shuttling along it forwards (+1) or backwards (-1).
+POLAR = 0.0
+ON_LINE = 2.0
+
+# Within this of its slot (m) a docking robot leaves the polar law for the slot's line, the line through the
+# slot along the goal heading, and leaves that line's law beyond twice this.
+LINE_REACH = 0.03
+# Look-ahead of the pursuit of the slot's line (m): the robot closes a sideways error e over about
+# LINE_LOOKAHEAD ln(e / near) of travel along the line.
+LINE_LOOKAHEAD = 0.01
+# Rate of the line's law, in multiples of the dock's rate k: the heading loop's rate, twice the pursuit's.
+LINE_GAIN = 10.0
+
+
 @kernel
-def dock_law(dx, dy, psi, psig, k, near, v_max, w_max):
-    """Dock onto a pose: the point (dx, dy) away in the world frame, arriving with heading psig, forwards or
-    backwards, whichever faces the point (the polar-coordinates law of Aicardi et al. 1995, as in Siegwart and
-    Nourbakhsh). rho = |(dx, dy)|, alpha the angle of the point off the robot's axis (off its back when it is
-    behind), beta = psig - psi - alpha the angle of the line to it off the goal heading:
-    u1 = +-k rho cos(alpha), u2 = 3 k alpha - k beta. Linearised, (alpha, beta) obey
+def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
+    """Dock onto a pose: the point (dx, dy) away in the world frame, arriving with heading psig. way: the way
+    it docked at the last step (POLAR at first); returns (u1, u2, way).
+
+    From afar, forwards or backwards, whichever faces the point, by the polar-coordinates law of Aicardi et
+    al. 1995 (as in Siegwart and Nourbakhsh): rho = |(dx, dy)|, alpha the angle of the point off the robot's
+    axis (off its back when it is behind), beta = psig - psi - alpha the angle of the line to it off the goal
+    heading: u1 = +-k rho cos(alpha), u2 = 3 k alpha - k beta. Linearised, (alpha, beta) obey
     s^2 + 2 k s + k^2 = 0 and rho decays at k: every error at the one rate k, the robot meeting the goal
-    heading as it arrives instead of turning in place after. Closer than near (where the angles lose their
-    meaning, and where the turn-rate limit may have left the heading behind) it turns in place to psig at
-    3 k, correcting only the distance along its axis, which a turn does not change.
+    heading as it arrives instead of turning in place after.
+
+    Within LINE_REACH its angles lose their meaning: a slot that moves by a millimetre (the polygon turns
+    while the last robots arrive) swings the angle to it by a radian, and the robot turned about at w_max
+    for seconds a millimetre from its slot (in a random team of 40: 330 degrees, 7 s). There it docks on the
+    slot's line instead (docs/design.md, "The even law: docking onto the slot"), with a the slot's distance
+    ahead along psig and e its distance to the left of it, at the rate K = LINE_GAIN k:
+    - |e| < near / 2 (near once ON_LINE: the side error well within the spacing test): ON_LINE, it turns to
+      psig at K and corrects the distance along its axis at K, driving only once within 0.5 rad of psig;
+    - else it shuttles along the line, way +1 forwards or -1 backwards, chosen once: towards the slot when
+      |a| is long enough to close e on the way (LINE_LOOKAHEAD ln(|e| / near)), else away from it first. It
+      pursues the line at LINE_LOOKAHEAD ahead, heading psig + way atan(e / LINE_LOOKAHEAD) at K, at the
+      speed K LINE_LOOKAHEAD / 2 (the pursuit at half the heading loop's rate), driving only once within
+      0.5 rad of that heading.
+    A unicycle cannot step sideways: this is the parallel parking of a millimetre.
 
     Where the law asks for more than |u1| <= v_max or |u2| <= w_max, both inputs are scaled down by one
     factor: for the unicycle, which has no drift, that only slows time, so the robot follows the very path
@@ -52,17 +81,30 @@ def dock_law(dx, dy, psi, psig, k, near, v_max, w_max):
     (Clipping the turn alone bends the path instead: a few millimetres from the slot, where the angles are
     large and u2 asks many times w_max, the robot swung about at w_max for seconds.)"""
     rho = math.hypot(dx, dy)
-    if rho < near:
-        u1 = k * (dx * math.cos(psi) + dy * math.sin(psi))
-        u2 = 3.0 * k * wrap(psig - psi)
+    if rho < (LINE_REACH if way == POLAR else 2.0 * LINE_REACH):
+        gain = LINE_GAIN * k
+        ahead = dx * math.cos(psig) + dy * math.sin(psig)
+        side = -dx * math.sin(psig) + dy * math.cos(psig)
+        if abs(side) < (near if way == ON_LINE else 0.5 * near):
+            way = ON_LINE
+            err = wrap(psig - psi)
+            u1 = gain * (dx * math.cos(psi) + dy * math.sin(psi)) if abs(err) < 0.5 else 0.0
+        else:
+            if way == POLAR or way == ON_LINE:
+                towards = 1.0 if ahead >= 0.0 else -1.0
+                way = towards if abs(ahead) > LINE_LOOKAHEAD * math.log(abs(side) / near) else -towards
+            err = wrap(psig + way * math.atan(side / LINE_LOOKAHEAD) - psi)
+            u1 = way * 0.5 * gain * LINE_LOOKAHEAD if abs(err) < 0.5 else 0.0
+        u2 = gain * err
     else:
+        way = POLAR
         a = wrap(math.atan2(dy, dx) - psi)
-        way = 1.0
+        sense = 1.0
         if abs(a) > 0.5 * math.pi:
             a = wrap(a + math.pi)
-            way = -1.0
+            sense = -1.0
         b = wrap(psig - psi - a)
-        u1 = way * k * rho * math.cos(a)
+        u1 = sense * k * rho * math.cos(a)
         u2 = 3.0 * k * a - k * b
     scale = min(1.0, v_max / abs(u1) if u1 != 0.0 else 1.0, w_max / abs(u2) if u2 != 0.0 else 1.0)
-    return scale * u1, scale * u2
+    return scale * u1, scale * u2, way
