@@ -97,6 +97,24 @@ def locks(folder):
     return [n for n in hidden(folder) if n.endswith(".lock")]
 
 
+def test_ctrl_c_as_the_fresh_folder_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """A KeyboardInterrupt after mkdtemp has made the fresh folder and before the writer has its name: the
+    folder goes with the lock."""
+    import tempfile
+
+    real = tempfile.mkdtemp
+    made = []
+
+    def made_then_interrupted(*args, **kwargs):
+        made.append(real(*args, **kwargs))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tempfile, "mkdtemp", made_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ResultsWriter(tmp_path / "run").__enter__()
+    assert made and hidden(tmp_path) == []
+
+
 def test_ctrl_c_while_another_writer_holds_the_lock_leaves_its_lock_file(tmp_path, monkeypatch):
     """Interrupted before its own flock, a writer whose folder another one holds removes nothing of the
     other's."""
@@ -112,7 +130,7 @@ def test_ctrl_c_while_another_writer_holds_the_lock_leaves_its_lock_file(tmp_pat
         monkeypatch.setattr(fcntl, "flock", interrupted_once)
         with pytest.raises(KeyboardInterrupt):
             ResultsWriter(tmp_path / "run").__enter__()
-        assert locks(tmp_path) == [".run.lock"]
+        assert locks(tmp_path) == [".run.lock"] and len(hidden(tmp_path)) == 2  # and the holder's fresh folder
         with pytest.raises(ResultsFolderError, match="another airground process"):
             ResultsWriter(tmp_path / "run").__enter__()
     assert hidden(tmp_path) == []

@@ -197,8 +197,8 @@ class ResultsWriter:
             self.real.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise ResultsFolderError(f"{self.out} cannot be made ({e.strerror}); choose another --out.") from None
-        self._lock.acquire()
         try:
+            self._lock.acquire()
             # What a writer killed on the way left beside the folder (only a lock holder makes these): a fresh
             # folder goes; an old run moved aside for the swap comes back if nothing took its place.
             name = glob.escape(self.real.name)
@@ -212,9 +212,11 @@ class ResultsWriter:
             self.stage = Path(tempfile.mkdtemp(dir=self.real.parent, prefix=f".{self.real.name}.", suffix=".new"))
             os.chmod(self.stage, 0o777 & ~_umask())
         except BaseException:  # a Ctrl-C as the folder is made, too: nothing is left beside it
-            if self.stage is not None:
-                shutil.rmtree(self.stage, ignore_errors=True)
-                self.stage = None
+            if self._lock.fd is not None:  # held: every fresh folder beside it is this writer's, also one
+                # that a Ctrl-C between mkdtemp making it and self.stage naming it left unnamed
+                for left in self.real.parent.glob(f".{glob.escape(self.real.name)}.*.new"):
+                    shutil.rmtree(left, ignore_errors=True)
+            self.stage = None
             self._lock.release()
             raise
         return self
