@@ -19,7 +19,7 @@ from airground.coordination.index import (
     sort_rows,
 )
 from airground.coordination.obstacles import no_obstacles
-from airground.coordination.velocity import even_velocity, paper_velocity
+from airground.coordination.velocity import approach, even_velocity, paper_velocity
 from airground.sim.build import ugv_params
 
 SC = load_scenario("paper-5")
@@ -130,6 +130,29 @@ def test_even_law_rests_only_on_the_even_polygon(n):
     tangent = np.array([-pos[0, 1], pos[0, 0]]) / d_targ
     assert np.dot([vx, vy], tangent) < 0 and not spaced
     assert abs(np.dot([vx, vy], pos[0] / d_targ)) < 1e-12  # no radial part on the circle
+
+
+@pytest.mark.parametrize("e", [0.1, 0.3, 2.0])
+@pytest.mark.parametrize("off_deg", [0.0, 10.0, 30.0, 60.0, 89.0, 120.0, 180.0])
+def test_even_approach_is_as_fast_as_the_reference_robot_can_turn_onto_the_slot(off_deg, e):
+    """A slot e away steered at k_lin e (even_velocity) is approached at g e, g up to approach_gain as far as a
+    reference robot heading off_deg off that way, turning at ref_fraction w_max, still passes through the
+    slot: its turning circle g e / (ref_fraction w_max) within the circle tangent to its heading through the
+    slot, e / (2 sin off). Never below k_lin, k_lin when the slot lies behind, the same way, at most v_max."""
+    c = ugv_params(SC)
+    k_lin, top, turn = c["k_lin"], c["approach_gain"], c["ref_fraction"] * c["w_max"]
+    assert top > k_lin
+    way = 0.7
+    vx0, vy0 = k_lin * e * math.cos(way), k_lin * e * math.sin(way)
+    vx, vy = approach(vx0, vy0, way + math.radians(off_deg), c)
+    assert vx * vy0 - vy * vx0 == pytest.approx(0.0, abs=1e-12) and vx * vx0 + vy * vy0 > 0  # the same way
+    s = math.sin(math.radians(off_deg))
+    g = k_lin if off_deg > 90.0 else max(k_lin, min(top, turn / (2 * s) if s > 0 else math.inf))
+    assert math.hypot(vx, vy) == pytest.approx(min(g * e, c["v_max"]))
+    assert off_deg > 90.0 or g == k_lin or 2 * s * g <= turn * (1 + 1e-12)  # g e / turn <= e / (2 sin off)
+    # At approach_gain = k_lin, the law is the one at k_lin.
+    same = ugv_params(SC.replace(**{"coordination.approach_gain": float(k_lin)}))
+    assert approach(vx0, vy0, way + math.radians(off_deg), same) == (vx0, vy0)
 
 
 def reference_slots(pos, centre, valid):

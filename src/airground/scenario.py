@@ -90,6 +90,9 @@ class Formation:
 @dataclass(frozen=True)
 class Coordination:
     k_lin: float = key(0.5, "gain of eqs 1-2, 1/s", gt=0)
+    approach_gain: float = key(1.5, "even spacing: gain of the approach to the slot while the reference robot heads "
+                               "at it and no failed UGV or obstacle is within sensing (less as it turns, k_lin when "
+                               "the slot is behind, docs/design.md 'The even law'), 1/s", gt=0, le=100)
     eps: float = key(0.05, "regulariser of the adaptive coefficients k_VL, k_neigh", gt=0)
 
 

@@ -23,6 +23,7 @@ UGV_PARAMS = np.dtype([
     ("d_neigh_set", "?"),        # whether the scenario fixed d_neigh (else: the chord of the team it counts)
     ("d_relax", "f8"),           # inside this distance to the target the second neighbour is ignored, m
     ("k_lin", "f8"),             # gain of eqs 1-2, 1/s
+    ("approach_gain", "f8"),     # even spacing: the approach's gain while the reference robot heads at the slot, 1/s
     ("eps", "f8"),               # regulariser of the adaptive coefficients k_VL, k_neigh
     ("spacing", "i8"),           # strategies.SPACING code
     # Collision avoidance and safety.

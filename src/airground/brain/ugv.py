@@ -18,10 +18,10 @@ ugv_decide.
 import math
 from collections import namedtuple
 
-from ..coordination.avoidance import avoid, brake, obstacle_standoff
+from ..coordination.avoidance import avoid, brake, n_silent, obstacle_standoff
 from ..coordination.index import fell_silent
-from ..coordination.obstacles import n_obstacles, obstacle_brake
-from ..coordination.velocity import coordination_velocity, even_slot
+from ..coordination.obstacles import clearance, n_obstacles, obstacle_brake
+from ..coordination.velocity import approach, coordination_velocity, even_slot
 from ..geometry import chord, robot_frame_errors, sat, wrap
 from ..jit import kernel
 from ..strategies import DOUBLE_TOLERANCES, EVEN, PAPER, RESTORE_SECOND_NEIGHBOUR, SETTLED
@@ -65,6 +65,18 @@ def _brake_holder(near, m, c):
     within the brake's reach of one step (safe_distance + v_max dt); -1 if none."""
     k = _nearest_row(near, m)
     return k if k >= 0 and near[k, 2] < c.safe_distance + c.v_max * c.dt else -1
+
+
+@kernel
+def _in_the_open(px, py, inbox, sensed, c):
+    """Whether nothing but working UGVs lies within sensing: no sensed UGV fell silent and no obstacle is
+    nearer than the sensing radius and the obstacles' standoff. Only there does the even law approach faster
+    than k_lin (coordination.velocity.approach): beside a failed UGV or an obstacle, avoidance bends the way
+    and a faster robot overshot its slot, then stood turning in place (soak seeds 100 and 196)."""
+    if n_silent(sensed.near, sensed.m, inbox.t, inbox.valid) > 0:
+        return False
+    reach = obstacle_standoff(c) + c.sense_radius
+    return n_obstacles(sensed.obstacles) == 0 or clearance(px, py, sensed.obstacles) > reach
 
 
 @kernel
@@ -170,6 +182,8 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         vx, vy, d_vl, spaced = coordination_velocity(i, px, py, tx, ty, inbox.pos, inbox.valid, inbox.grid,
                                                      inbox.slots, relax, tol_scale, team, c)
         on_circle = abs(d_vl - c.d_targ) < tol_scale * c.radius_tol
+        if c.spacing == EVEN and not c.moving and _in_the_open(px, py, inbox, sensed, c):
+            vx, vy = approach(vx, vy, mem.psir, c)
         if c.spacing == PAPER and c.paper_rule == SETTLED:
             # The paper's law parks where it has settled: on the circle, eqs 1-3 steering it less than
             # settle_tol, for settle_s without a break. Both neighbours within neigh_tol can hold nowhere

@@ -262,13 +262,13 @@ def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, sent, valid, obstacles, c):
         return 0.0, 0.0
     radius = c.region_base + c.region_gain * speed
     if (max_pieces(obstacles) == 0 and (method == REGION or method == REGION_NEAREST)
-            and _n_silent(near, m, sent, valid) == 0):
+            and n_silent(near, m, sent, valid) == 0):
         return _region(vx, vy, radius, near, m, near, 0, c)  # the hot path of swarms
     return _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, sent, valid, obstacles, c)
 
 
 @kernel(inline="always")
-def _n_silent(near, m, sent, valid):
+def n_silent(near, m, sent, valid):
     """How many of the m sensed UGVs fell silent."""
     n = 0
     for k in range(m):

@@ -78,9 +78,10 @@ def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
     """Even spacing (our design): towards the circle of radius d_targ around the known target (eq 1) and
     along it towards the robot's slot (index.build_slots, from the received positions), k_lin d_targ times
     the angle to the slot. Every robot steers to the same even polygon, so the angular errors all decay at
-    the rate k_lin whatever the team size, and the robots keep their order around the circle. (Not faster:
-    at full speed the reference robot turns on a circle of about v_max / w_max and would orbit a slot
-    nearer than that. Close in, the UGV docks onto its slot instead: brain.ugv, ugv.control.dock_law.)
+    the rate k_lin whatever the team size, and the robots keep their order around the circle. (Not faster
+    whatever its heading: at full speed the reference robot turns on a circle of about v_max / w_max and
+    would orbit a slot nearer than that; faster as far as its heading allows, in the open: approach below.
+    Close in, the UGV docks onto its slot instead: brain.ugv, ugv.control.dock_law.)
 
     Returns (vx, vy, d_i2VL, spaced): spaced when the robot is closer to its slot's point on the circle than
     tol_scale parking.gap_tol of the arc between two slots, 2 pi d_targ / m, m the robots in the slots (those
@@ -104,6 +105,28 @@ def even_velocity(i, px, py, vlx, vly, slots, tol_scale, c):
         vx *= c.v_max / speed
         vy *= c.v_max / speed
     return vx, vy, d_vl, spaced
+
+
+@kernel(inline="always")
+def approach(vx, vy, heading, c):
+    """The even law's velocity (vx, vy) at k_lin (even_velocity), faster as far as the reference robot, heading
+    at `heading` (rad) and turning at its limit ref_fraction w_max, still passes through the slot instead of
+    orbiting it: scaled from k_lin to a gain g <= c.approach_gain, saturated to v_max. Steering at speed g e
+    towards a slot e away that lies theta off its heading, it turns on a circle of radius
+    g e / (ref_fraction w_max), and the circle tangent to its heading through the slot has the radius
+    e / (2 sin theta): so g = min(approach_gain, ref_fraction w_max / (2 |sin theta|)), the whole approach_gain
+    when it heads at the slot, and never below k_lin, which it keeps when the slot lies more than 90 degrees
+    off (docs/design.md, "The even law: docking onto the slot")."""
+    speed = math.hypot(vx, vy)
+    if not c.approach_gain > c.k_lin or speed < 1e-12:
+        return vx, vy
+    off = wrap(math.atan2(vy, vx) - heading)
+    s = 1.0 if abs(off) > 0.5 * math.pi else abs(math.sin(off))
+    gain = c.approach_gain
+    if 2.0 * s * gain > c.ref_fraction * c.w_max:
+        gain = max(c.ref_fraction * c.w_max / (2.0 * s), c.k_lin)
+    scale = min(gain / c.k_lin, c.v_max / speed)
+    return vx * scale, vy * scale
 
 
 @kernel(inline="always")

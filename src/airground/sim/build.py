@@ -93,7 +93,8 @@ def ugv_params(sc: Scenario) -> np.void:
     f, co, av, ug, tr, pk = sc.formation, sc.coordination, sc.avoidance, sc.ugv, sc.tracking, sc.parking
     return _record(UGV_PARAMS, dict(
         d_targ=f.d_targ, d_neigh=chord(f.d_targ, sc.n_ugv) if f.d_neigh is None else f.d_neigh,
-        d_neigh_set=f.d_neigh is not None, d_relax=f.d_relax, k_lin=co.k_lin, eps=co.eps,
+        d_neigh_set=f.d_neigh is not None, d_relax=f.d_relax, k_lin=co.k_lin, approach_gain=co.approach_gain,
+        eps=co.eps,
         spacing=SPACING.code(f.spacing), avoidance=AVOIDANCE.code(av.method), region_base=av.base_radius,
         region_gain=av.speed_gain, half_angle=math.radians(av.half_angle_deg), max_turns=av.max_turns,
         time_horizon=av.time_horizon_s, cbf_gamma=av.cbf_gamma, safe_distance=2.0 * ug.radius + av.safety_margin,
