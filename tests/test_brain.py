@@ -238,6 +238,30 @@ def test_the_reference_robot_runs_at_the_limits_under_the_even_law_and_at_0_9_un
     assert 0.99 * SC.ugv.v_max < speed.max() <= SC.ugv.v_max * (1 + 1e-12)
 
 
+def _first_command(approach_gain, silent_beside):
+    """UGV 0 of three, 1.5 m outside its slot (beyond dock_radius) and facing it, after the first broadcast;
+    with silent_beside, a fourth UGV 1.2 m beside it (within sensing) that fell silent. Its first (u1, u2)."""
+    c = ugv_params(SC.replace(**{"coordination.approach_gain": approach_gain}))
+    poses = _on_circle(3)
+    poses[0] = [D + 1.5, 0.0, np.pi]
+    if silent_beside:
+        poses = np.vstack([poses, [D + 1.5, 1.2, 0.5 * np.pi]])
+    team = Team(poses, c)
+    team.tell(0.0)
+    team.tell(10.0, silent=(3,) if silent_beside else ())  # older than ugv_timeout: fell silent
+    return team.step(0, 10.0, [_broadcast(9.5, 0)])
+
+
+def test_the_even_law_approaches_faster_heading_at_its_slot_but_only_in_the_open():
+    """Heading straight at a slot 1.5 m away, the reference robot runs at approach_gain (1.5 /s, saturated at
+    v_max), not k_lin (0.75 m/s); beside a UGV that fell silent it keeps k_lin (brain.ugv._in_the_open)."""
+    k_lin = SC.coordination.k_lin
+    assert _first_command(k_lin, False)[0] == pytest.approx(k_lin * 1.5)
+    assert _first_command(SC.coordination.approach_gain, False)[0] == pytest.approx(SC.ugv.v_max)
+    slow = _first_command(k_lin, True)
+    assert slow[0] > 0.1 and _first_command(SC.coordination.approach_gain, True) == slow
+
+
 def test_coord_to_park_only_with_the_flag_on_the_slot():
     team = Team(_on_circle(3, offset=0.1))
     team.tell(10.0)
