@@ -132,22 +132,54 @@ def _dock(offset, psi, psig):
     return step * 0.01
 
 
-@pytest.mark.parametrize("offset,psi,psig,within_s", [((0.0, 0.002), 0.0, 0.0, 1.0), ((-0.03, 0.01), 0.3, 1.0, 4.0),
-                                                      ((0.02, -0.04), 2.5, -2.0, 4.3), ((0.5, 0.3), 0.0, math.pi, 5.8),
-                                                      ((-0.8, 0.0), 0.0, 0.0, 2.5), ((0.001, 0.0), 0.4, 0.0, 0.9)])
+@pytest.mark.parametrize("offset,psi,psig,within_s", [((0.0, 0.002), 0.0, 0.0, 1.0), ((-0.03, 0.01), 0.3, 1.0, 2.5),
+                                                      ((0.02, -0.04), 2.5, -2.0, 4.3), ((0.5, 0.3), 0.0, math.pi, 4.5),
+                                                      ((-0.8, 0.0), 0.0, 0.0, 2.5), ((0.001, 0.0), 0.4, 0.0, 0.9),
+                                                      ((0.009, 0.026), 1.845, 0.0, 2.5),
+                                                      ((0.023, -0.017), -1.012, 0.0, 1.6)])
 def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig, within_s):
-    """A pose 2 mm straight to the side, behind, ahead, 0.8 m behind facing away, or 1 mm ahead with the heading
-    0.4 rad off: within 0.24 mm and 0.5 mrad at the unicycle's limits, in the time given (measured 0.62, 3.60,
-    3.79, 5.31, 1.92 and 0.55 s). Before the slot's line (dock_law), with the polar law down to 0.24 mm, the
-    first took 4.96 s, the second 4.23 s and the last 1.81 s; with the turn clipped alone instead of both
-    inputs scaled, the first took 7.0 s and the fourth 10.7 s."""
+    """A pose 2 mm straight to the side, behind, ahead, 0.8 m behind facing away, 1 mm ahead with the heading
+    0.4 rad off, and two poses a robot of a random team reached 3 cm from its slot across the slot's line
+    (teams k = 176 and 83 of tools/even_speed.py): within 0.24 mm and 0.5 mrad at the unicycle's limits, in
+    the time given (measured 0.57, 1.81, 3.75, 3.73, 1.92, 0.55, 1.98 and 1.16 s). With the shuttle's way
+    chosen by how long |a| is rather than by the turn (until 2026-12-22), the second took 3.60 s, the fourth
+    5.31 s and the last two 4.20 and 3.05 s: each turned more than 2 rad to back away from the slot first.
+    Before the slot's line, with the polar law down to 0.24 mm, the first took 4.96 s, the second 4.23 s and
+    the sixth 1.81 s; with the turn clipped alone instead of both inputs scaled, the first took 7.0 s and
+    the fourth 10.7 s."""
     assert _dock(offset, psi, psig) <= within_s
+
+
+def test_the_shuttle_takes_the_way_of_the_shorter_turn_and_towards_the_slot_on_a_tie():
+    """Across the slot's line, 2.6 cm to its side and heading 1.85 rad off it (1.2 rad left of the forward
+    pursuit heading, 2.99 rad right of the backward one), the shuttle goes forwards although the slot is too
+    near ahead to close the side error on the way (the rule before 2026-12-22 backed away first); with the
+    turns alike, towards the slot, forwards or backwards."""
+    from airground.ugv.control import _shuttle_way
+
+    assert _shuttle_way(0.009, 0.026, -1.845, 3.3e-4, 0.15, 1.047) == 1.0
+    assert _shuttle_way(0.009, -0.026, 1.845, 3.3e-4, 0.15, 1.047) == 1.0  # mirrored
+    assert _shuttle_way(-0.009, 0.026, -1.845 + math.pi, 3.3e-4, 0.15, 1.047) == -1.0  # the same, backwards
+    assert _shuttle_way(0.03, 0.002, 0.0, 3.3e-4, 0.15, 1.047) == 1.0
+    assert _shuttle_way(-0.03, 0.002, 0.0, 3.3e-4, 0.15, 1.047) == -1.0
+
+
+def test_on_the_line_it_turns_before_a_drive_that_would_take_it_off_the_line():
+    """On the slot's line (ON_LINE) 4 cm short of the slot, 0.4 mm to its side (near 1 mm): with its heading
+    0.05 rad off, driving the 4 cm would drift it 2 mm sideways, off the line, so it turns in place first;
+    0.005 rad off (0.2 mm of drift) it drives."""
+    from airground.ugv.control import ON_LINE, dock_law
+
+    u1, u2, way = dock_law(0.04, 0.0004, 0.05, 0.0, 3.0, 1e-3, ON_LINE, 1.0, 1.047)
+    assert way == ON_LINE and u1 == 0.0 and u2 < 0.0
+    u1, u2, way = dock_law(0.04, 0.0004, 0.005, 0.0, 3.0, 1e-3, ON_LINE, 1.0, 1.047)
+    assert way == ON_LINE and u1 > 0.0
 
 
 def test_dock_law_follows_a_slot_that_moves_sideways_by_millimetres():
     """The polygon turns while the last robots arrive, so a docked robot's slot moves sideways: 1 mm/s for 2 s
     then still, 2 mm along the circle. It shuttles along the slot's line and is there 0.6 s after the slot
-    stops (measured 0.24 s; with the polar law alone down to 0.24 mm it turned about at w_max and took 3.02 s)."""
+    stops (measured 0.19 s; with the polar law alone down to 0.24 mm it turned about at w_max and took 3.02 s)."""
     from airground.ugv.control import POLAR, dock_law
 
     x, y, th, way = 0.0, 0.0, 0.0, POLAR

@@ -86,7 +86,7 @@ def lower_bounds(path: Path) -> list[tuple[int, float, float]]:
 
 
 # What the README's figure compares: the law before and after its last change (--labels to name others).
-LABELS = ("before (the approach at k_lin, 0.5 /s)", "after (up to 1.5 /s while heading at the slot)")
+LABELS = ("before (the shuttle along the slot's line backs away first)", "after (its way by the shorter turn)")
 
 
 def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:

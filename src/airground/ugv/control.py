@@ -50,6 +50,24 @@ LINE_GAIN = 10.0
 
 
 @kernel
+def _shuttle_way(ahead, side, off, near, speed, w_max):
+    """The way to shuttle along the slot's line (dock_law), +1 forwards or -1 backwards: the quicker, by the
+    turn onto its pursuit heading (off: the goal heading less the robot's) at w_max and the distance along
+    the line left once the pursuit has closed the side error (about LINE_LOOKAHEAD ln(|side| / near) of
+    travel) at the shuttle's speed. Towards the slot on a tie."""
+    run = LINE_LOOKAHEAD * max(math.log(abs(side) / near), 0.0)
+    towards = 1.0 if ahead >= 0.0 else -1.0
+    best = towards
+    least = math.inf
+    for way in (towards, -towards):
+        cost = abs(wrap(off + way * math.atan(side / LINE_LOOKAHEAD))) / w_max + abs(ahead - way * run) / speed
+        if cost < least:
+            best = way
+            least = cost
+    return best
+
+
+@kernel
 def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
     """Dock onto a pose: the point (dx, dy) away in the world frame, arriving with heading psig. way: the way
     it docked at the last step (POLAR at first); returns (u1, u2, way).
@@ -67,11 +85,12 @@ def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
     slot's line instead (docs/design.md, "The even law: docking onto the slot"), with a the slot's distance
     ahead along psig and e its distance to the left of it, at the rate K = LINE_GAIN k:
     - |e| < near / 2 (near once ON_LINE: the side error well within the spacing test): ON_LINE, it turns to
-      psig at K and corrects the distance along its axis at K, driving only once within 0.5 rad of psig;
-    - else it shuttles along the line, way +1 forwards or -1 backwards, chosen once: towards the slot when
-      |a| is long enough to close e on the way (LINE_LOOKAHEAD ln(|e| / near)), else away from it first. It
-      pursues the line at LINE_LOOKAHEAD ahead, heading psig + way atan(e / LINE_LOOKAHEAD) at K, at the
-      speed K LINE_LOOKAHEAD / 2 (the pursuit at half the heading loop's rate), driving only once within
+      psig at K and corrects the distance along its axis at K, driving only once within 0.5 rad of psig and
+      where the drive, a heading err off the line, would not drift it out of near sideways;
+    - else it shuttles along the line, way +1 forwards or -1 backwards, chosen once (_shuttle_way: the way
+      that needs the shorter turn, the distance along the line left over weighing little). It pursues the
+      line at LINE_LOOKAHEAD ahead, heading psig + way atan(e / LINE_LOOKAHEAD) at K, at the speed
+      K LINE_LOOKAHEAD / 2 (the pursuit at half the heading loop's rate), driving only once within
       0.5 rad of that heading.
     A unicycle cannot step sideways: this is the parallel parking of a millimetre.
 
@@ -83,18 +102,21 @@ def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
     rho = math.hypot(dx, dy)
     if rho < (LINE_REACH if way == POLAR else 2.0 * LINE_REACH):
         gain = LINE_GAIN * k
+        speed = 0.5 * gain * LINE_LOOKAHEAD  # the shuttle's: the pursuit at half the heading loop's rate
         ahead = dx * math.cos(psig) + dy * math.sin(psig)
         side = -dx * math.sin(psig) + dy * math.cos(psig)
         if abs(side) < (near if way == ON_LINE else 0.5 * near):
             way = ON_LINE
             err = wrap(psig - psi)
-            u1 = gain * (dx * math.cos(psi) + dy * math.sin(psi)) if abs(err) < 0.5 else 0.0
+            along = dx * math.cos(psi) + dy * math.sin(psi)
+            # drive only while the way along its axis keeps it on the line: at a heading err off the line, a
+            # distance along drifts along sin(err) sideways
+            u1 = gain * along if abs(err) < 0.5 and abs(side) + abs(along * math.sin(err)) < near else 0.0
         else:
             if way == POLAR or way == ON_LINE:
-                towards = 1.0 if ahead >= 0.0 else -1.0
-                way = towards if abs(ahead) > LINE_LOOKAHEAD * math.log(abs(side) / near) else -towards
+                way = _shuttle_way(ahead, side, psig - psi, near, speed, w_max)
             err = wrap(psig + way * math.atan(side / LINE_LOOKAHEAD) - psi)
-            u1 = way * 0.5 * gain * LINE_LOOKAHEAD if abs(err) < 0.5 else 0.0
+            u1 = way * speed if abs(err) < 0.5 else 0.0
         u2 = gain * err
     else:
         way = POLAR
