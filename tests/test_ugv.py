@@ -143,7 +143,7 @@ def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig,
     (teams k = 176 and 83 of tools/even_speed.py): within 0.24 mm and 0.5 mrad at the unicycle's limits, in
     the time given (measured 0.57, 1.81, 3.75, 3.73, 1.92, 0.55, 1.98 and 1.16 s). With the shuttle's way
     chosen by how long |a| is rather than by the turn (until 2026-12-22), the second took 3.60 s, the fourth
-    5.31 s and the last two 4.20 and 3.05 s: each turned more than 2 rad to back away from the slot first.
+    5.31 s and the last two 4.20 and 3.05 s (those two turned 3.05 and 2.05 rad to back away first).
     Before the slot's line, with the polar law down to 0.24 mm, the first took 4.96 s, the second 4.23 s and
     the sixth 1.81 s; with the turn clipped alone instead of both inputs scaled, the first took 7.0 s and
     the fourth 10.7 s."""
@@ -151,10 +151,10 @@ def test_dock_law_reaches_a_nearby_pose_forwards_or_backwards(offset, psi, psig,
 
 
 def test_the_shuttle_takes_the_way_of_the_shorter_turn_and_towards_the_slot_on_a_tie():
-    """Across the slot's line, 2.6 cm to its side and heading 1.85 rad off it (1.2 rad left of the forward
-    pursuit heading, 2.99 rad right of the backward one), the shuttle goes forwards although the slot is too
+    """Across the slot's line, 2.6 cm to its side and heading 1.85 rad off it (0.64 rad from the forward
+    pursuit heading, 3.05 rad from the backward one), the shuttle goes forwards although the slot is too
     near ahead to close the side error on the way (the rule before 2026-12-22 backed away first); with the
-    turns alike, towards the slot, forwards or backwards."""
+    turns alike, the distance left along the line decides: towards the slot, forwards or backwards."""
     from airground.ugv.control import _shuttle_way
 
     assert _shuttle_way(0.009, 0.026, -1.845, 3.3e-4, 0.15, 1.047) == 1.0
