@@ -155,13 +155,16 @@ def test_the_shuttle_takes_the_way_of_the_shorter_turn_and_towards_the_slot_on_a
     pursuit heading, 3.05 rad from the backward one), the shuttle goes forwards although the slot is too
     near ahead to close the side error on the way (the rule before 2026-12-22 backed away first); with the
     turns alike, the distance left along the line decides: towards the slot, forwards or backwards."""
-    from airground.ugv.control import _shuttle_way
+    from airground.ugv.control import LINE_LOOKAHEAD, _shuttle_way
 
-    assert _shuttle_way(0.009, 0.026, -1.845, 3.3e-4, 0.15, 1.047) == 1.0
-    assert _shuttle_way(0.009, -0.026, 1.845, 3.3e-4, 0.15, 1.047) == 1.0  # mirrored
-    assert _shuttle_way(-0.009, 0.026, -1.845 + math.pi, 3.3e-4, 0.15, 1.047) == -1.0  # the same, backwards
-    assert _shuttle_way(0.03, 0.002, 0.0, 3.3e-4, 0.15, 1.047) == 1.0
-    assert _shuttle_way(-0.03, 0.002, 0.0, 3.3e-4, 0.15, 1.047) == -1.0
+    def way(ahead, side, off):
+        return _shuttle_way(ahead, side, math.atan(side / LINE_LOOKAHEAD), off, 3.3e-4, 0.15, 1.047)
+
+    assert way(0.009, 0.026, -1.845) == 1.0
+    assert way(0.009, -0.026, 1.845) == 1.0  # mirrored
+    assert way(-0.009, 0.026, -1.845 + math.pi) == -1.0  # the same, backwards
+    assert way(0.03, 0.002, 0.0) == 1.0
+    assert way(-0.03, 0.002, 0.0) == -1.0
 
 
 def test_on_the_line_it_turns_before_a_drive_that_would_take_it_off_the_line():

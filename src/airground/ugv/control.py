@@ -50,17 +50,17 @@ LINE_GAIN = 10.0
 
 
 @kernel
-def _shuttle_way(ahead, side, off, near, speed, w_max):
+def _shuttle_way(ahead, side, lean, off, near, speed, w_max):
     """The way to shuttle along the slot's line (dock_law), +1 forwards or -1 backwards: the quicker, by the
-    turn onto its pursuit heading (off: the goal heading less the robot's) at w_max and the distance along
-    the line left once the pursuit has closed the side error (about LINE_LOOKAHEAD ln(|side| / near) of
-    travel) at the shuttle's speed. Towards the slot on a tie."""
+    turn onto its pursuit heading (psig + way lean; off: the goal heading less the robot's) at w_max and the
+    distance along the line left once the pursuit has closed the side error (about LINE_LOOKAHEAD
+    ln(|side| / near) of travel) at the shuttle's speed. Towards the slot on a tie."""
     run = LINE_LOOKAHEAD * max(math.log(abs(side) / near), 0.0)
     towards = 1.0 if ahead >= 0.0 else -1.0
     best = towards
     least = math.inf
     for way in (towards, -towards):
-        cost = abs(wrap(off + way * math.atan(side / LINE_LOOKAHEAD))) / w_max + abs(ahead - way * run) / speed
+        cost = abs(wrap(off + way * lean)) / w_max + abs(ahead - way * run) / speed
         if cost < least:
             best = way
             least = cost
@@ -109,13 +109,14 @@ def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
             way = ON_LINE
             err = wrap(psig - psi)
             along = dx * math.cos(psi) + dy * math.sin(psi)
-            # drive only while the way along its axis keeps it on the line: at a heading err off the line, a
-            # distance along drifts along sin(err) sideways
+            # drive only while that keeps it on the line: a drive of `along` at a heading err off the line
+            # also moves it along sin(err) sideways
             u1 = gain * along if abs(err) < 0.5 and abs(side) + abs(along * math.sin(err)) < near else 0.0
         else:
+            lean = math.atan(side / LINE_LOOKAHEAD)  # the pursuit heading off the line, forwards
             if way == POLAR or way == ON_LINE:
-                way = _shuttle_way(ahead, side, psig - psi, near, speed, w_max)
-            err = wrap(psig + way * math.atan(side / LINE_LOOKAHEAD) - psi)
+                way = _shuttle_way(ahead, side, lean, psig - psi, near, speed, w_max)
+            err = wrap(psig + way * lean - psi)
             u1 = way * speed if abs(err) < 0.5 else 0.0
         u2 = gain * err
     else:
