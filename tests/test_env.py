@@ -99,10 +99,10 @@ def test_gym_make_takes_a_builtin_name_a_file_or_a_scenario(tmp_path):
         assert obs.shape == (5, len(FIELDS)) and obs.dtype == np.float32
         assert env.action_space.shape == (5, 2) and env.action_space.dtype == np.float64
         env.close()
-    envs = gym.make_vec(ENV_ID, num_envs=3, scenario="paper-3")
+    envs = gym.make_vec(ENV_ID, num_envs=3, scenario="lossy-links")  # (the links of the other batch tests)
     assert isinstance(envs.unwrapped, FormationVectorEnv)
     obs, _ = envs.reset(seed=0)
-    assert obs.shape == (3, 3, len(FIELDS))
+    assert obs.shape == (3, 5, len(FIELDS))
     with pytest.raises(ValueError, match="action"):
         FormationEnv("paper-3", action="torque")
 
@@ -332,16 +332,17 @@ def test_the_expert_of_the_batch_gives_every_team_its_brains_commands():
 
 
 def test_the_batch_resets_teams_that_ended_at_the_next_step():
-    sc = load_scenario("paper-3").replace(duration=0.3)
+    # (lossy-links throughout, as in the other batch tests: a kind of links is one more compile of the batch)
+    sc = load_scenario("lossy-links").replace(duration=0.3)
     vec = FormationVectorEnv(2, sc, control_steps=10)
     vec.reset(seed=0)
     for _ in range(3):
-        obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+        obs, rew, term, trunc, info = vec.step(np.zeros((2, 5, 2)))
     assert trunc.all() and info["t"] == pytest.approx([0.3, 0.3])
-    obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+    obs, rew, term, trunc, info = vec.step(np.zeros((2, 5, 2)))
     assert not trunc.any() and (rew == 0).all() and (info["t"] == 0).all()
     assert np.array_equal(obs[0][:, :2], np.asarray(sc.ugv.poses, np.float32)[:, :2])
-    obs, rew, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+    obs, rew, term, trunc, info = vec.step(np.zeros((2, 5, 2)))
     assert info["t"] == pytest.approx([0.1, 0.1])
     # A team restarted with a new seed is simulate()'s run with that seed (lossy links: the seed matters).
     sc = load_scenario("lossy-links").replace(duration=0.5)
@@ -385,7 +386,7 @@ def test_the_examples_run(tmp_path, capsys):
     _example("random_policy").main(["--episodes", "1", "--max-steps", "50"])
     assert _example("expert").main(["--duration", "5"])
     png = tmp_path / "curve.png"
-    curve = _example("train_cem").main(["--iterations", "2", "--population", "4", "--elite", "2", "--duration", "2",
-                                        "--out", str(png)])
+    curve = _example("train_cem").main(["--scenario", "lossy-links", "--iterations", "2", "--population", "4",
+                                        "--elite", "2", "--duration", "2", "--out", str(png)])
     assert png.stat().st_size > 0 and curve.shape == (2, 3)
     assert "episode 0: 50 steps" in capsys.readouterr().out
