@@ -1,6 +1,7 @@
 """The command line as a newcomer meets it: progress on stderr, the compile notice, --quiet."""
 
 import argparse
+import ast
 import io
 import json
 import os
@@ -147,7 +148,8 @@ def test_cache_is_warm_sees_another_checkout_and_an_edit(tmp_path, monkeypatch):
     assert list((tmp_path / "cache").rglob("*.nbi"))  # (which the old test took for warm)
     assert not cache_is_warm([load("a", 2)])  # an edit
     sys.modules.pop("kernels_for_the_test", None)
-    assert cache_is_warm()  # the engine's kernels, compiled in this session
+    simulate(load_scenario("paper-3").replace(duration=0.1))  # (not left to the tests this process ran before)
+    assert cache_is_warm()  # the engine's kernels, compiled or loaded by this process
 
 
 # ---- a newcomer's first hour ------------------------------------------------------------------------------
@@ -330,6 +332,49 @@ def test_schema_command_and_the_key_table(tmp_path, capsys, validator):
     assert props["formation"]["properties"]["d_targ"] == {
         "description": "radius of the circle around the target, m", "type": "number", "exclusiveMinimum": 0,
         "maximum": 1e6, "default": 2.0}
+
+
+def _kernel_rule_breaks(package: Path) -> list[str]:
+    """Where the kernels (functions decorated with airground.jit.kernel) under package break jit's rule that
+    the source can show: a call of sort or argsort, and an array assigned into a slice (a[:] = b; a constant
+    filled into one is allowed). A row assigned from a row (a[i] = b[j]) needs the types to be seen."""
+    def is_kernel(d):
+        return isinstance(d, ast.Name) and d.id == "kernel" or isinstance(d, ast.Call) and is_kernel(d.func)
+
+    def sliced(index):
+        return isinstance(index, ast.Slice) or isinstance(index, ast.Tuple) and any(map(sliced, index.elts))
+
+    def constant(v):
+        return isinstance(v, ast.Constant) or isinstance(v, ast.UnaryOp) and constant(v.operand)
+
+    found = []
+    for path in sorted(package.rglob("*.py")):
+        for fn in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(fn, ast.FunctionDef) and any(map(is_kernel, fn.decorator_list))):
+                continue
+            for node in ast.walk(fn):
+                where = f"{path.relative_to(package)}:{getattr(node, 'lineno', 0)} ({fn.name})"
+                if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in (
+                        "sort", "argsort"):
+                    found.append(f"{where}: {node.func.attr}")
+                if isinstance(node, (ast.Assign, ast.AugAssign)):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    if any(isinstance(t, ast.Subscript) and sliced(t.slice) for t in targets) and not constant(
+                            node.value):
+                        found.append(f"{where}: an array assigned into a slice")
+    return found
+
+
+def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_path):
+    """airground.jit's rule for compile time (docs/design.md, "Engine"), read from the source: both cost seconds
+    of every first run. The check itself finds both in a kernel written to break them."""
+    import airground
+
+    assert _kernel_rule_breaks(Path(airground.__file__).parent) == []
+    (tmp_path / "bad.py").write_text("@kernel\ndef f(a, b):\n    a[:] = np.sort(b)\n    a[1:, 0] = 0.0\n"
+                                     "\n\n@kernel(parallel=True)\ndef g(a, b):\n    a[0, :] += b[0]\n")
+    assert _kernel_rule_breaks(tmp_path) == ["bad.py:3 (f): an array assigned into a slice", "bad.py:3 (f): sort",
+                                             "bad.py:9 (g): an array assigned into a slice"]
 
 
 def test_a_first_run_compiles_only_its_own_way_to_decide():

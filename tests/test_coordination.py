@@ -14,6 +14,7 @@ from airground.coordination.index import (
     empty_grid,
     empty_slots,
     gather,
+    merge_sort,
     nearest_two,
     no_grid,
     sort_rows,
@@ -299,6 +300,28 @@ def test_sort_rows_gives_the_stable_sort_from_any_starting_order(start):
         stable = np.array(sorted(order, key=lambda j: (raw[j], j)))
     sort_rows(raw, order)
     assert np.array_equal(order, stable)
+
+
+def test_merge_sort_orders_by_key_then_row_or_by_row():
+    """Every length up to past two powers of two, keys with many ties (and infinities, as invalid rows
+    have), the rows in any order: by (key, row); without the key, the rows themselves (network.links'
+    sort_ints beyond its insertion sort)."""
+    from airground.network.links import sort_ints
+
+    rng = np.random.default_rng(11)
+    for n in list(range(0, 70)) + [257]:
+        keys = np.round(rng.normal(size=n + 5), 1)
+        keys[rng.integers(0, n + 5, size=3)] = np.inf
+        order = rng.permutation(n + 5)[:n]
+        by_key = order.copy()
+        merge_sort(by_key, keys, True)
+        assert by_key.tolist() == sorted(order.tolist(), key=lambda j: (keys[j], j))
+        by_row = order.copy()
+        merge_sort(by_row, by_row, False)
+        assert by_row.tolist() == sorted(order.tolist())
+        ints = order.copy()
+        sort_ints(ints)
+        assert ints.tolist() == sorted(order.tolist())
 
 
 @pytest.mark.parametrize("h", [0.0, 0.7, 1.6])

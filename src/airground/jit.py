@@ -6,6 +6,15 @@ leave a stale compiled caller in another. Keying the cache folder on the source 
 recompiles everything that depends on it. Front-end modules that no kernel reads are left out of the key
 (a new module is in it until listed here: the safe side); so is deploy/, which defines no kernel.
 AIRGROUND_CACHE_DIR moves the cache; NUMBA_CACHE_DIR wins.
+
+What a kernel writes costs compile time as well as run time: every first run compiles what it calls. Two
+numba conveniences cost seconds each and are kept out of the kernels (tests/test_cli.py checks the first,
+in the source):
+- np.sort and np.argsort compile a sort of their own for each dtype and kind: the kernels sort with
+  coordination.index.merge_sort;
+- an array assigned into an array (a[:] = b, a[i] = b[j] of rows) compiles numba's shape checks with their
+  error messages: kernels copy element by element.
+Without them a cold paper-3 run compiled in 55 s against 81 s (docs/design.md, "Engine").
 """
 
 import hashlib

@@ -87,14 +87,20 @@ def _region(vx, vy, radius, near, m, pieces, p, c):
 
 @kernel
 def _sort_by_distance(near, m):
-    """Sort the m gathered neighbours nearest first (ties: lower index), in place: RVO2's order."""
+    """Sort the m gathered neighbours nearest first (ties: lower index), in place: RVO2's order. (Column by
+    column, as airground.jit asks.)"""
+    cols = near.shape[1]
+    row = np.empty(cols)
     for k in range(1, m):
-        row = near[k, :].copy()
+        for q in range(cols):
+            row[q] = near[k, q]
         p = k
         while p > 0 and (near[p - 1, 2] > row[2] or (near[p - 1, 2] == row[2] and near[p - 1, 3] > row[3])):
-            near[p, :] = near[p - 1, :]
+            for q in range(cols):
+                near[p, q] = near[p - 1, q]
             p -= 1
-        near[p, :] = row
+        for q in range(cols):
+            near[p, q] = row[q]
 
 
 @kernel

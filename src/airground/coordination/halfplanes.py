@@ -104,7 +104,8 @@ def linear_program3(lines, n, n_hard, begin, radius, rx, ry, scratch):
             # Project the lines before i onto line i: their bisectors with it bound the least violation.
             m = 0
             for j in range(n_hard):
-                scratch[m, :] = lines[j, :]
+                for q in range(4):  # (column by column, as airground.jit asks)
+                    scratch[m, q] = lines[j, q]
                 m += 1
             for j in range(n_hard, i):
                 d = det(lines[i, 2], lines[i, 3], lines[j, 2], lines[j, 3])

@@ -40,14 +40,53 @@ def _cell(v, v0, h):
     return int(max(-_MAX_CELL, min(c, _MAX_CELL)))
 
 
+@kernel(inline="always")
+def _before(a, b, keys, by_key):
+    """Whether a sorts before b (merge_sort)."""
+    if by_key:
+        return keys[a] < keys[b] or (keys[a] == keys[b] and a < b)
+    return a < b
+
+
+@kernel
+def merge_sort(order, keys, by_key):
+    """Sort order (distinct integers) in place: by (keys[o], o) when by_key, else by o itself. A bottom-up merge
+    sort, O(n log n), with scratch of n.
+
+    The one sort of the kernels, in place of np.sort and np.argsort (airground.jit says why)."""
+    n = order.shape[0]
+    src = np.empty(n, dtype=np.int64)
+    dst = np.empty(n, dtype=np.int64)
+    for k in range(n):  # (element by element, as airground.jit asks)
+        src[k] = order[k]
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i = lo
+            j = mid
+            for k in range(lo, hi):
+                if j >= hi or (i < mid and not _before(src[j], src[i], keys, by_key)):
+                    dst[k] = src[i]
+                    i += 1
+                else:
+                    dst[k] = src[j]
+                    j += 1
+        src, dst = dst, src
+        width *= 2
+    for k in range(n):
+        order[k] = src[k]
+
+
 @kernel
 def sort_rows(raw, order):
     """Sort order (distinct rows of raw: all of them, or the rows an inbox holds) by (raw[row], row), in
     place.
 
     Robots move little between steps, so last step's order is nearly sorted: insertion sort finishes in
-    about N moves. When it would take more than 4 N, a full stable sort takes over. Either way the result
-    is the same order."""
+    about N moves. When it would take more than 4 N, a merge sort takes over. Either way the result is the
+    same order."""
     n = order.shape[0]
     budget = 4 * n
     moves = 0
@@ -60,14 +99,8 @@ def sort_rows(raw, order):
             m -= 1
             moves += 1
             if moves > budget:
-                order[m + 1] = j  # the same rows again, then sort them all: by row, then stably by raw
-                if n == raw.shape[0]:  # every row: they are 0 .. n - 1
-                    order[:] = np.argsort(raw, kind="mergesort")
-                    return
-                rows = np.sort(order)
-                srt = np.argsort(raw[rows], kind="mergesort")
-                for q in range(n):
-                    order[q] = rows[srt[q]]
+                order[m + 1] = j  # the same rows again, then sort them all
+                merge_sort(order, raw, True)
                 return
         order[m + 1] = j
 

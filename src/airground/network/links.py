@@ -16,7 +16,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..coordination.index import build_grid, cell_members, cells_around, empty_grid, empty_slots
+from ..coordination.index import build_grid, cell_members, cells_around, empty_grid, empty_slots, merge_sort
 from ..jit import kernel
 
 LINK_PARAMS = np.dtype([
@@ -131,7 +131,8 @@ def keep_silent(ring, k, j):
     if k == 0:
         ring.t[slot, j] = -1.0
     else:
-        ring.pos[slot, j] = ring.pos[prev, j]
+        ring.pos[slot, j, 0] = ring.pos[prev, j, 0]  # (element by element, as airground.jit asks)
+        ring.pos[slot, j, 1] = ring.pos[prev, j, 1]
         ring.phase[slot, j] = ring.phase[prev, j]
         ring.team[slot, j] = ring.team[prev, j]
         ring.t[slot, j] = ring.t[prev, j]
@@ -349,9 +350,9 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, se
 
 @kernel
 def sort_ints(a):
-    """Sort a short array of integers in place (insertion sort; a library sort beyond 32)."""
+    """Sort a short array of distinct integers in place (insertion sort; a merge sort beyond 32)."""
     if a.shape[0] > 32:
-        a[:] = np.sort(a)
+        merge_sort(a, a, False)
         return
     for k in range(1, a.shape[0]):
         v = a[k]

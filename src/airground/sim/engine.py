@@ -32,6 +32,7 @@ from ..coordination.index import (
     empty_grid,
     empty_slots,
     gather,
+    merge_sort,
 )
 from ..coordination.obstacles import clearance, n_obstacles
 from ..geometry import chord, wrap
@@ -103,8 +104,10 @@ Logs = namedtuple("Logs", "ugv phase uav ugv_every uav_every")
 # (Medium.decide_path), so that _decide is compiled for that way alone: a first run of three UGVs compiles
 # neither the parallel loops nor the per-link inboxes, about half of everything.
 _DECIDE_PATHS = {(False, False): np.int8, (False, True): np.int16, (True, False): np.int32, (True, True): np.int64}
-# The kernels that only some of the ways call (the others compile _decide_range alone).
-DECIDE_PATH_KERNELS = ("decide_all", "_decide_in_parallel", "_hear_and_decide", "_hear_and_decide_in_parallel")
+# The kernels that only some of the ways call (the others compile _decide_range alone), and the per-link
+# inboxes' own (network.links), which a run on links that do not differ never calls.
+DECIDE_PATH_KERNELS = ("decide_all", "_decide_in_parallel", "_hear_and_decide", "_hear_and_decide_in_parallel",
+                       "receive_links", "senders_grid", "track_moves")
 
 
 def decide_path(per_link: bool, parallel: bool) -> np.ndarray:
@@ -131,10 +134,13 @@ def _log_ugv(st, t, world, mem, logs):
 def _log_uav(st, t, x, m, logs):
     row = st.n_uav_log
     logs.uav[row, 0] = t
-    logs.uav[row, 1:13] = x
-    logs.uav[row, 13:17] = m.w
-    logs.uav[row, 17:20] = m.ref[:3]
-    logs.uav[row, 20:23] = m.att
+    for q in range(12):  # (element by element, as airground.jit asks)
+        logs.uav[row, 1 + q] = x[q]
+    for q in range(4):
+        logs.uav[row, 13 + q] = m.w[q]
+    for q in range(3):
+        logs.uav[row, 17 + q] = m.ref[q]
+        logs.uav[row, 20 + q] = m.att[q]
     st.n_uav_log = row + 1
 
 
@@ -152,7 +158,12 @@ def _separation(world, c, st):
     """Track the smallest centre distance between two UGVs, from what each sensed of its nearest
     neighbour, or by a search when nobody sensed anybody (only pairs closer than the smallest so far can
     change it); True if two UGVs are closer than two body radii (a collision)."""
-    d = world.nearest.min()
+    d = math.inf  # the smallest, NaN if any is, as np.min (whose compile pulls in numpy's take) gives
+    for v in world.nearest:
+        if math.isnan(v):
+            d = v
+            break
+        d = min(d, v)
     if not d < c.sense_radius and st.min_sep > c.sense_radius:
         d = closest_pair_below(world.pose, st.min_sep, world.sgrid)
     if d < st.min_sep:
@@ -272,7 +283,9 @@ def _hear_and_decide(lo, hi, w, k, t, mem, rpos, rphase, rteam, rt, moved, hist,
                           reach, senders, sparse, pos[w], phase[w], team_of[w], sent[w], lrows[w])
         rows = lrows[w, :m]
         if sparse:
-            order[:m] = rows  # the slots' order: a permutation of the rows listed
+            # The slots' order: a permutation of the rows listed (element by element, as airground.jit asks).
+            for q in range(m):
+                order[q] = rows[q]
         inbox = Inbox(pos[w], phase[w], team_of[w], sent[w], valid[w],
                       (lgrid[0][w], lgrid[1][w], lgrid[2][w], lgrid[3][w]), (rank, order, lslots[2][w], lslots[3][w]),
                       rows)
@@ -377,7 +390,7 @@ def formation_holds(t, mem, world, path, cw, st):
         if not world.talking[i]:
             continue
         dx, dy = world.pose[i, 0] - tx, world.pose[i, 1] - ty
-        angles[m] = math.atan2(dy, dx)
+        angles[i] = math.atan2(dy, dx)
         live[m] = i
         m += 1
         worst[1] = max(worst[1], abs(math.hypot(dx, dy) - cw.d_targ))
@@ -385,7 +398,8 @@ def formation_holds(t, mem, world, path, cw, st):
     if cw.spacing == EVEN and m >= 2:
         # The distance between neighbours around the circle (as metrics.summary measures it) against the
         # side of the even m-gon.
-        order = live[:m][np.argsort(angles[:m])]
+        order = live[:m]
+        merge_sort(order, angles, True)
         even = chord(cw.d_targ, m)
         for k in range(m):
             i, j = order[k], order[(k + 1) % m]
@@ -412,7 +426,8 @@ def _stalled(t, mem, world, uav, cw):
             turned = abs(wrap(world.pose[i, 2] - world.snapshot[i, 2])) * cw.radius
             if moved > cw.stall_move or turned > cw.stall_move or not mem[i].park_flag:
                 still = False
-        world.snapshot[i] = world.pose[i]
+        for q in range(3):  # (element by element, as airground.jit asks)
+            world.snapshot[i, q] = world.pose[i, q]
     return still
 
 
