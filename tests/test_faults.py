@@ -103,6 +103,28 @@ def test_ctrl_c_before_the_run_starts_writes_nothing(tmp_path):
     assert not [f for f in os.listdir(tmp_path) if f.startswith(".")]
 
 
+def test_a_signal_while_the_run_is_set_up_waits_for_the_kernels_then_stops_it(monkeypatch):
+    """Ctrl-C while engine.init loads the kernels does not cut into the loading (a KeyboardInterrupt raised
+    there can land in a finalizer of llvmlite's, which swallows it: a CI run of the test above once went on
+    that way and ended in exit 1): init runs to its end, then simulate() raises KeyboardInterrupt, the run
+    not started, and the caller's handlers are back."""
+    real_init = engine.init
+    done = []
+
+    def init_hit_by_a_signal(*args):
+        os.kill(os.getpid(), signal.SIGINT)  # (SIGTERM takes the same handler; by default it kills pytest)
+        state = real_init(*args)
+        done.append(state)
+        return state
+
+    monkeypatch.setattr(engine, "init", init_hit_by_a_signal)
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    with pytest.raises(KeyboardInterrupt):
+        simulate(load_scenario("paper-3").replace(duration=1.0))
+    assert len(done) == 1 and int(done[0].st[0]["k"]) == 0
+    assert {s: signal.getsignal(s) for s in before} == before
+
+
 def test_existing_results_are_kept_unless_forced(paper3, tmp_path):
     out = save_result(paper3, tmp_path / "run")
     (out / "distances.png").write_bytes(b"an old figure")

@@ -776,13 +776,18 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
     """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
 
     seed overrides the scenario's seed. The same scenario and seed give a bit-identical result. Ctrl-C
-    (SIGINT) ends the run early with status INTERRUPTED and everything logged so far. progress, if given,
+    (SIGINT) or SIGTERM ends the run early with status INTERRUPTED and everything logged so far; one that
+    comes while the run is being set up raises KeyboardInterrupt once that is done. progress, if given,
     is called as progress(t, duration) after every chunk of chunk_steps control steps. Memory does not grow
     with the duration: past sim.logstore.SPILL_BYTES the logs go to anonymous files in logs_dir (default: the
     temporary folder, TMPDIR), and the result's log arrays are read-only memory maps of them.
     """
-    state = init(scenario, seed, chunk_steps, logs_dir)
     with _sigint_as_flag() as interrupted:
+        # init loads or compiles kernels: a KeyboardInterrupt raised in there can land in one of llvmlite's
+        # finalizers, which swallow it and leave numba half-way through; the signal waits for init instead.
+        state = init(scenario, seed, chunk_steps, logs_dir)
+        if interrupted():
+            raise KeyboardInterrupt  # before the run started
         while state.status == Status.RUNNING:
             step(state, chunk_steps)
             if progress is not None:
