@@ -92,6 +92,8 @@ def test_figures_and_animation_bars(no_delay, paper3, tmp_path, monkeypatch):
 
 def test_cli_run_quiet_and_off_a_terminal_prints_nothing_on_stderr(tmp_path, capsys):
     assert main(["run", "paper-3", "--out", str(tmp_path / "a"), "--no-figures"]) == 0
+    # (the compile notice, if this process is the first to need the kernels: no progress bar off a terminal)
+    assert capsys.readouterr().err in ("", COMPILING + "\n")
     assert main(["run", "paper-3", "--out", str(tmp_path / "b"), "--no-figures", "--quiet"]) == 0
     captured = capsys.readouterr()
     assert captured.err == "" and "paper-3: done" in captured.out
