@@ -8,8 +8,8 @@ recompiles everything that depends on it. Front-end modules that no kernel reads
 AIRGROUND_CACHE_DIR moves the cache; NUMBA_CACHE_DIR wins.
 
 What a kernel writes costs compile time as well as run time: every first run compiles what it calls. Two
-numba conveniences cost seconds each and are kept out of the kernels (tests/test_cli.py checks the first,
-in the source):
+numba conveniences cost seconds each and are kept out of the kernels (tests/test_cli.py reads the kernels'
+source for both, as far as the source shows them):
 - np.sort and np.argsort compile a sort of their own for each dtype and kind: the kernels sort with
   coordination.index.merge_sort;
 - an array assigned into an array (a[:] = b, a[i] = b[j] of rows) compiles numba's shape checks with their

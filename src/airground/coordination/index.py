@@ -50,8 +50,8 @@ def _before(a, b, keys, by_key):
 
 @kernel
 def merge_sort(order, keys, by_key):
-    """Sort order (distinct integers) in place: by (keys[o], o) when by_key, else by o itself. A bottom-up merge
-    sort, O(n log n), with scratch of n.
+    """Sort order (distinct integers) in place: by (keys[o], o) when by_key, else by o itself (keys unread). A
+    bottom-up merge sort, O(n log n), with scratch of n.
 
     The one sort of the kernels, in place of np.sort and np.argsort (airground.jit says why)."""
     n = order.shape[0]

@@ -158,7 +158,7 @@ def _separation(world, c, st):
     """Track the smallest centre distance between two UGVs, from what each sensed of its nearest
     neighbour, or by a search when nobody sensed anybody (only pairs closer than the smallest so far can
     change it); True if two UGVs are closer than two body radii (a collision)."""
-    d = math.inf  # the smallest, NaN if any is, as np.min (whose compile pulls in numpy's take) gives
+    d = math.inf  # the smallest, or NaN if any is: np.min's answer (np.min compiles numpy's take too)
     for v in world.nearest:
         if math.isnan(v):
             d = v
