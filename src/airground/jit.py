@@ -14,7 +14,7 @@ source for both, as far as the source shows them):
   coordination.index.merge_sort;
 - an array assigned into an array (a[:] = b, a[i] = b[j] of rows) compiles numba's shape checks with their
   error messages: kernels copy element by element.
-Without them a cold paper-3 run compiled in 55 s against 81 s (docs/design.md, "Engine").
+With both kept out, a cold paper-3 run compiled in 55 s instead of 81 s (docs/design.md, "Engine").
 """
 
 import hashlib
