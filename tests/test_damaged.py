@@ -261,6 +261,31 @@ def test_a_view_that_cannot_be_written_is_one_sentence(run, capsys):
         refused(capsys, argv, "cannot be written")
 
 
+def test_a_folder_written_before_broadcasts_csv_logged_velocity_and_target_still_reads(run, capsys, tmp_path):
+    """broadcasts.csv of older folders has the first five columns only: it reads with the four others unknown
+    (NaN, null in the MCAP log), and every reader still works on it."""
+    import json as json_mod
+
+    from airground.sim import io
+
+    whole = io.load_result(run).broadcasts
+    lines = (run / "broadcasts.csv").read_text().splitlines()
+    (run / "broadcasts.csv").write_text("".join(",".join(line.split(",")[:5]) + "\n" for line in lines))
+    b = io.load_result(run).broadcasts
+    assert np.array_equal(b[:, :5], whole[:, :5]) and np.isnan(b[:, 5:]).all() and len(b) > 1
+    for argv in READERS:
+        code, captured = run_cli([argv[0], str(run), *argv[1:]], capsys)
+        assert code in (0, 1), (argv, captured.err)
+    reader_mod = pytest.importorskip("mcap.reader")
+    with open(next(run.glob("*.mcap")), "rb") as f:
+        msgs = [json_mod.loads(m.data) for _, c, m in reader_mod.make_reader(f).iter_messages()
+                if c.topic == "/network/uav_broadcast"]
+    assert msgs and all(m["velocity"] == {"x": None, "y": None} for m in msgs)
+    # a header that is neither is still one sentence
+    (run / "broadcasts.csv").write_text("t_send,t_arrival,x,y\n")
+    refused(capsys, ["check", str(run)], "broadcasts.csv", "header t_send,t_arrival,x,y,park_flag,vx,vy,tx,ty")
+
+
 def test_logs_are_read_a_chunk_at_a_time_with_the_same_numbers_and_line_numbers(run, monkeypatch, capsys):
     """The logs are read in chunks of text (so that reading a long run needs about its numbers, not its text
     as Python strings): chunks of a few lines give the very arrays of one chunk, and a damaged line far into

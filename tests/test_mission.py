@@ -12,7 +12,7 @@ import pytest
 from airground import Status, load_scenario, simulate
 from airground.brain.records import DONE, ORIENT, PARK
 from airground.metrics import angular_neighbours, summary
-from airground.sim.io import UAV_COLUMNS, UGV_COLUMNS, load_result, save_result
+from airground.sim.io import BROADCAST_COLUMNS, UAV_COLUMNS, UGV_COLUMNS, load_result, save_result
 from helpers import random_scenario
 
 PAPER_MAX = {"paper-3": 7.51, "paper-5": 9.18}
@@ -109,6 +109,37 @@ def test_result_files_have_the_contract_columns_and_rates(paper3, tmp_path):
         assert k in s
     assert s["neighbour_distance"][0]["pair"][0].startswith("R")
     assert summary(load_result(out)) == s  # a saved run reads back to the same metrics
+
+
+def test_broadcasts_csv_logs_what_each_broadcast_carries(tmp_path):
+    """broadcasts.csv holds every field a broadcast carries (brain.records.BROADCAST): the target it reports is
+    where the target is when it is sent, and the reference velocity is the slope of the UAV's position
+    reference (uav.csv), zero once the UAV is on target; the saved folder reads back to the same numbers."""
+    from airground.uav.path import target_at
+
+    sc = load_scenario("moving-target").replace(duration=20.0)
+    r = simulate(sc)
+    b = r.broadcasts
+    assert b.shape == (len(b), 9) and len(b) > 10
+    wp = np.asarray(sc.target.path(sc.duration), dtype=float)
+    for row in b:
+        gx, gy, _, _ = target_at(row[0], wp)
+        assert (row[7], row[8]) == (gx, gy)
+    # the reference velocity against the slope of the reference path over the logged samples either side
+    t, ref = r.uav_t, r.uav_ref
+    for row in b[1:]:
+        k = int(np.searchsorted(t, row[0] - 1e-9))
+        slope = (ref[k + 1, :2] - ref[k - 1, :2]) / (t[k + 1] - t[k - 1])
+        assert np.abs(slope - row[5:7]).max() < 0.02 * max(0.1, np.abs(row[5:7]).max()), (row, slope)
+    assert np.abs(b[:, 5:7]).max() > 0.1  # the UAV flies, then follows the moving target
+    still = simulate(load_scenario("paper-3").replace(duration=30.0)).broadcasts
+    assert (still[:, 7:9] == load_scenario("paper-3").target.position[:2]).all()
+    # on target the reference comes to rest, at the end of its path exactly
+    assert np.abs(still[still[:, 4] > 0][:, 5:7]).max() < 0.01 and (still[-1, 5:7] == 0.0).all()
+    out = save_result(r, tmp_path / "run")
+    with open(out / "broadcasts.csv") as f:
+        assert f.readline().strip().split(",") == BROADCAST_COLUMNS
+    assert np.array_equal(load_result(out).broadcasts, b)
 
 
 @pytest.mark.slow

@@ -233,6 +233,7 @@ def test_mcap_holds_every_robot_the_run_times_and_final_poses(run, tmp_path):
     for (t_pub, t_log, msg), row in zip(broadcasts, held):
         assert (t_pub, t_log) == (round(row[0] * 1e9), round(row[1] * 1e9))
         assert msg["virtual_leader"]["x"] == row[2] and msg["park_flag"] == bool(row[4])
+        assert (msg["velocity"]["x"], msg["velocity"]["y"], msg["target"]["x"], msg["target"]["y"]) == tuple(row[5:9])
     assert [p["code"] for p in last["/ugv/phase"][1]["phases"]] == r.ugv_phase[-1].tolist()
 
 

@@ -2,7 +2,8 @@
 
 Topics: /ugv/<name>/pose, /uav/pose, /uav/reference, /virtual_leader (foxglove.PoseInFrame, frame "world");
 /tf (foxglove.FrameTransforms: world -> each UGV and the UAV); /network/uav_broadcast (airground.UavBroadcast:
-log time = arrival, publish time = sending; broadcasts still in flight at the end are left out); /ugv/phase
+what a broadcast carries, broadcasts.csv's columns; log time = arrival, publish time = sending; broadcasts
+still in flight at the end are left out); /ugv/phase
 (airground.UgvPhases, at each change). Log times are simulated time in ns from 0."""
 
 import json
@@ -29,6 +30,7 @@ def _object(title, properties, required=None, description=None):
 
 
 _NUMBER = {"type": "number"}
+_MAYBE = {"type": ["number", "null"]}
 TIME = _object("time", {"sec": {"type": "integer", "minimum": 0},
                         "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}})
 VECTOR3 = _object("foxglove.Vector3", {k: _NUMBER for k in "xyz"})
@@ -45,13 +47,21 @@ UAV_BROADCAST = _object("airground.UavBroadcast", {
     "timestamp": TIME, "t_send": {"type": "number", "description": "sending time, s"},
     "t_arrival": {"type": "number", "description": "arrival time at the UGVs, s"},
     "delay": {"type": "number", "description": "t_arrival - t_send, s"},
-    "virtual_leader": VECTOR3, "park_flag": {"type": "boolean"}},
-    description="The UAV's broadcast of the virtual leader (its ground projection) as the UGVs receive it")
+    "virtual_leader": VECTOR3, "park_flag": {"type": "boolean"},
+    "velocity": _object(None, {k: _MAYBE for k in "xy"}, description="the UAV's reference velocity, m/s"),
+    "target": _object(None, {k: _MAYBE for k in "xy"}, description="where the UAV's flight ends, m")},
+    description="The UAV's broadcast of the virtual leader (its ground projection) as the UGVs receive it "
+                "(velocity and target null when read from a results folder that did not log them)")
 UGV_PHASES = _object("airground.UgvPhases", {
     "timestamp": TIME,
     "phases": {"type": "array", "items": _object(None, {"ugv": {"type": "string"}, "phase": {
         "type": "string", "enum": list(PHASE_NAMES)}, "code": {"type": "integer"}})}},
     description="Mission phase of every UGV: COORD, PARK, ORIENT, DONE, FAILED (codes 0-4)")
+
+
+def _maybe(v: float) -> float | None:
+    """A number for JSON: None where it is unknown (NaN)."""
+    return None if np.isnan(v) else float(v)
 
 
 def _ns(t: float) -> int:
@@ -95,11 +105,12 @@ def _messages(result: SimResult):
         yield "/virtual_leader", t, t, _pose(t, (x[m, 0], x[m, 1], 0.0), q_vl[m])
         yield "/tf", t, t, {"transforms": [_transform(t, "uav", x[m, :3], q_uav[m])]}
     # A broadcast still in flight when the run ended never arrived: it is left out.
-    for t_send, t_arrival, vx, vy, flag in result.broadcasts[result.broadcasts[:, 1] <= result.t_end]:
+    for t_send, t_arrival, x, y, flag, vx, vy, tx, ty in result.broadcasts[result.broadcasts[:, 1] <= result.t_end]:
         yield "/network/uav_broadcast", t_arrival, t_send, {
             "timestamp": _stamp(t_arrival), "t_send": float(t_send), "t_arrival": float(t_arrival),
-            "delay": float(t_arrival - t_send), "virtual_leader": {"x": float(vx), "y": float(vy), "z": 0.0},
-            "park_flag": bool(flag > 0)}
+            "delay": float(t_arrival - t_send), "virtual_leader": {"x": float(x), "y": float(y), "z": 0.0},
+            "park_flag": bool(flag > 0), "velocity": {"x": _maybe(vx), "y": _maybe(vy)},
+            "target": {"x": _maybe(tx), "y": _maybe(ty)}}
     ph = result.ugv_phase
     changed = np.flatnonzero(np.any(np.diff(ph, axis=0) != 0, axis=1)) + 1
     for k in sorted({0, len(ph) - 1, *changed.tolist()}):

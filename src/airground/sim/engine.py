@@ -720,7 +720,7 @@ def result(state: State) -> SimResult:
         ugv_phase=phase_all,
         uav_t=uav_all[:, 0], uav_x=uav_all[:, 1:13], uav_w=uav_all[:, 13:17], uav_ref=uav_all[:, 17:23],
         broadcasts=np.column_stack([b["t"], b["t"] + sc.network.uav_delay_s, b["x"], b["y"],
-                                    b["park"].astype(np.float64)]),
+                                    b["park"].astype(np.float64), b["vx"], b["vy"], b["tx"], b["ty"]]),
         min_separation=float(s["min_sep"]), collisions=int(s["collisions"]),
         saturated_time=float(s["sat_steps"]) * sc.sim.uav_dt,
         diverged_vehicle=None if s["bad"] == -2 else ("UAV" if s["bad"] == -1 else f"R{int(s['bad']) + 1}"),

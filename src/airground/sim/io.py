@@ -26,7 +26,10 @@ from .result import SimResult, Status
 UGV_COLUMNS = ["t", "ugv", "x", "y", "psi", "u1", "u2", "phase"]
 UAV_COLUMNS = ["t", "x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "phi_dot", "theta_dot", "psi_dot",
                "w1", "w2", "w3", "w4", "x_ref", "y_ref", "z_ref", "phi_ref", "theta_ref", "psi_ref"]
-BROADCAST_COLUMNS = ["t_send", "t_arrival", "x", "y", "park_flag"]
+BROADCAST_COLUMNS = ["t_send", "t_arrival", "x", "y", "park_flag", "vx", "vy", "tx", "ty"]
+# broadcasts.csv of the folders written before the broadcast's reference velocity and target were logged
+# (read with those unknown: NaN)
+BROADCAST_COLUMNS_V1 = BROADCAST_COLUMNS[:5]
 
 
 class ResultsExistError(FileExistsError):
@@ -384,7 +387,8 @@ def save_files(result: SimResult, out: Path, progress=None) -> Path:
     def broadcast_rows():
         b = result.broadcasts
         for k0, k1 in _chunks(len(b), 1):
-            yield k1 / len(b), [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4])] for r in b[k0:k1]]
+            yield k1 / len(b), [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4]), *map(_f, r[5:9])]
+                                for r in b[k0:k1]]
         if not len(b):
             yield 1.0, []
 
@@ -577,6 +581,16 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
     return {columns[j]: c[:before] for j, c in codes.items()}, values[:before]
 
 
+def _first_line(path: Path) -> str | None:
+    """The first line of a file of the run without its line break, None if it cannot be read as text (the
+    reader then says why)."""
+    try:
+        with path.open("rb") as f:
+            return f.readline(4096).decode("utf-8").rstrip("\r\n")
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
 def _count_lines(path: Path) -> int:
     """How many lines a file of the run holds (the last one may lack its line break)."""
     _readable(path)
@@ -662,16 +676,19 @@ def load_result(run_dir) -> SimResult:
         _damaged(uav_path, f"it ends at t = {uav[-1, 0]!r} s and ugv.csv at t = {ugv_t[-1]!r} s; both log the "
                            "final time of the same run (a file is cut short or from another run)")
     b_path = d / "broadcasts.csv"
-    _, b = _read_csv(b_path, BROADCAST_COLUMNS, min_rows=0)
+    old = _first_line(b_path) == ",".join(BROADCAST_COLUMNS_V1)
+    _, b = _read_csv(b_path, BROADCAST_COLUMNS_V1 if old else BROADCAST_COLUMNS, min_rows=0)
     if len(b) and not np.isfinite(b).all():
         _damaged(b_path, "a value is not a finite number")
+    if old:
+        b = np.column_stack([b.reshape(-1, 5), np.full((len(b), 4), math.nan)])
     null = lambda v: math.nan if v is None else v  # noqa: E731 - summary.json writes NaN and infinities as null
     return SimResult(
         scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=float(s["t_end"]),
         t_formation=s["t_formation"], t_on_target=s.get("t_uav_on_target"),
         ugv_t=ugv_t, ugv_pose=ugv[:, :, 1:4], ugv_u=ugv[:, :, 4:6], ugv_phase=phases,
         uav_t=uav[:, 0], uav_x=uav[:, 1:13], uav_w=uav[:, 13:17], uav_ref=uav[:, 17:23],
-        broadcasts=b.reshape(-1, 5), min_separation=null(s["min_separation"]), collisions=s["collisions"],
+        broadcasts=b.reshape(-1, 9), min_separation=null(s["min_separation"]), collisions=s["collisions"],
         saturated_time=float(s["uav_saturated_time"]), diverged_vehicle=s["diverged_vehicle"],
         uav_goal=np.array([s["target"][0], s["target"][1], sc.uav.altitude]),
         min_obstacle_clearance=s.get("min_obstacle_clearance"), stall=s.get("stall"),

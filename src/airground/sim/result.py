@@ -32,7 +32,9 @@ class SimResult:
     UGV logs: ugv_t (T,), ugv_pose (T, N, 3) [x, y, psi], ugv_u (T, N, 2) [u1, u2] applied from that
     time on, ugv_phase (T, N) phase codes. UAV logs: uav_t (M,), uav_x (M, 12), uav_w (M, 4) rotor speeds
     applied from that time on, uav_ref (M, 6) [x_ref, y_ref, z_ref, phi_ref, theta_ref, psi_ref].
-    broadcasts (B, 5): [send time, arrival time, VL x, VL y, park flag]. min_obstacle_clearance: the
+    broadcasts (B, 9): [send time, arrival time, VL x, VL y, park flag, VL vx, VL vy, target x, target y]
+    (what each broadcast carries: brain.records.BROADCAST; NaN in the last four for a results folder written
+    before they were logged, sim.io.load_result). min_obstacle_clearance: the
     smallest distance of a UGV's centre to an obstacle's boundary less its radius over every step, m
     (None without obstacles). The log arrays of a long run are read-only memory maps of files on disk
     (sim.logstore), with the same shapes, dtypes and values.
