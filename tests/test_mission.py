@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import tomli_w
 
 from airground import Status, load_scenario, simulate
 from airground.brain.records import DONE, ORIENT, PARK
@@ -140,6 +141,24 @@ def test_broadcasts_csv_logs_what_each_broadcast_carries(tmp_path):
     with open(out / "broadcasts.csv") as f:
         assert f.readline().strip().split(",") == BROADCAST_COLUMNS
     assert np.array_equal(load_result(out).broadcasts, b)
+
+
+def test_the_saved_scenario_repeats_a_run_with_another_seed(tmp_path):
+    """scenario.toml of a run holds the seed it ran with, --seed included: running that file gives the same bytes
+    (on faulty links, where the seed draws the losses and jitters)."""
+    from airground.cli import main
+
+    src = tmp_path / "lossy.toml"
+    src.write_text(tomli_w.dumps(load_scenario("lossy-links").replace(duration=4.0, seed=7).to_dict()))
+    # (each run times out at 4 s: exit 1)
+    assert main(["run", str(src), "--out", str(tmp_path / "a"), "--seed", "8", "--no-figures", "--quiet"]) == 1
+    assert load_scenario(tmp_path / "a" / "scenario.toml").seed == 8
+    assert main(["run", str(tmp_path / "a" / "scenario.toml"), "--out", str(tmp_path / "b"), "--no-figures",
+                 "--quiet"]) == 1
+    for name in ("ugv.csv", "uav.csv", "broadcasts.csv", "summary.json", "scenario.toml"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert main(["run", str(src), "--out", str(tmp_path / "c"), "--no-figures", "--quiet"]) == 1
+    assert (tmp_path / "c" / "ugv.csv").read_bytes() != (tmp_path / "a" / "ugv.csv").read_bytes()
 
 
 @pytest.mark.slow

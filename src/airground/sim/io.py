@@ -398,7 +398,10 @@ def save_files(result: SimResult, out: Path, progress=None) -> Path:
     _write_csv(out / "uav.csv", UAV_COLUMNS, uav_rows(), report("uav.csv"), release)
     _write_csv(out / "broadcasts.csv", BROADCAST_COLUMNS, broadcast_rows(), report("broadcasts.csv"))
     _write_csv(out / "tracking.csv", TRACKING_COLUMNS, tracking_rows(), report("tracking.csv"), release)
-    _atomic_write(out / "scenario.toml", tomli_w.dumps(result.scenario.to_dict()))
+    # the scenario as it ran, with the seed it ran with (a --seed or simulate(seed=) overrides the file's):
+    # running the saved scenario.toml repeats the run
+    ran = result.scenario if result.scenario.seed == result.seed else result.scenario.replace(seed=result.seed)
+    _atomic_write(out / "scenario.toml", tomli_w.dumps(ran.to_dict()))
     # summary.json last: its presence marks a complete run.
     _atomic_write(out / "summary.json", json.dumps(json_safe(summary(result)), indent=2, allow_nan=False) + "\n")
     if progress is not None:
