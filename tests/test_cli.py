@@ -336,6 +336,37 @@ def test_schema_command_and_the_key_table(tmp_path, capsys, validator):
         "maximum": 1e6, "default": 2.0}
 
 
+def test_schema_and_new_replace_nothing_of_the_users_and_say_where_they_cannot_write(tmp_path, capsys):
+    """schema --out replaces only a schema airground wrote; schema and new name the path in one sentence where
+    they cannot write it (a folder, a path under a file, a dangling link, a place nobody can write)."""
+    def refused(argv, *words):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("airground: ") and err.count("\n") == 1 and "Traceback" not in err, err
+        for w in words:
+            assert w in err, err
+
+    mine = tmp_path / "keep.toml"
+    mine.write_text("# my scenario\n")
+    refused(["schema", "--out", str(mine)], str(mine), "not airground's schema")
+    assert mine.read_text() == "# my scenario\n"
+    ours = tmp_path / "s.json"
+    assert main(["schema", "--out", str(ours)]) == 0 and main(["schema", "--out", str(ours)]) == 0  # ours: replaced
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    refused(["schema", "--out", str(tmp_path)], "is a folder")
+    refused(["schema", "--out", str(afile / "x.json")], str(afile / "x.json"), "cannot be made")
+    refused(["new", str(afile / "x.toml")], str(afile / "x.toml"), "cannot be made")
+    link = tmp_path / "dangling.toml"
+    link.symlink_to(tmp_path / "nowhere" / "t.toml")
+    refused(["new", str(link)], "already exists")
+    assert not (tmp_path / "nowhere").exists()
+    if Path("/proc/self").is_dir():  # Linux: nobody creates files in /proc
+        refused(["schema", "--out", "/proc/x.json"], "/proc/x.json")
+        refused(["new", "/proc/x.toml"], "/proc/x.toml")
+    assert afile.read_text() == "x"
+
+
 def _kernel_rule_breaks(package: Path) -> list[str]:
     """Where the kernels (functions decorated with airground.jit.kernel) under package break jit's rule that
     the source can show: a call of sort or argsort, and an array assigned into a slice (a[:] = b; a constant

@@ -715,40 +715,68 @@ def _schema_text() -> str:
     return json.dumps(json_schema(), indent=2) + "\n"
 
 
+def _schema_is_ours(path: Path) -> bool:
+    """Whether path holds a JSON Schema that airground wrote (by its title): a newer one may replace it."""
+    import json
+
+    from .scenario import SCHEMA_TITLE
+
+    try:
+        return json.loads(path.read_text(encoding="utf-8")).get("title") == SCHEMA_TITLE
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _write_text(path: Path, text: str, new: bool) -> None:
+    """Write text into path, a new file when new (else a file of ours being replaced, or none): one sentence
+    where it cannot be written."""
+    if path.is_dir():
+        raise ScenarioError(f"{path} is a folder; give the name of a file to write.")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ScenarioError(f"{path} cannot be written: its folder {path.parent} cannot be made "
+                            f"({e.strerror or e}; is a part of the path a file?).") from None
+    try:
+        with open(path, "x" if new else "w", encoding="utf-8") as f:
+            f.write(text)
+    except FileExistsError:
+        raise ScenarioError(f"{path} already exists (or is a link); airground never replaces a file it did not "
+                            "write: give another name.") from None
+    except OSError as e:
+        raise ScenarioError(f"{path} cannot be written ({e.strerror or e}): give a place you can write to.") from None
+
+
 def _cmd_schema(args) -> int:
     text = _schema_text()
     if args.out is None:
         sys.stdout.write(text)
         return 0
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(text, encoding="utf-8")
+    out = Path(args.out)
+    ours = _schema_is_ours(out)
+    if not ours and (out.exists() or out.is_symlink()) and not out.is_dir():
+        raise ScenarioError(f"{out} already exists and is not airground's schema; 'airground schema' replaces only "
+                            "a schema it wrote: give another name.")
+    _write_text(out, text, new=not ours)
     print(f"wrote {args.out}")
     return 0
 
 
 def _cmd_new(args) -> int:
-    import json
     from importlib import resources
-
-    from .scenario import SCHEMA_TITLE
 
     path = Path(args.file)
     if path.suffix != ".toml":
         raise ScenarioError(f"{path}: a scenario file must end in .toml.")
-    if path.exists():
+    if path.exists() or path.is_symlink():
         raise ScenarioError(f"{path} already exists; 'airground new' never replaces a file: give another name.")
     starter = resources.files("airground").joinpath("starter.toml").read_text(encoding="utf-8")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "x", encoding="utf-8") as f:
-        f.write(f"#:schema ./{SCHEMA_FILE}\n" + starter)
+    _write_text(path, f"#:schema ./{SCHEMA_FILE}\n" + starter, new=True)
     schema = path.parent / SCHEMA_FILE
-    text = _schema_text()
-    try:
-        ours = json.loads(schema.read_text(encoding="utf-8")).get("title") == SCHEMA_TITLE
-    except (OSError, ValueError, AttributeError):
-        ours = not schema.exists()
-    if ours:  # absent, or an earlier one of ours: (re)written for this version's keys
-        schema.write_text(text, encoding="utf-8")
+    ours = _schema_is_ours(schema)
+    absent = not (schema.exists() or schema.is_symlink())
+    if ours or absent:  # an earlier one of ours, or none: (re)written for this version's keys
+        _write_text(schema, _schema_text(), new=absent)
         print(f"wrote {path} and {schema}")
     else:
         print(f"wrote {path}; kept {schema}, which is not airground's schema", file=sys.stderr)
@@ -815,7 +843,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "docs/scenario.md. An editor that reads JSON Schema for TOML (Taplo, Even Better "
                                    "TOML) completes and checks the keys of a file whose first line is "
                                    f"'#:schema ./{SCHEMA_FILE}'.")
-    p.add_argument("--out", metavar="FILE", help="write it to FILE, replacing it (default: print it on stdout)")
+    p.add_argument("--out", metavar="FILE", help="write it to FILE, a new file or a schema airground wrote before, "
+                                                 "which it replaces (default: print it on stdout)")
     p.set_defaults(func=_cmd_schema, compiles=False)
     p = sub.add_parser("list", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_list, compiles=False)
