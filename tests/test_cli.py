@@ -230,6 +230,13 @@ def test_new_writes_a_commented_starter_that_runs_and_never_replaces_a_file(tmp_
     assert (other / "scenario.schema.json").read_text() == "not ours" and "kept" in capsys.readouterr().err
 
 
+def test_run_gif_without_animate_is_refused_not_ignored(tmp_path, capsys):
+    assert main(["run", "paper-3", "--gif", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("airground: --gif") and "--animate" in err and err.count("\n") == 1
+    assert not (tmp_path / "x").exists()
+
+
 def test_every_option_says_its_meaning_unit_and_default():
     from airground.cli import build_parser
 

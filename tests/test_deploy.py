@@ -531,6 +531,40 @@ def test_bad_input_is_one_sentence_and_exit_2(tmp_path):
     r = subprocess.run([*CLI, "launch", "paper-3", "--speed", "0", "--out", str(tmp_path / "x")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--speed" in one_sentence(r.stderr)
+    for args, word in ((["--port", "70000"], "--port"), (["--port", "-1"], "--port"), (["--wait", "-1"], "--wait"),
+                       (["--wait", "nan"], "--wait"), (["--patience", "nan"], "--patience"),
+                       (["--patience", "-1"], "--patience"), (["--gif"], "--animate")):
+        r = subprocess.run([*CLI, "launch", "paper-3", "--out", str(tmp_path / "x"), *args], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 2 and word in one_sentence(r.stderr), (args, r.stderr)
+    for timeout in ("-1", "nan", "0"):
+        r = subprocess.run([*CLI, "node", "ugv", "R1", "paper-3", "--timeout", timeout], capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 2 and "--timeout" in one_sentence(r.stderr), r.stderr
+    assert not (tmp_path / "x").exists() and not (tmp_path / "x.logs").exists()
+
+
+def test_launch_refuses_a_results_folder_before_any_node_starts(tmp_path):
+    """launch writes its results when the mission ends: an --out that run would refuse (a file, a folder of the
+    user's, a run without --force) is refused at once, before any node starts, and nothing is left beside it."""
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    done = tmp_path / "done"
+    save_result(simulate(load_scenario("paper-3").replace(duration=1.0)), done)
+    for out, words in ((afile, "is a file"), (mine, "notes.txt"), (done, "--force")):
+        t0 = time.monotonic()
+        r = subprocess.run([*CLI, "launch", "paper-3", "--out", str(out)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and words in one_sentence(r.stderr), r.stderr
+        assert "launched" not in r.stderr and time.monotonic() - t0 < 30
+        assert not Path(f"{out}.logs").exists()
+    assert afile.read_text() == "mine" and (mine / "notes.txt").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "done", "mine"]
+    r = subprocess.run([*CLI, "node", "world", "paper-3", "--out", str(mine)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "notes.txt" in one_sentence(r.stderr), r.stderr
 
 
 @pytest.mark.slow

@@ -274,6 +274,7 @@ def _cmd_run(args) -> int:
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
     out = Path(args.out) if args.out is not None else Path("results") / sc.name
+    _check_gif(args)
     _check_extras(mcap=args.mcap, rerun=args.rerun)
     _check_budget(sc, out, args.max_memory, figures=not args.no_figures, animate=args.animate, mcap=args.mcap,
                   rerun=args.rerun)
@@ -443,7 +444,23 @@ def _deploy_scenario(args):
         raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
     if getattr(args, "speed", 1.0) <= 0 or not np.isfinite(getattr(args, "speed", 1.0)):
         raise ScenarioError(f"--speed {args.speed} is not allowed; it must be a positive number.")
+    for name, zero in (("wait", False), ("timeout", False), ("patience", True)):
+        v = getattr(args, name, None)
+        if v is not None and not (math.isfinite(v) and (v >= 0.0 if zero else v > 0.0)):
+            raise ScenarioError(f"--{name} {v} is not allowed; it must be a {'non-negative' if zero else 'positive'} "
+                                "number of seconds.")
+    port = getattr(args, "port", None)
+    if port is not None and not 1 <= port <= 65535:
+        raise ScenarioError(f"--port {port} is not allowed; it must be a TCP port from 1 to 65535 (without --port, a "
+                            "free one).")
+    _check_gif(args)
     return sc, sc.seed if args.seed is None else args.seed
+
+
+def _check_gif(args) -> None:
+    """--gif makes the animation a GIF: without --animate there is none, and it is refused, not ignored."""
+    if getattr(args, "gif", False) and not getattr(args, "animate", False):
+        raise ScenarioError("--gif makes the animation a GIF instead of an MP4; it goes with --animate: pass both.")
 
 
 def _log(text: str) -> None:
@@ -469,12 +486,10 @@ def _node(args) -> int:
                 raise DeployError(f"{args.name} is not a UGV of {sc.name}; its UGVs are {sc.ugv_names[0]} .. "
                                   f"{sc.ugv_names[-1]}.", EXIT_BAD_INPUT)
         if args.role == "world":
-            from .sim.io import ResultsExistError
+            from .sim.io import check_results_folder
 
             out = Path(args.out)
-            if (out / "summary.json").exists() and not args.force:
-                raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
-                                        f"another directory.")
+            check_results_folder(out, args.force)
             check_endpoint(args.listen, "--listen")
             from .deploy import world
 
@@ -503,13 +518,11 @@ def _cmd_launch(args) -> int:
     from .deploy.launch import Launch
     from .deploy.net import DeployError
     from .jit import cache_is_warm
-    from .sim.io import ResultsExistError, load_result
+    from .sim.io import check_results_folder, load_result
 
     sc, seed = _deploy_scenario(args)
     out = Path(args.out) if args.out else Path("results") / sc.name
-    if (out / "summary.json").exists() and not args.force:
-        raise ResultsExistError(f"{out} already holds a run; pass --force to replace it or --out to choose "
-                                f"another directory.")
+    check_results_folder(out, args.force)  # before any node starts: the results are written at the end
     import zenoh  # noqa: F401  (fail here, with the extra's name, rather than in every node)
 
     if not cache_is_warm():

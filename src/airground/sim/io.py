@@ -117,6 +117,14 @@ def _check_replaceable(out: Path, real: Path, force: bool) -> None:
                                 f"another directory.")
 
 
+def check_results_folder(out, force: bool = False) -> None:
+    """Refuse, before a run, a results folder that ResultsWriter(out, force) would refuse at its end (a file,
+    under a file, not writable, the current folder, holding files airground does not write, a run without
+    force): for runs that write their results only when they end, such as a deployed mission."""
+    out = Path(out)
+    _check_replaceable(out, _check_out_path(out), force)
+
+
 class _Lock:
     """An exclusive lock on a results folder: the file .<name>.lock beside it, held with flock (released by the
     system if the process dies) and removed on release."""
