@@ -84,7 +84,7 @@ def test_broadcast_rate_and_contents(paper3):
     b = paper3.broadcasts
     np.testing.assert_allclose(np.diff(b[:, 0]), 1.0)  # 1 Hz
     # Each broadcast carries the UAV's ground projection at its send time.
-    for t_send, _, x, y, _ in b[::10]:
+    for t_send, _, x, y, *_ in b[::10]:
         k = np.argmin(np.abs(paper3.uav_t - t_send))
         if abs(paper3.uav_t[k] - t_send) < 1e-9:
             assert (x, y) == pytest.approx(tuple(paper3.uav_x[k, :2]))
