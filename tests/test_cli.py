@@ -230,6 +230,21 @@ def test_new_writes_a_commented_starter_that_runs_and_never_replaces_a_file(tmp_
     assert (other / "scenario.schema.json").read_text() == "not ours" and "kept" in capsys.readouterr().err
 
 
+def test_a_run_says_which_scheduled_events_it_did_not_reach(tmp_path, capsys):
+    """A failure or an outage at or after the end of the run (a shorter duration tried) is said on the outcome,
+    not left to a failed: false in summary.json."""
+    import tomli_w
+
+    sc = load_scenario("lossy-links").replace(**{"duration": 2.0, "failures": [{"ugv": "R2", "at": 1.0},
+                                                                               {"ugv": "R3", "at": 5.0}]})
+    path = tmp_path / "short.toml"
+    path.write_text(tomli_w.dumps(sc.to_dict()))
+    assert main(["run", str(path), "--out", str(tmp_path / "x"), "--no-figures", "--quiet"]) == 1
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("not reached: ")]
+    assert lines == ["not reached: R3's failure at 5 s (the run ended at 2.00 s)",
+                     "not reached: the UAV link's outage from 6 s (the run ended at 2.00 s)"]
+
+
 def test_run_gif_without_animate_is_refused_not_ignored(tmp_path, capsys):
     assert main(["run", "paper-3", "--gif", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err

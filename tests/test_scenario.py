@@ -62,6 +62,8 @@ def test_minimal_file_gets_documented_defaults(tmp_path):
     ("[coordination]\nk_lin = 'fast'\n", ["coordination.k_lin", "a number"]),
     ("seed = 1.5\n", ["seed", "an integer"]),
     ("[sim]\nugv_dt = 0.0105\n", ["sim.ugv_dt", "whole multiple"]),
+    ("[log]\nugv_rate_hz = 1e-20\n", ["log.ugv_rate_hz", ">= 1e-06"]),
+    ("[log]\nuav_rate_hz = 1e-20\n", ["log.uav_rate_hz", ">= 1e-06"]),
 ])
 def test_bad_values_name_file_key_and_what_is_allowed(tmp_path, edit, words):
     text = MINIMAL

@@ -337,8 +337,20 @@ def _print_outcome(result) -> dict:
         print(f"diverged: {result.diverged_vehicle} at t = {s['t_end']:.2f} s")
     if result.stall:
         print(f"stalled: {result.stall}")
+    for event in _not_reached(sc, result.t_end):
+        print(f"not reached: {event}")
     print(format_table(s, sc.paper))
     return s
+
+
+def _not_reached(sc, t_end: float) -> list[str]:
+    """The scheduled events of scenario sc that the run, ended at t_end, did not reach (a failure or an outage
+    of the UAV link at or after its end, as when a shorter duration is tried): said, so that nobody reads the
+    run as one with them."""
+    out = [f"{f.ugv}'s failure at {f.at:g} s (the run ended at {t_end:.2f} s)" for f in sc.failures if f.at >= t_end]
+    out += [f"the UAV link's outage from {t0:g} s (the run ended at {t_end:.2f} s)" for t0, _ in sc.network.outages
+            if t0 >= t_end]
+    return out
 
 
 def _print_run(result, out: Path, args) -> int:

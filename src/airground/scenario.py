@@ -243,8 +243,8 @@ class Sim:
 
 @dataclass(frozen=True)
 class Log:
-    ugv_rate_hz: float = key(20.0, "rows per second per UGV in ugv.csv", gt=0)
-    uav_rate_hz: float = key(50.0, "rows per second in uav.csv", gt=0)
+    ugv_rate_hz: float = key(20.0, "rows per second per UGV in ugv.csv", ge=1e-6)
+    uav_rate_hz: float = key(50.0, "rows per second in uav.csv", ge=1e-6)
 
 
 @dataclass(frozen=True)
