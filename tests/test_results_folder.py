@@ -217,6 +217,28 @@ def test_a_failed_run_leaves_the_old_run_and_nothing_else(tmp_path, monkeypatch,
     assert hidden(tmp_path) == []
 
 
+def test_an_old_run_that_cannot_be_moved_keeps_the_new_one_beside_it(paper3, tmp_path, monkeypatch, capsys):
+    """--force over a folder that cannot be moved aside when the run ends (made immutable, chattr +i: the checks
+    before the run cannot see it) is one sentence: the old run stays as it was, the new one is kept beside it
+    under a name that says so, and nothing hidden is left."""
+    out = save_result(paper3, tmp_path / "run")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    rename = os.rename
+
+    def immutable(src, dst):
+        if os.path.realpath(src) == os.path.realpath(out):
+            raise PermissionError(1, "Operation not permitted")
+        return rename(src, dst)
+
+    monkeypatch.setattr(os, "rename", immutable)
+    assert main(["run", "paper-3", "--out", str(out), "--no-figures", "--force", "--seed", "3"]) == 2
+    err = one_sentence(capsys, str(out), "cannot be replaced", "Operation not permitted", "the new run is in")
+    kept = tmp_path / err.split("the new run is in ")[1].rstrip(".\n")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert json.loads((kept / "summary.json").read_text())["seed"] == 3
+    assert hidden(tmp_path) == []
+
+
 def test_out_is_checked_before_the_run(tmp_path, capsys, monkeypatch, no_simulation):
     a_file = tmp_path / "a-file"
     a_file.write_text("x")

@@ -238,14 +238,18 @@ class ResultsWriter:
         if real.is_dir():
             foreign = foreign_entries(real)
             if foreign:  # someone put files there during the run: keep them, and the new run beside them
-                kept = real.parent / f"{real.name}.new-{os.getpid()}"
-                os.rename(self.stage, kept)
-                self.committed = True
+                kept = self._keep_beside()
                 raise ResultsFolderError(f"{self.out} gained files airground does not write during the run "
                                          f"({', '.join(foreign[:3])}); it was left alone and the new run is in "
                                          f"{kept}.")
             old = Path(tempfile.mkdtemp(dir=real.parent, prefix=f".{real.name}.", suffix=".old"))
-            os.rename(real, old / "run")
+            try:
+                os.rename(real, old / "run")
+            except OSError as e:  # the old folder cannot be moved (made immutable, on another mount...)
+                os.rmdir(old)
+                kept = self._keep_beside()
+                raise ResultsFolderError(f"{self.out} cannot be replaced ({e.strerror or e}); it was left as it was "
+                                         f"and the new run is in {kept}.") from None
             try:
                 os.rename(self.stage, real)
             except BaseException:
@@ -256,6 +260,13 @@ class ResultsWriter:
             os.rename(self.stage, real)
         self.committed = True
         return self.out
+
+    def _keep_beside(self) -> Path:
+        """Keep the fresh folder as a visible one beside out, where the run cannot go (returned)."""
+        kept = self.real.parent / f"{self.real.name}.new-{os.getpid()}"
+        os.rename(self.stage, kept)
+        self.committed = True
+        return kept
 
     def __exit__(self, *exc):
         try:
