@@ -63,6 +63,10 @@ def test_minimal_file_gets_documented_defaults(tmp_path):
     ("seed = 1.5\n", ["seed", "an integer"]),
     ("[sim]\nugv_dt = 0.0105\n", ["sim.ugv_dt", "whole multiple"]),
     ("[log]\nugv_rate_hz = 1e-20\n", ["log.ugv_rate_hz", ">= 1e-06"]),
+    ("[paper]\nneighbour_pairs = ['R1-R2', 'R2-R3']\nneighbour_actual = [3.0]\n",
+     ["paper.neighbour_actual", "one number per pair", "(2)"]),
+    ("[paper]\nneighbour_pairs = ['R1-R2']\nneighbour_error_pct = [1.0, 2.0, 3.0]\n", ["paper.neighbour_error_pct"]),
+    ("[paper]\nneighbour_pairs = ['R1-R2', 'foo']\n", ["paper.neighbour_pairs[1]", "'foo'", "R1-R2"]),
     ("[log]\nuav_rate_hz = 1e-20\n", ["log.uav_rate_hz", ">= 1e-06"]),
 ])
 def test_bad_values_name_file_key_and_what_is_allowed(tmp_path, edit, words):

@@ -5,6 +5,7 @@ with its default, its allowed range and its meaning; docs/scenario.md documents 
 import dataclasses
 import inspect
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields
 from importlib import resources
@@ -692,6 +693,16 @@ def _check_consistency(sc: Scenario):
         if f.ugv in seen:
             _fail(src, f"failures[{i}].ugv", f.ugv, "each UGV can fail once")
         seen.add(f.ugv)
+    paper = sc.paper
+    for name in ("neighbour_actual", "neighbour_error_pct"):
+        values = getattr(paper, name)
+        if values and len(values) != len(paper.neighbour_pairs):
+            _fail(src, f"paper.{name}", list(values), f"it must hold one number per pair of paper.neighbour_pairs "
+                                                      f"({len(paper.neighbour_pairs)})")
+    for i, label in enumerate(paper.neighbour_pairs):
+        a, sep, b = label.partition("-")
+        if not (sep and re.fullmatch(r"\s*R\d+\s*", a) and re.fullmatch(r"\s*R\d+\s*", b)):
+            _fail(src, f"paper.neighbour_pairs[{i}]", label, "it must name two UGVs, e.g. \"R1-R2\"")
     if sc.failures and len(seen) >= sc.n_ugv:
         _fail(src, "failures", [f.ugv for f in sc.failures], "at least one UGV must survive")
     if sc.d_neigh <= 2 * sc.ugv.radius:
