@@ -84,6 +84,13 @@ def test_bad_values_name_file_key_and_what_is_allowed(tmp_path, edit, words):
         assert w in msg
 
 
+def test_the_uav_starts_on_or_above_the_ground(tmp_path):
+    with pytest.raises(ScenarioError, match=r"uav.position = \[-12.0, -9.0, -3.0\].*z >= 0"):
+        load_scenario(write(tmp_path, MINIMAL.replace("[-12.0, -9.0, 3.0]", "[-12.0, -9.0, -3.0]")))
+    ground = MINIMAL.replace("[-12.0, -9.0, 3.0]", "[-12.0, -9.0, 0.0]")
+    assert load_scenario(write(tmp_path, ground)).uav.position[2] == 0.0
+
+
 def test_structural_errors(tmp_path):
     with pytest.raises(ScenarioError, match="missing required table \\[ugv\\]"):
         load_scenario(write(tmp_path, "[target]\nposition = [0.0, 0.0]\n[uav]\nposition = [0.0, 0.0, 1.0]\n"))

@@ -164,7 +164,8 @@ class Parking:
 
 @dataclass(frozen=True)
 class UAV:
-    position: tuple = key(REQUIRED, "start position (x, y, z), hovering, m", kind="vec3", bound=(MAX_COORD, "m"))
+    position: tuple = key(REQUIRED, "start position (x, y, z), hovering, z >= 0 (up), m", kind="vec3",
+                          bound=(MAX_COORD, "m"))
     altitude: float = key(3.0, "flight altitude over the target, m", gt=0, le=MAX_COORD)
     params: str = key("bresciani", "quadrotor parameter set", choices=("bresciani", "os4"))
     cruise_speed: float = key(2.0, "peak speed of the reference path, m/s", gt=0, le=MAX_SPEED)
@@ -693,6 +694,8 @@ def _check_consistency(sc: Scenario):
         if f.ugv in seen:
             _fail(src, f"failures[{i}].ugv", f.ugv, "each UGV can fail once")
         seen.add(f.ugv)
+    if sc.uav.position[2] < 0.0:
+        _fail(src, "uav.position", list(sc.uav.position), "the UAV starts on or above the ground: z >= 0 (z is up)")
     paper = sc.paper
     for name in ("neighbour_actual", "neighbour_error_pct"):
         values = getattr(paper, name)
