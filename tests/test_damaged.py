@@ -113,6 +113,18 @@ DAMAGES = {
     "uav.csv missing": (lambda d: (d / "uav.csv").unlink(), ["uav.csv", "missing"]),
     "uav.csv cut at a line end": (lambda d: cut(d / "uav.csv", lines=40), ["uav.csv", "ends at t"]),
     "broadcasts.csv missing": (lambda d: (d / "broadcasts.csv").unlink(), ["broadcasts.csv", "missing"]),
+    "broadcasts.csv with two rows swapped": (
+        lambda d: (d / "broadcasts.csv").write_text("".join((lambda x: x[:1] + [x[2], x[1]] + x[3:])(
+            (d / "broadcasts.csv").read_text().splitlines(keepends=True)))),
+        ["broadcasts.csv", "line 3", "not later than the row before's", "out of order"]),
+    "broadcasts.csv arriving before it is sent": (
+        lambda d: edit_line(d / "broadcasts.csv", 2, lambda s: ",".join([s.split(",")[0], "-1.0", *s.split(",")[2:]])),
+        ["broadcasts.csv", "line 3", "t_arrival is before t_send"]),
+    "broadcasts.csv with a park flag 7": (
+        lambda d: edit_line(d / "broadcasts.csv", 1, lambda s: ",".join([*s.split(",")[:4], "7", *s.split(",")[5:]])),
+        ["broadcasts.csv", "line 2", "park_flag is neither 0 nor 1"]),
+    "ugv.csv with a digit group": (lambda d: edit_line(d / "ugv.csv", 6, lambda s: s.replace(".", "_", 1)),
+                                   ["ugv.csv", "line 7", "underscore"]),
     "scenario.toml missing": (lambda d: (d / "scenario.toml").unlink(), ["scenario.toml", "missing"]),
     "scenario.toml not TOML": (lambda d: cut(d / "scenario.toml", 0.37), ["scenario.toml"]),
     "scenario.toml with a bad value": (
@@ -152,6 +164,38 @@ def test_a_folder_that_is_not_a_run(tmp_path, capsys, what):
     words = {"file": ["is a file"], "nowhere": ["no such folder"]}.get(what, ["no saved run here"])
     for argv in READERS:
         refused(capsys, [argv[0], str(d), *argv[1:]], str(d), *words)
+
+
+@pytest.mark.parametrize("damage", ["missing", "empty", "garbage", "edited", "a row fewer"])
+def test_check_fails_a_tracking_csv_that_the_logs_do_not_give(run, capsys, damage):
+    """tracking.csv is the one file no reader reads back (they recompute it): check compares it with the logs,
+    and fails its rule, exit 1, when it is missing, damaged or edited; the views still draw."""
+    def tracking_rule():
+        code, captured = run_cli(["check", str(run)], capsys)
+        assert code == 1  # (the run timed out: the rule completed fails too)
+        return next(x for x in captured.out.splitlines() if x[4:].strip().startswith("tracking"))
+
+    assert tracking_rule().startswith("PASS")
+    path = run / "tracking.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    if damage == "missing":
+        path.unlink()
+    elif damage == "empty":
+        path.write_text("")
+    elif damage == "garbage":
+        path.write_bytes(b"\x00garbage" * 10)
+    elif damage == "edited":
+        fields = lines[9].split(",")
+        fields[3] = repr(float(fields[3]) + 1e-9)
+        lines[9] = ",".join(fields)
+        path.write_text("".join(lines))
+    else:
+        path.write_text("".join(lines[:-1]))
+    rule = tracking_rule()
+    assert rule.startswith("FAIL") and "tracking.csv" in rule, rule
+    if damage == "edited":
+        assert "line 10" in rule
+    assert run_cli(["figures", str(run)], capsys)[0] == 0
 
 
 def test_a_timeout_edited_to_done_fails_the_check(run, capsys):

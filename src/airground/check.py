@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .sim.io import load_result, read_summary
+from .sim.io import DamagedRunError, load_result, read_summary, read_tracking
 
 
 @dataclass
@@ -138,6 +138,7 @@ def check_run(run_dir, near_miss: float | None = None, max_saturation_s: float =
     rep.rules.append(Rule("summary", not wrong, "summary.json agrees with the logs" if not wrong else
                           "summary.json disagrees with the logs: " + "; ".join(wrong[:4])
                           + (f" (and {len(wrong) - 4} more)" if len(wrong) > 4 else "")))
+    rep.rules.append(_tracking_rule(r, run_dir))
     ok = finite_rows(r)
     if not ok.all():
         k = int(np.argmin(ok))
@@ -201,6 +202,28 @@ def check_run(run_dir, near_miss: float | None = None, max_saturation_s: float =
         rep.rules.append(Rule("arena", not outside.any(),
                               f"{int(outside.sum())} samples outside x [{x0:g}, {x1:g}], y [{y0:g}, {y1:g}]"))
     return rep
+
+
+def _tracking_rule(r, run_dir) -> Rule:
+    """Whether tracking.csv holds the numbers the logs give (metrics.tracking, chunk by chunk): it is the only
+    file no reader reads back, so an edit or damage there would go unseen."""
+    from .metrics import tracking_chunks
+
+    try:
+        written = read_tracking(run_dir)
+    except DamagedRunError as e:
+        return Rule("tracking", False, str(e))
+    if len(written) != len(r.ugv_t):
+        return Rule("tracking", False, f"tracking.csv has {len(written)} rows and ugv.csv {len(r.ugv_t)} times")
+    k0 = 0
+    for rows in tracking_chunks(r):
+        same = (rows == written[k0:k0 + len(rows)]) | (np.isnan(rows) & np.isnan(written[k0:k0 + len(rows)]))
+        if not same.all():
+            k = k0 + int(np.argmin(same.all(axis=1)))
+            return Rule("tracking", False, f"tracking.csv line {k + 2} (t = {r.ugv_t[k]:g} s) disagrees with the "
+                                           "errors the logs give")
+        k0 += len(rows)
+    return Rule("tracking", True, "tracking.csv holds the errors the logs give")
 
 
 def _max(a) -> float:

@@ -501,10 +501,15 @@ def _csv_chunks(path: Path):
     try:
         with path.open("rb") as f:
             while lines := f.readlines(CSV_CHUNK_BYTES):
+                data = b"".join(lines)
                 try:
-                    text = b"".join(lines).decode("utf-8")
+                    text = data.decode("utf-8")
                 except UnicodeDecodeError as e:
                     _not_utf8(path, offset + e.start)
+                if b"_" in (data if line else data.partition(b"\n")[2]):  # float() reads "-8_0" as -80
+                    k = next(k for k, ln in enumerate(lines) if b"_" in ln and (line or k))
+                    _damaged(path, f"line {line + k + 1} holds an underscore, which no value airground writes "
+                                   "has (the file is edited)")
                 reader = csv.reader(io.StringIO(text, newline=""))
                 try:
                     rows = list(reader)
@@ -515,6 +520,13 @@ def _csv_chunks(path: Path):
                 yield rows
     except OSError as e:
         _damaged(path, f"it cannot be read ({e.strerror})")
+
+
+def read_tracking(run_dir):
+    """tracking.csv of a results folder as floats (T, 7), TRACKING_COLUMNS; DamagedRunError if it cannot be read
+    (missing, a wrong header, a value that is not a number...). Nothing else reads it back: the readers
+    recompute it from the logs, and check compares the two."""
+    return _read_csv(Path(run_dir) / "tracking.csv", TRACKING_COLUMNS, min_rows=0)[1]
 
 
 def read_summary(run_dir) -> dict:
@@ -702,8 +714,15 @@ def load_result(run_dir) -> SimResult:
     _, b = _read_csv(b_path, BROADCAST_COLUMNS_V1 if old else BROADCAST_COLUMNS, min_rows=0)
     if len(b) and not np.isfinite(b).all():
         _damaged(b_path, "a value is not a finite number")
+    b = b.reshape(-1, len(BROADCAST_COLUMNS_V1 if old else BROADCAST_COLUMNS))
+    # in the order they were sent, each arriving after its sending, with a flag 0 or 1
+    for why, bad in (("t_send is not later than the row before's", np.r_[False, b[1:, 0] <= b[:-1, 0]]),
+                     ("t_arrival is before t_send", b[:, 1] < b[:, 0]),
+                     ("park_flag is neither 0 nor 1", (b[:, 4] != 0.0) & (b[:, 4] != 1.0))):
+        if bad.any():
+            _damaged(b_path, f"line {int(np.argmax(bad)) + 2}: {why} (rows out of order, or edited)")
     if old:
-        b = np.column_stack([b.reshape(-1, 5), np.full((len(b), 4), math.nan)])
+        b = np.column_stack([b, np.full((len(b), 4), math.nan)])
     null = lambda v: math.nan if v is None else v  # noqa: E731 - summary.json writes NaN and infinities as null
     return SimResult(
         scenario=sc, seed=s["seed"], status=Status[s["status"].upper()], t_end=float(s["t_end"]),
