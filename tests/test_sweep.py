@@ -392,3 +392,150 @@ def test_the_workers_of_a_sweep_end_with_their_parent(tmp_path, how):
         if p.poll() is None:
             p.kill()
             p.communicate()
+
+
+# --- the output folder, damaged resume files, and values that are lists, tables or equal numbers ------
+
+# One run of 2 s (a timeout): the cheapest sweep that runs.
+ONE_RUN = """
+base = "paper-3"
+seeds = 1
+[set]
+duration = 2.0
+"""
+
+
+def sweep_cli(capsys, *argv) -> tuple[int, str]:
+    """airground sweep ARGV... in this process: its exit code and stderr."""
+    from airground.cli import main
+
+    code = main(["sweep", *map(str, argv), "--quiet"])
+    return code, capsys.readouterr().err
+
+
+def one_sentence(err: str) -> str:
+    assert "Traceback" not in err and err.startswith("airground: ") and err.endswith(".\n"), err
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+def folder_bytes(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() if p.is_file() else None for p in folder.rglob("*")}
+
+
+@pytest.mark.parametrize("name, content", [
+    ("runs.csv", b"my,own,table\n1,2,3\n"),
+    ("sweep.png", b"\x89PNG\r\n\x1a\n" + b"a figure of my own"),
+    ("notes.txt", b"my notes\n"),
+    ("runs.partial.jsonl", b"my diary, one line a day\n"),
+    ("sub", None),
+])
+def test_an_out_folder_with_files_airground_did_not_write_is_refused_before_anything_runs(tmp_path, capsys, name,
+                                                                                         content):
+    out = tmp_path / "mine"
+    out.mkdir()
+    if content is None:
+        (out / name).mkdir()
+        (out / name / "kept.txt").write_text("kept\n")
+    else:
+        (out / name).write_bytes(content)
+    (out / "runs.csv").exists() or (out / "runs.csv").write_bytes(b"mine too\n")
+    before = folder_bytes(out)
+    code, err = sweep_cli(capsys, write(tmp_path, ONE_RUN), "--out", out)
+    assert code == 2
+    assert f"{out} holds files" in one_sentence(err) and name in err, err
+    assert folder_bytes(out) == before  # nothing replaced, nothing added
+
+
+def test_the_folder_of_the_same_sweep_is_used_again_also_without_its_partial_file(tmp_path, capsys):
+    path = write(tmp_path, ONE_RUN)
+    out = tmp_path / "out"
+    assert sweep_cli(capsys, path, "--out", out)[0] == 0
+    assert sorted(p.name for p in out.iterdir()) == ["runs.csv", "runs.partial.jsonl", "sweep.png"]
+    assert sweep_cli(capsys, path, "--out", out)[0] == 0  # resume: all done, runs.csv and sweep.png rewritten
+    (out / PARTIAL).unlink()  # docs/sweep.md: after a change of the simulator, delete runs.partial.jsonl
+    assert sweep_cli(capsys, path, "--out", out)[0] == 0
+    assert len((out / PARTIAL).read_text().splitlines()) == 1 and len(table(out)) == 1
+    (out / "notes.txt").write_text("mine\n")
+    code, err = sweep_cli(capsys, path, "--out", out)
+    assert code == 2 and "notes.txt" in one_sentence(err)
+
+
+def test_list_and_table_axis_values_are_plotted_and_labelled(tmp_path):
+    from airground.sweep import plot_sweep
+
+    sw = load_sweep(write(tmp_path, ONE_RUN + '[axes]\n"target.position" = [[0.0, 0.0], [1.0, 1.0]]\n'
+                                              'network = [{loss = 0.1}, {loss = 0.2}]\n'))
+    rows = [run_one(t) for t in sw.tasks]
+    assert len(rows) == 4 and all(r["status"] == "timeout" for r in rows)
+    for rs in (rows, json.loads(json.dumps(rows))):  # as run, and as read back from runs.partial.jsonl
+        fig = plot_sweep(rs, sw, tmp_path / "sweep.png")
+        ticks = [[t.get_text() for t in ax.get_xticklabels()] for ax in fig.axes if ax.get_xlabel()]
+        assert ticks == [["[0.0, 0.0]", "[1.0, 1.0]"], ['{"loss": 0.1}', '{"loss": 0.2}']]
+        legends = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes if ax.get_legend()]
+        assert legends == [['network = {"loss": 0.1}', 'network = {"loss": 0.2}'],
+                           ["target.position = [0.0, 0.0] m", "target.position = [1.0, 1.0] m"]]
+    assert (tmp_path / "sweep.png").stat().st_size > 10_000
+
+
+def test_damaged_lines_of_the_partial_file_are_run_again(tmp_path):
+    path = write(tmp_path, ONE_RUN.replace("seeds = 1", "seeds = 7"))
+    out = run_sweep(path, out_dir=tmp_path / "out", workers=1, progress=False, plot=False)
+    first = table(out)
+    sw = load_sweep(path)
+    good = {json.loads(line)["key"]: json.loads(line)["row"] for line in (out / PARTIAL).read_text().splitlines()}
+    keys = [t.key for t in sw.tasks]
+    whole = {**good[keys[1]], "seed": 99}  # a whole row, but not of its task
+    damaged = [{"seed": 0, "status": "done", "t_end": "soon"}, {"status": 5}, "x", {}, whole,
+               {**good[keys[5]], "status": "finished"}]
+    marker = {**good[keys[6]], "t_end": -1.0}  # a whole row: taken, not run again
+    lines = [json.dumps({"key": k, "row": row}).encode() for k, row in zip(keys, damaged + [marker])]
+    lines.append(b'{"key": "' + keys[2].encode() + b'", "row": {"seed": 2, "status": "\xff\xfe"}}')
+    (out / PARTIAL).write_bytes(b"\n".join(lines) + b"\n")
+    rows = table(run_sweep(path, out_dir=out, workers=1, progress=False, plot=False))
+    assert without_wall_time(rows[:6]) == without_wall_time(first[:6])
+    assert rows[6]["t_end"] == "-1.0" and "soon" not in (out / "runs.csv").read_text()
+    kept = (out / PARTIAL).read_bytes().splitlines()
+    assert kept[:len(lines)] == lines and len(kept) == len(lines) + 6  # the damaged lines kept, six runs added
+
+
+@pytest.mark.parametrize("where, match", [
+    ("afile", "{out} is a file, not a folder"),
+    ("afile/x", "{out} cannot be made: {tmp}/afile is a file, not a folder"),
+    ("/proc/sw", "{out} cannot be"),
+])
+def test_an_out_that_cannot_be_a_folder_is_one_sentence_before_anything_runs(tmp_path, capsys, where, match):
+    (tmp_path / "afile").write_text("mine\n")
+    out = where if where.startswith("/") else tmp_path / where
+    code, err = sweep_cli(capsys, write(tmp_path, ONE_RUN), "--out", out)
+    assert code == 2 and match.format(out=out, tmp=tmp_path) in one_sentence(err), err
+    assert (tmp_path / "afile").read_text() == "mine\n"
+
+
+def test_a_seed_in_set_is_refused_saying_how_a_sweep_sets_seeds(tmp_path, capsys):
+    path = write(tmp_path, ONE_RUN + "seed = 5\n")
+    code, err = sweep_cli(capsys, path, "--out", tmp_path / "out")
+    assert code == 2 and not (tmp_path / "out").exists()
+    assert f"{path}: [set] cannot set seed; " in one_sentence(err) and "top-level key seeds" in err
+
+
+@pytest.mark.parametrize("text", [
+    '[axes]\n"network.uav_delay_s" = [0.1]\nnetwork.uav_delay_s = [0.2]\n',
+    '[axes]\nnetwork.uav_delay_s = [0.2]\n"network.uav_delay_s" = [0.1]\n',
+    '[axes]\n"network.uav_delay_s" = [0.1]\n[axes.network]\nuav_delay_s = [0.2]\n',
+    '[set]\n"network.uav_delay_s" = 0.1\nnetwork.uav_delay_s = 0.2\n',
+])
+def test_a_key_written_twice_in_one_table_is_refused_naming_it(tmp_path, capsys, text):
+    path = write(tmp_path, 'base = "paper-3"\nseeds = 1\n' + text)
+    code, err = sweep_cli(capsys, path, "--out", tmp_path / "out")
+    assert code == 2 and not (tmp_path / "out").exists()
+    table_name = "set" if "[set]" in text else "axes"
+    assert f"{path}: [{table_name}] network.uav_delay_s is written twice" in one_sentence(err), err
+
+
+@pytest.mark.parametrize("values", ["[1, 1.0]", "[0.5, 1, 1.0]", "[[0, 0], [0.0, 0.0]]", "[0.0, -0.0]"])
+def test_axis_values_equal_as_numbers_are_the_same_value(tmp_path, values):
+    key = "target.position" if values.startswith("[[") else "network.uav_delay_s"
+    with pytest.raises(SweepError, match=f"axes.{key} = .* is not allowed; its values must be distinct"):
+        load_sweep(write(tmp_path, ONE_RUN + f'[axes]\n"{key}" = {values}\n'))
+    assert len(load_sweep(write(tmp_path, ONE_RUN + '[axes]\n"network.uav_delay_s" = [1, 1.5]\n')).tasks) == 2

@@ -41,6 +41,7 @@ PARTIAL = "runs.partial.jsonl"
 TABLE = "runs.csv"
 FIGURE = "sweep.png"
 N_UGV = "n_ugv"
+OUTPUTS = (PARTIAL, TABLE, FIGURE)  # all that a sweep writes into its folder (and hidden temporary files)
 TOP_LEVEL = {"name": "sweep name, used in the default output folder results/sweep-<name>/",
              "description": "free text",
              "base": "built-in scenario name or path to a scenario file (relative to the sweep file)",
@@ -158,6 +159,9 @@ def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
     seeds = _seeds(source, d["seeds"])
     base = _base(source, d["base"], folder)
     changes = _flat_table(source, "set", d.get("set", {}))
+    if "seed" in changes:
+        raise SweepError(f"{source}: [set] cannot set seed; every combination runs once per seed of the top-level "
+                         "key seeds (a count n for seeds 0 to n-1, or a list of seeds).")
     if changes:
         base = _changed(base, changes, f"{source} [set]")
     axes = {k: _axis_values(source, k, v) for k, v in _flat_table(source, "axes", d.get("axes", {})).items()}
@@ -205,27 +209,45 @@ def _base(source, v, folder) -> Scenario:
         raise SweepError(f"{source}: base = {v!r} cannot be used: {e}") from None
 
 
-def _flat_table(source, name, t) -> dict:
-    """A table of dotted keys; nested tables (network.uav_delay_s written unquoted) are flattened."""
+def _flat_table(source, name, t, prefix="") -> dict:
+    """A table of dotted keys; nested tables (network.uav_delay_s written unquoted) are flattened. A key written
+    both ways ("network.uav_delay_s" and network.uav_delay_s) is refused: one of the two would be lost."""
     if not isinstance(t, dict):
         _fail(source, f"[{name}]", t, "it must be a table of dotted scenario keys")
     out = {}
     for k, v in t.items():
-        if isinstance(v, dict):
-            out.update({f"{k}.{kk}": vv for kk, vv in _flat_table(source, name, v).items()})
-        else:
-            out[k] = v
+        inner = _flat_table(source, name, v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v}
+        for kk, vv in inner.items():
+            if kk in out:
+                raise SweepError(f"{source}: [{name}] {kk} is written twice (as a quoted key and as a dotted key or "
+                                 "table); write it once.")
+            out[kk] = vv
     return out
 
 
 def _axis_values(source, k, v) -> tuple:
     if not isinstance(v, list) or not v:
         _fail(source, f"axes.{k}", v, "it must be a non-empty list of values")
-    if len({json.dumps(x, sort_keys=True) for x in v}) != len(v):
+    if len({_same(x) for x in v}) != len(v):
         _fail(source, f"axes.{k}", v, "its values must be distinct")
     if k == N_UGV and not all(_is_int(n) and 2 <= n <= MAX_UGV for n in v):
         _fail(source, f"axes.{k}", v, f"it must be a list of integers from 2 to {MAX_UGV}")
     return tuple(v)
+
+
+def _same(v):
+    """A hashable form of a value as read from TOML or JSON, the same for values that are equal as numbers (1 and
+    1.0; NaN and NaN), lists as tuples and tables with their keys sorted: for telling axis values apart and for
+    grouping them in the plot."""
+    if isinstance(v, bool):
+        return ("bool", v)  # not the number 1
+    if isinstance(v, float) and math.isnan(v):
+        return ("nan",)
+    if isinstance(v, (list, tuple)):
+        return ("list", tuple(map(_same, v)))
+    if isinstance(v, dict):
+        return ("table", tuple(sorted((k, _same(x)) for k, x in v.items())))
+    return v
 
 
 def _changed(sc: Scenario, changes: dict, where: str) -> Scenario:
@@ -380,16 +402,111 @@ def _kill_workers(ex):
 
 
 def read_partial(path: Path) -> dict:
-    """Rows already finished, by task key, from a runs.partial.jsonl (a line cut short is ignored)."""
+    """Rows already finished, by task key, from a runs.partial.jsonl: one {"key": ..., "row": {...}} a line. A line
+    that does not hold a whole, well-typed row (_is_whole_row) is ignored, as a line cut short by an interrupt is,
+    so that its run is run again; of several whole rows of one key, the last counts."""
     rows = {}
     if path.exists():
-        for line in path.read_text(encoding="utf-8").splitlines():
-            try:
-                rec = json.loads(line)
+        statuses = _saved_statuses()
+        for line in path.read_bytes().splitlines():
+            rec = _record(line)
+            if rec is not None and _is_whole_row(rec.get("row"), statuses):
                 rows[rec["key"]] = rec["row"]
-            except (ValueError, KeyError, TypeError):
-                continue
     return rows
+
+
+def _record(line: bytes) -> dict | None:
+    """A line of runs.partial.jsonl as a JSON object with a string key, or None."""
+    try:
+        rec = json.loads(line)
+    except (ValueError, RecursionError):  # not JSON, not UTF-8, or nested beyond reading
+        return None
+    return rec if isinstance(rec, dict) and isinstance(rec.get("key"), str) else None
+
+
+def _saved_statuses() -> set:
+    """The status of a saved row: how a run ended (a run cut short by Ctrl-C is not saved), or error."""
+    from .sim.result import Status
+
+    return {s.label for s in Status} - {"running", "interrupted"} | {"error"}
+
+
+def _is_whole_row(row, statuses: set) -> bool:
+    """Whether a row read back is one run_one returns: a table with an integer seed, a status of a run's end or
+    error (statuses), wall_time_s a number, message a string and every metric of COLUMNS a number or null."""
+    return (isinstance(row, dict) and _is_int(row.get("seed")) and isinstance(row.get("status"), str)
+            and row["status"] in statuses and _is_number(row.get("wall_time_s"))
+            and isinstance(row.get("message"), str)
+            and all(row[c] is None or _is_number(row[c]) for c in COLUMNS if c in row))
+
+
+def _is_row_of(row: dict, task: Task) -> bool:
+    """Whether a whole row read back holds the seed and the axis values of its task."""
+    return row["seed"] == task.seed and all(k in row and _same(row[k]) == _same(v) for k, v in task.params.items())
+
+
+def _is_ours(folder: Path, name: str) -> bool:
+    """Whether folder/name is a file that a sweep wrote: runs.partial.jsonl empty or with lines of task keys,
+    runs.csv with the header of a sweep's table, sweep.png beside either of those."""
+    path = folder / name
+    if name not in OUTPUTS or path.is_symlink() or not path.is_file():
+        return False
+    if name == PARTIAL:
+        return _partial_keys(path) is not None
+    if name == TABLE:
+        with open(path, encoding="utf-8", errors="replace", newline="") as f:
+            head = next(csv.reader([f.readline(1 << 20)]), [])
+        return (head[-2:] == ["wall_time_s", "message"] and "seed" in head
+                and head[head.index("seed") + 1:head.index("seed") + 2] == ["status"])
+    return bool(_partial_keys(folder / PARTIAL)) or _is_ours(folder, TABLE)  # the figure of the table beside it
+
+
+def _partial_keys(path: Path) -> int | None:
+    """The lines of task keys in a partial file that a sweep wrote (0 when it is empty), or None when the file is
+    missing, not a file or not a sweep's: it has lines and none has a task key. A line has one when it is a JSON
+    object with a string key, or starts as every line a sweep writes does (a line cut short)."""
+    if path.is_symlink() or not path.is_file():
+        return None
+    lines = [line for line in path.read_bytes().splitlines() if line.strip()]
+    n = sum(line.startswith(b'{"key": "') or _record(line) is not None for line in lines)
+    return n if n or not lines else None
+
+
+def _out_folder(out: Path) -> None:
+    """Check the output folder before anything runs, and make it; raises SweepError. Refused: the current folder
+    (or one that holds it), a file, a path under a file, a place this user cannot write, and a folder that holds
+    anything airground did not write (sim.io.foreign_entries, and of a sweep's own names only what _is_ours
+    knows as a sweep's): a sweep never replaces a user's file."""
+    from .sim.io import ResultsFolderError, check_out_path, foreign_entries
+
+    if "\0" not in str(out):  # else check_out_path says so
+        real = Path(os.path.realpath(out))
+        here = Path(os.path.realpath(os.getcwd()))
+        if real == here or real in here.parents:
+            raise SweepError(f"{out} is the current folder or holds it; give the sweep a folder of its own with "
+                             "--out (the default is results/sweep-<name>/).")
+    try:
+        real = check_out_path(out)
+    except ResultsFolderError as e:
+        raise SweepError(str(e)) from None
+    if real.is_dir():
+        try:
+            foreign = [name for name in foreign_entries(real) if not _is_ours(real, name)]
+        except OSError as e:
+            raise SweepError(f"{out} cannot be read ({e.strerror or e}); choose another --out.") from None
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise SweepError(f"{out} holds files airground did not write ({shown}), and a sweep never replaces or "
+                             "writes beside a user's files; choose another --out (a new or empty folder, or the "
+                             "folder of this sweep to resume it).")
+        for path in [real, *(real / name for name in OUTPUTS if (real / name).exists())]:
+            if not os.access(path, os.W_OK | (os.X_OK if path == real else os.R_OK)):
+                raise SweepError(f"{out} cannot be written: {path} is not writable by this user; choose another "
+                                 "--out.")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SweepError(f"{out} cannot be made ({e.strerror or e}); choose another --out.") from None
 
 
 def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, plot=True) -> Path:
@@ -398,6 +515,8 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     out_dir defaults to results/sweep-<name>/. scheduler: a Dask scheduler address ("tcp://host:8786")
     to run on that cluster instead of local processes; workers: local processes (default os.cpu_count()).
     Runs found in out_dir/runs.partial.jsonl are not run again. Writes runs.csv and, if plot, sweep.png.
+    out_dir must be new, empty or a sweep's own (it holds nothing airground did not write), else SweepError before
+    anything runs.
     progress: a bar of runs done on stderr when it is a terminal (report.progress), and a line when
     resuming or interrupted; False for neither.
     """
@@ -408,10 +527,13 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
                          "workers.")
     sw = sweep if isinstance(sweep, Sweep) else load_sweep(sweep)
     out = Path(out_dir) if out_dir is not None else Path("results") / f"sweep-{sw.name}"
-    out.mkdir(parents=True, exist_ok=True)
+    _out_folder(out)
     partial = out / PARTIAL
-    stored = read_partial(partial)
-    rows = {t.key: stored[t.key] for t in sw.tasks if t.key in stored}
+    try:
+        stored = read_partial(partial)
+    except OSError as e:
+        raise SweepError(f"{partial} cannot be read ({e.strerror or e}); choose another --out.") from None
+    rows = {t.key: stored[t.key] for t in sw.tasks if t.key in stored and _is_row_of(stored[t.key], t)}
     todo = [t for t in sw.tasks if t.key not in rows]
     from .report.progress import progress_bar
 
@@ -488,13 +610,20 @@ def table_columns(rows: list[dict], axes: list[str]) -> list[str]:
 
 
 def write_table(rows: list[dict], axes: list[str], path: Path):
-    """runs.csv: one row per run, floats as repr (they read back exactly), missing values empty."""
+    """runs.csv: one row per run, floats as repr (they read back exactly), missing values empty; whole or absent
+    (written to a hidden name, then renamed)."""
+    from .sim.io import atomic_path
+
     columns = table_columns(rows, axes)
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(columns)
-        for r in rows:
-            w.writerow([_cell(r.get(c)) for c in columns])
+
+    def write(tmp):
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(columns)
+            for r in rows:
+                w.writerow([_cell(r.get(c)) for c in columns])
+
+    atomic_path(path, write)
 
 
 def _is_number(v) -> bool:
@@ -536,26 +665,35 @@ def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
     fig.suptitle(title, fontsize=10)
     for j, a in enumerate(axes):
         _plot_axis(grid[:, j], rows, a, [b for b in axes if b != a and b != "seed"], panels)
-    fig.savefig(path, dpi=dpi)
+    from .sim.io import atomic_path
+
+    atomic_path(path, lambda tmp: fig.savefig(tmp, dpi=dpi))  # whole or absent
     return fig
 
 
 def _plot_axis(column, rows, a, others, panels):
     import matplotlib
 
-    values = list(dict.fromkeys(r[a] for r in rows))
+    # Axis values and combinations of the other axes by their hashable form (_same: a list or a table is a value
+    # too), each shown as its first row holds it.
+    by_value, by_group = {}, {}
+    for r in rows:
+        by_value.setdefault(_same(r[a]), r[a])
+        by_group.setdefault(tuple(_same(r[b]) for b in others), tuple(r[b] for b in others))
+    values = list(by_value.values())
     numeric = all(map(_is_number, values))
     xs = [float(v) for v in values] if numeric else list(range(len(values)))
     gap = min(np.diff(sorted(xs)), default=1.0) or 1.0
-    groups = list(dict.fromkeys(tuple(r[b] for b in others) for r in rows))
+    groups = list(by_group.items())
     if len(groups) > 8:
-        others, groups = [], [()]
+        others, groups = [], [((), ())]
     cmap = matplotlib.colormaps["viridis"]
-    for k, g in enumerate(groups):
+    for k, (same, g) in enumerate(groups):
         label = ", ".join(f"{b} = {_cell(v)}{_unit_after(b)}" for b, v in zip(others, g)) or "all runs"
         color = cmap(0.9 * k / max(len(groups) - 1, 1))
         dx = (k - (len(groups) - 1) / 2) * 0.4 * gap / len(groups)
-        sel = [[r for r in rows if r[a] == v and tuple(r[b] for b in others) == g] for v in values]
+        sel = [[r for r in rows if _same(r[a]) == v and tuple(_same(r[b]) for b in others) == same]
+               for v in by_value]
         for ax, m in zip(column, panels):
             if m == "done":
                 ys = [np.mean([r["status"] == "done" for r in s]) if s else math.nan for s in sel]

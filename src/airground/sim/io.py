@@ -70,7 +70,7 @@ def _umask() -> int:
     return mask
 
 
-def _check_out_path(out: Path) -> Path:
+def check_out_path(out: Path) -> Path:
     """The real path of a results folder to write, after checking that one can be made there (not a file, not
     under a file, in a writable folder, not the current folder or one that holds it); raises
     ResultsFolderError."""
@@ -122,7 +122,7 @@ def check_results_folder(out, force: bool = False) -> None:
     under a file, not writable, the current folder, holding files airground does not write, a run without
     force): for runs that write their results only when they end, such as a deployed mission."""
     out = Path(out)
-    _check_replaceable(out, _check_out_path(out), force)
+    _check_replaceable(out, check_out_path(out), force)
 
 
 class _Lock:
@@ -198,7 +198,7 @@ class ResultsWriter:
     def __init__(self, out, force: bool = False):
         self.out = Path(out)
         self.force = force
-        self.real = _check_out_path(self.out)
+        self.real = check_out_path(self.out)
         self.stage = None
         self.committed = False
         self._lock = _Lock(self.real, self.out)
