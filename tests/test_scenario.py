@@ -84,6 +84,13 @@ def test_bad_values_name_file_key_and_what_is_allowed(tmp_path, edit, words):
         assert w in msg
 
 
+def test_an_empty_name_or_a_folder_is_not_a_scenario_file(tmp_path):
+    with pytest.raises(ScenarioError, match="the scenario is an empty name; .*paper-3"):
+        load_scenario("")
+    with pytest.raises(ScenarioError, match=f"{tmp_path} is a folder; give a scenario file"):
+        load_scenario(tmp_path)
+
+
 def test_the_uav_starts_on_or_above_the_ground(tmp_path):
     with pytest.raises(ScenarioError, match=r"uav.position = \[-12.0, -9.0, -3.0\].*z >= 0"):
         load_scenario(write(tmp_path, MINIMAL.replace("[-12.0, -9.0, 3.0]", "[-12.0, -9.0, -3.0]")))

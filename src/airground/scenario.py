@@ -748,9 +748,14 @@ def read_toml(name_or_path, package: str, kind: str, error=None):
     in it points (None for a built-in). kind ("scenario", "sweep") words the errors, raised as error.
     """
     error = error or ScenarioError
-    path = Path(name_or_path)
     names = sorted(p.name[:-5] for p in resources.files(package).iterdir() if p.name.endswith(".toml"))
+    if not str(name_or_path).strip():
+        raise error(f"the {kind} is an empty name; give a {kind} file (.toml) or a built-in {kind}: "
+                    f"{', '.join(names)}.")
+    path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise error(f"{path} is a folder; give a {kind} file (.toml) or a built-in {kind}.")
         if not path.is_file():
             raise error(f"{path}: no such {kind} file.")
         text, source, folder = path.read_bytes(), str(path), path.resolve().parent
