@@ -229,6 +229,22 @@ def test_check_recomputes_the_summary_from_the_logs(run, capsys, changes, words)
     assert "summary.json disagrees with the logs" in (run / "index.html").read_text()
 
 
+@pytest.mark.parametrize("changes, words", [
+    ({"t_formation": -5.0}, ["t_formation -5.0 is negative"]),
+    ({"target": [1e300, 0.0]}, ["target [1e+300, 0.0] but the scenario's target is at [0.0, 0.0]"]),
+    ({"distance_to_target": None}, ["distance_to_target has no rows (null) but the final logged poses give 2 rows"]),
+    ({"neighbour_distance": []}, ["neighbour_distance has 0 rows"]),
+    ({"scenario": 5}, ["scenario 5 but scenario.toml is 'paper-3'"]),
+    ({"stall": 5}, ["stall 5 but a stall is said only of a stalled run"]),
+])
+def test_check_fails_what_summary_json_says_of_the_run_that_is_not_so(run, capsys, changes, words):
+    """The keys that name the run and its formation, beside the numbers test_check_recomputes_... edits."""
+    edit_summary(run / "summary.json", **changes)
+    code, captured = run_cli(["check", str(run)], capsys)
+    line = next(s for s in captured.out.splitlines() if s.split()[1] == "summary")
+    assert code == 1 and line.startswith("FAIL") and all(w in line for w in words), line
+
+
 def test_contact_in_the_logs_fails_the_check(run, capsys):
     # R2's last logged position moved onto R1's.
     lines = (run / "ugv.csv").read_text().splitlines(keepends=True)

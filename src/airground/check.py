@@ -2,6 +2,7 @@
 actuator limits, collisions, near misses, obstacle clearance, rotor saturation, an optional arena boundary,
 and whether summary.json says what the logs show (end time, status, collisions, final formation)."""
 
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -94,6 +95,13 @@ def disagreements(r, written: dict) -> list[str]:
     elif status == "interrupted" and ends_at_duration:
         out.append(f"status interrupted but the logs reach duration {sc.duration:g} s")
     t_formation = written["t_formation"]
+    if written.get("scenario", sc.name) != sc.name:
+        out.append(f"scenario {written['scenario']!r} but scenario.toml is {sc.name!r}")
+    if t_formation is not None and not t_formation >= 0.0:
+        out.append(f"t_formation {t_formation!r} is negative")
+    stall = written.get("stall")
+    if stall is not None and not (status == "stalled" and isinstance(stall, str)):
+        out.append(f"stall {stall!r} but a stall is said only of a stalled run, in words")
     if status == "done" and t_formation is None:
         out.append("status done but t_formation is null")
     if t_formation is not None and t_formation > t_logs + 1e-9:
@@ -113,6 +121,13 @@ def disagreements(r, written: dict) -> list[str]:
                     and _close(float(written[k]), mine[k], 1e-6)):
                 out.append(f"{k} {written[k]!r} but the final logged poses give {mine[k]:.6g}"
                            if mine[k] is not None else f"{k} {written[k]!r} but there is no such value")
+        if "target" in written and not (isinstance(written["target"], list) and len(written["target"]) == 2 and all(
+                isinstance(v, (int, float)) and _close(float(v), w, 1e-9) for v, w in zip(written["target"],
+                                                                                           mine["target"]))):
+            out.append(f"target {written['target']!r} but the scenario's target is at {mine['target']!r} at the end")
+        for k in ("distance_to_target", "neighbour_distance"):
+            if k in written and not (isinstance(written[k], list) and len(written[k]) == len(mine[k])):
+                out.append(f"{k} has {_count(written[k])} but the final logged poses give {len(mine[k])} rows")
         if "survivors" in written and written["survivors"] != mine["survivors"]:
             out.append(f"survivors {written['survivors']!r} but the scenario's failures leave {mine['survivors']!r}")
         if written.get("n_ugv", sc.n_ugv) != sc.n_ugv:
@@ -224,6 +239,11 @@ def _tracking_rule(r, run_dir) -> Rule:
                                            "errors the logs give")
         k0 += len(rows)
     return Rule("tracking", True, "tracking.csv holds the errors the logs give")
+
+
+def _count(v) -> str:
+    """How many rows a value of summary.json holds, in words (it may not be a list at all)."""
+    return f"{len(v)} rows" if isinstance(v, list) else f"no rows ({json.dumps(v)})"
 
 
 def _max(a) -> float:
