@@ -665,9 +665,10 @@ def _cmd_export(args) -> int:
 
 def _cmd_sweep(args) -> int:
     from .jit import cache_is_warm
-    from .sweep import load_sweep, run_sweep
+    from .sweep import check_out_folder, load_sweep, out_folder, run_sweep
 
     sw = load_sweep(args.sweep)
+    check_out_folder(out_folder(sw, args.out))  # refused before the compile notice, as before any run
     if not args.quiet and not cache_is_warm():  # the workers compile, out of sight of _compile_notice
         print(COMPILING, file=sys.stderr)
     try:

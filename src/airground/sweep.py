@@ -472,7 +472,12 @@ def _partial_keys(path: Path) -> int | None:
     return n if n or not lines else None
 
 
-def _out_folder(out: Path) -> None:
+def out_folder(sw, out_dir=None) -> Path:
+    """The output folder of sweep sw: out_dir, by default results/sweep-<name>/."""
+    return Path(out_dir) if out_dir is not None else Path("results") / f"sweep-{sw.name}"
+
+
+def check_out_folder(out: Path) -> None:
     """Check the output folder before anything runs, and make it; raises SweepError. Refused: the current folder
     (or one that holds it), a file, a path under a file, a place this user cannot write, and a folder that holds
     anything airground did not write (sim.io.foreign_entries, and of a sweep's own names only what _is_ours
@@ -526,8 +531,8 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
         raise SweepError(f"workers = {workers} applies to local processes only; a Dask cluster has its own "
                          "workers.")
     sw = sweep if isinstance(sweep, Sweep) else load_sweep(sweep)
-    out = Path(out_dir) if out_dir is not None else Path("results") / f"sweep-{sw.name}"
-    _out_folder(out)
+    out = out_folder(sw, out_dir)
+    check_out_folder(out)
     partial = out / PARTIAL
     try:
         stored = read_partial(partial)
