@@ -565,6 +565,12 @@ def test_launch_refuses_a_results_folder_before_any_node_starts(tmp_path):
     r = subprocess.run([*CLI, "node", "world", "paper-3", "--out", str(mine)], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "notes.txt" in one_sentence(r.stderr), r.stderr
+    # --force over a run, by a launch that fails (the team cannot join in 1 ms): the old run stays whole
+    before = {p.name: p.read_bytes() for p in done.iterdir()}
+    r = subprocess.run([*CLI, "launch", "paper-3", "--out", str(done), "--force", "--wait", "0.001"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr
+    assert {p.name: p.read_bytes() for p in done.iterdir()} == before
 
 
 @pytest.mark.slow

@@ -543,8 +543,7 @@ def _cmd_launch(args) -> int:
 
     ugv_node.warm_up(sc)  # compile once here rather than in every node at the same time
     uav_node.warm_up(sc)
-    if (out / "summary.json").exists():
-        (out / "summary.json").unlink()  # --force: a run that ends early must not leave the old summary behind
+    old = _identity(out / "summary.json")  # --force: an old run stays whole until the new one replaces it
     launch = Launch(args.scenario, sc, out, args.seed, args.clock, args.speed, args.prefix, args.port, args.wait,
                     args.force, patience=args.patience)
     try:
@@ -557,11 +556,21 @@ def _cmd_launch(args) -> int:
     except KeyboardInterrupt:
         launch.stop()
         rc = 130
-    if not (out / "summary.json").is_file():
+    if _identity(out / "summary.json") in (None, old):  # none, or still the old run's
         print(f"airground: the world wrote no results ({launch.logs / 'world.log'}: "
               f"{_last(launch.logs / 'world.log')}).", file=sys.stderr)
         return 1 if rc in (0, None) else rc
     return _print_run(load_result(out), out, args)
+
+
+def _identity(path: Path):
+    """What tells one file at path from another written there later (a run replaces its folder whole): its
+    inode and modification time, or None when there is none."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns
 
 
 def _last(path: Path) -> str:
