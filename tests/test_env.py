@@ -130,6 +130,32 @@ def test_the_same_seed_gives_the_same_episode_and_another_seed_another_on_lossy_
     assert not np.array_equal(ia, ic)  # other link draws: other messages received
 
 
+def test_an_episode_observes_its_own_seed_s_messages_whatever_the_episodes_before():
+    """On faulty links the seed draws which messages arrive: a reset with seed 6 shows the agents the messages of
+    seed 6, in a fresh environment as in one that ran seed 0 before (the observations read the first episode's
+    link draws before), single and batched."""
+    sc = load_scenario("lossy-links").replace(duration=6.0)
+
+    def trace(env, steps=300):
+        out = [env.reset(seed=6)[0].copy()]
+        for _ in range(steps):
+            out.append(env.step(np.full((sc.n_ugv, 2), np.nan))[0].copy())
+        return np.stack(out)
+
+    used = FormationEnv(sc)
+    used.reset(seed=0)
+    assert np.array_equal(trace(FormationEnv(sc)), trace(used))
+    fresh, reused = FormationVectorEnv(2, sc), FormationVectorEnv(2, sc)
+    reused.reset(seed=[0, 1])
+    a = [fresh.reset(seed=[6, 7])[0].copy()]
+    b = [reused.reset(seed=[6, 7])[0].copy()]
+    for _ in range(300):
+        a.append(fresh.step(np.full((2, sc.n_ugv, 2), np.nan))[0].copy())
+        b.append(reused.step(np.full((2, sc.n_ugv, 2), np.nan))[0].copy())
+    assert np.array_equal(np.stack(a), np.stack(b))
+    assert np.array_equal(np.stack(a)[:, 0], trace(FormationEnv(sc)))  # team 0 of the batch is the single env
+
+
 def test_random_start_draws_start_poses_from_the_seed():
     env = FormationEnv("obstacles", random_start=True)
     p1 = env.reset(seed=11)[0][:, :2].copy()

@@ -118,8 +118,8 @@ class TeamRun:
         else:  # the same arrays, so the typed lists stay valid
             copy_state(self.state, fresh)
             self.state.scenario = fresh.scenario
-        kernels.observe(self.teams, self.extras, self.params, 0.0, True, self.obs, self.rew, self.term, self.trunc,
-                        self.out)
+        kernels.observe(self.teams, self.extras, self.params, np.int64(self.state.seed), 0.0, True, self.obs, self.rew,
+                        self.term, self.trunc, self.out)
 
     def step(self, actions: np.ndarray) -> None:
         state = self.state
@@ -131,8 +131,8 @@ class TeamRun:
         else:
             self._command(actions)
         engine.step(state, self.control_steps)
-        kernels.observe(self.teams, self.extras, self.params, t0, False, self.obs, self.rew, self.term, self.trunc,
-                        self.out)
+        kernels.observe(self.teams, self.extras, self.params, np.int64(state.seed), t0, False, self.obs, self.rew,
+                        self.term, self.trunc, self.out)
 
     def _command(self, u: np.ndarray) -> None:
         state = self.state

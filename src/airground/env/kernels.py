@@ -278,7 +278,7 @@ def _potentials(tx, ty, pose, mem, c, alive, rows, slots, who, dist, slot_dist):
 
 
 @kernel
-def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
+def observe_team(team, ex, p, seed, t_before, first, obs, rew, term, trunc):
     """Observations (N, D), rewards (N,) and per-agent terminated / truncated flags of a team after a step
     begun at t_before (first: just reset, rewards zero). The rewards (airground.env docs):
 
@@ -299,7 +299,7 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
     pose = world.pose
     u = world.u
     mem = team.mem
-    medium = team.medium
+    medium = _with_seed(team.medium, seed)  # the episode's seed (the team's tuple keeps the first episode's)
     per_link = team.cw[0].per_link
     cl = team.cl[0]
     obstacles = team.obstacles
@@ -386,11 +386,11 @@ def observe_team(team, ex, p, t_before, first, obs, rew, term, trunc):
 
 
 @kernel
-def observe(teams, extras, p_arr, t_before, first, obs, rew, term, trunc, out):
-    """observe_team for teams[0] (a typed list of one: a cheap call from Python); out (2,) gets the engine's
-    status and time."""
+def observe(teams, extras, p_arr, seed, t_before, first, obs, rew, term, trunc, out):
+    """observe_team for teams[0] (a typed list of one: a cheap call from Python), of the episode of engine seed
+    seed; out (2,) gets the engine's status and time."""
     team = teams[0]
-    observe_team(team, extras[0], p_arr[0], t_before, first, obs, rew, term, trunc)
+    observe_team(team, extras[0], p_arr[0], seed, t_before, first, obs, rew, term, trunc)
     out[0] = team.st[0].status
     out[1] = team.st[0].t_end
 
@@ -476,6 +476,6 @@ def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc
             if mode[b] == 1:
                 step_team(team, seeds[b], actions[b], p_arr[0])
             # (first is a value, not a constant: one compiled observe_team for both, and for observe)
-            observe_team(team, extras[b], p_arr[0], t0, mode[b] == 2, obs[b], rew[b], term[b], trunc[b])
+            observe_team(team, extras[b], p_arr[0], seeds[b], t0, mode[b] == 2, obs[b], rew[b], term[b], trunc[b])
         status[b] = team.st[0].status
         t[b] = team.st[0].t_end
