@@ -156,6 +156,31 @@ def test_an_episode_observes_its_own_seed_s_messages_whatever_the_episodes_befor
     assert np.array_equal(np.stack(a)[:, 0], trace(FormationEnv(sc)))  # team 0 of the batch is the single env
 
 
+def test_actions_of_another_shape_or_for_unknown_agents_are_refused_not_reshaped():
+    env = FormationEnv("paper-3")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((3, 2)))
+    env.reset(seed=0)
+    for bad in (np.zeros((2, 3)), np.zeros(6), np.zeros((3, 2, 1))):
+        with pytest.raises(ValueError, match=r"must have shape \(3, 2\); got one of shape"):
+            env.step(bad)
+    env.step(np.zeros((3, 2)))  # the right one still steps
+    vec = FormationVectorEnv(2, "lossy-links")  # (lossy-links, as the other batch tests: one compiled batch step)
+    n = vec.n
+    vec.reset(seed=[0, 1])
+    for bad in (np.zeros((1, 2 * n, 2)), np.zeros((2, 2 * n)), np.zeros(4 * n)):
+        with pytest.raises(ValueError, match=rf"must have shape \(2, {n}, 2\)"):
+            vec.step(bad)
+    par = parallel_env("paper-3")
+    par.reset(seed=0)
+    with pytest.raises(ValueError, match="'R9' is not an agent of this environment; its agents are R1 .. R3"):
+        par.step({"R9": (0.0, 0.0)})
+    with pytest.raises(ValueError, match=r"the action of R1 must have shape \(2,\)"):
+        par.step({"R1": (0.0, 0.0, 0.0)})
+    with pytest.raises(ValueError, match="must be a dict"):
+        par.step([(0.0, 0.0)] * 3)
+
+
 def test_random_start_draws_start_poses_from_the_seed():
     env = FormationEnv("obstacles", random_start=True)
     p1 = env.reset(seed=11)[0][:, :2].copy()

@@ -55,6 +55,15 @@ def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_step
     return p
 
 
+def as_actions(action, shape: tuple, what: str) -> np.ndarray:
+    """action as floats of exactly shape, or a ValueError that says which shape: an action of another shape
+    (another team size, another batch) is refused rather than reshaped into a wrong one."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"{what} must have shape {shape}; got one of shape {a.shape}.")
+    return a
+
+
 def start_poses(sc: Scenario, rng: np.random.Generator) -> np.ndarray:
     """Random start poses for sc's team (random_start): uniform in the rectangle around its start poses (2 m
     margin), 2 safety distances apart, outside d_targ + 1 m of the target and clear of the obstacles."""

@@ -12,7 +12,7 @@ from numba import typed
 from ..sim import engine
 from ..sim.result import Status
 from . import kernels
-from .core import MAX_SEED, TeamRun, as_scenario, copy_state, env_params, start_poses
+from .core import MAX_SEED, TeamRun, as_actions, as_scenario, copy_state, env_params, start_poses
 from .kernels import new_extras, obs_size, team_of
 from .views import RunViews
 
@@ -53,8 +53,10 @@ class FormationEnv(RunViews, gym.Env):
 
     def step(self, action):
         run = self.run
+        if run.state is None:
+            raise RuntimeError("call reset() first")
         alive = ~run.term
-        run.step(np.asarray(action, dtype=np.float64).reshape(run.n, 2))
+        run.step(as_actions(action, (run.n, 2), "the action (one row (u1, u2) or (vx, vy) per UGV)"))
         status = run.status_code
         terminated = status in _ENDED or (self.terminate_on_failure and bool((run.term & alive).any()))
         truncated = status == int(Status.TIMEOUT)
@@ -168,7 +170,8 @@ class FormationVectorEnv(VectorEnv):
     def step(self, actions):
         if self.teams is None:
             raise RuntimeError("call reset() first")
-        a = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, self.n, 2)
+        a = np.ascontiguousarray(as_actions(actions, (self.num_envs, self.n, 2), "the actions (one (UGVs, 2) block per "
+                                                                                  "team)"))
         done = np.flatnonzero(self._done)
         if len(done):
             seeds = self.np_random.integers(0, MAX_SEED, size=len(done), endpoint=True)

@@ -9,7 +9,7 @@ try:
 except ImportError as e:  # pragma: no cover - the rl extra brings it
     raise ImportError("airground.env.parallel_env needs PettingZoo: pip install 'airground[rl]'") from e
 
-from .core import TeamRun
+from .core import TeamRun, as_actions
 from .views import RunViews
 
 
@@ -59,11 +59,16 @@ class AirGroundParallelEnv(RunViews, ParallelEnv):
         by its own brain this step."""
         if not self.agents:
             raise RuntimeError("every agent is done: call reset()")
+        if not isinstance(actions, dict):
+            raise ValueError(f"the actions must be a dict {{agent: (u1, u2)}}; got a {type(actions).__name__}.")
         a = self._actions
         a.fill(np.nan)
         for agent, act in actions.items():
+            if agent not in self._index:
+                raise ValueError(f"{agent!r} is not an agent of this environment; its agents are "
+                                 f"{self.possible_agents[0]} .. {self.possible_agents[-1]}.")
             if act is not None:
-                a[self._index[agent]] = np.asarray(act, dtype=np.float64).reshape(2)
+                a[self._index[agent]] = as_actions(act, (2,), f"the action of {agent}")
         live = self.agents
         self.run.step(a)
         run = self.run
