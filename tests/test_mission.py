@@ -143,6 +143,31 @@ def test_broadcasts_csv_logs_what_each_broadcast_carries(tmp_path):
     assert np.array_equal(load_result(out).broadcasts, b)
 
 
+def test_simulate_and_init_refuse_bad_arguments_before_any_work():
+    """A seed that is not an integer from 0 to 2^63 - 1 (it was truncated, wrapped or refused only when the run
+    was saved), chunk_steps below 1 (0 ran for ever) and a progress that cannot be called (a TypeError after the
+    first chunk) are one sentence, a ScenarioError; a name is a scenario, as in the environments."""
+    from airground import ScenarioError
+    from airground.sim import engine
+
+    sc = load_scenario("paper-3").replace(duration=1.0)
+    for seed in (-1, 2.5, "3", True, 2**63, np.uint64(2**63 + 5), float("nan"), [1]):
+        with pytest.raises(ScenarioError, match=r"seed = .* is not allowed; it must be an integer from 0 to 2\^63"):
+            simulate(sc, seed=seed)
+    for chunk in (0, -5, 1.5):
+        with pytest.raises(ScenarioError, match="chunk_steps = .* must be an integer >= 1"):
+            simulate(sc, chunk_steps=chunk)
+    for progress in (True, "bar", 0):
+        with pytest.raises(ScenarioError, match="progress = .* must be None or a function"):
+            simulate(sc, progress=progress)
+    state = engine.init("paper-3", seed=np.int64(3))
+    assert state.scenario.name == "paper-3" and state.seed == 3
+    for n in (2.5, -3):
+        with pytest.raises(ScenarioError, match="n_steps"):
+            engine.step(state, n)
+    assert simulate(sc, seed=np.int64(4)).seed == 4
+
+
 def test_the_saved_scenario_repeats_a_run_with_another_seed(tmp_path):
     """scenario.toml of a run holds the seed it ran with, --seed included: running that file gives the same bytes
     (on faulty links, where the seed draws the losses and jitters)."""

@@ -49,7 +49,7 @@ from ..network.links import (
     senders_grid,
     track_moves,
 )
-from ..scenario import Scenario
+from ..scenario import MAX_SEED, Scenario, ScenarioError, load_scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.path import target_at, waypoints
@@ -649,13 +649,28 @@ def _log_every(rate_hz: float, dt: float) -> int:
 
 
 def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, logs_dir=None) -> State:
-    """The state of a run at t = 0: every array allocated once (seed overrides the scenario's). The logs of a
-    long run go to anonymous files in logs_dir (default: the temporary folder; sim.logstore)."""
-    return State(scenario, scenario.seed if seed is None else int(seed), chunk_steps, logs_dir)
+    """The state of a run at t = 0: every array allocated once (seed overrides the scenario's; scenario may also
+    be a built-in name or a file, load_scenario). The logs of a long run go to anonymous files in logs_dir
+    (default: the temporary folder; sim.logstore). Bad arguments raise ScenarioError, before any work."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if seed is not None and not (_is_int(seed) and 0 <= seed <= MAX_SEED):
+        raise ScenarioError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1 (or None: "
+                            "the scenario's).")
+    if not (_is_int(chunk_steps) and chunk_steps >= 1):
+        raise ScenarioError(f"chunk_steps = {chunk_steps!r} is not allowed; it must be an integer >= 1.")
+    return State(scenario, scenario.seed if seed is None else int(seed), int(chunk_steps), logs_dir)
+
+
+def _is_int(v) -> bool:
+    """Whether v is an integer (a Python or numpy one, not a bool)."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
 def step(state: State, n_steps: int = 1) -> Status:
     """Advance the run by n_steps control steps, or until it stops; returns its status."""
+    if not (_is_int(n_steps) and n_steps >= 0):
+        raise ScenarioError(f"n_steps = {n_steps!r} is not allowed; it must be an integer >= 0.")
     k_end = min(int(state.st[0]["k"]) + n_steps, int(state.cw["n_steps"]))
     s = state.st[0]
     while s["k"] < k_end and s["status"] == RUNNING:
@@ -771,17 +786,21 @@ def _sigint_as_flag():
             signal.signal(signum, handler)
 
 
-def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, progress=None,
+def simulate(scenario: Scenario | str, seed: int | None = None, chunk_steps: int = 2000, progress=None,
              logs_dir=None) -> SimResult:
     """Run the whole mission of a scenario and return its SimResult (trajectories, broadcasts, outcome).
 
-    seed overrides the scenario's seed. The same scenario and seed give a bit-identical result. Ctrl-C
+    scenario: a Scenario, a built-in name or a file. seed overrides the scenario's seed. The same scenario and
+    seed give a bit-identical result. Bad arguments raise ScenarioError before any work (init). Ctrl-C
     (SIGINT) or SIGTERM ends the run early with status INTERRUPTED and everything logged so far; one that
     comes while the run is being set up raises KeyboardInterrupt once that is done. progress, if given,
     is called as progress(t, duration) after every chunk of chunk_steps control steps. Memory does not grow
     with the duration: past sim.logstore.SPILL_BYTES the logs go to anonymous files in logs_dir (default: the
     temporary folder, TMPDIR), and the result's log arrays are read-only memory maps of them.
     """
+    if progress is not None and not callable(progress):
+        raise ScenarioError(f"progress = {progress!r} is not allowed; it must be None or a function called as "
+                            "progress(t, duration).")
     with _sigint_as_flag() as interrupted:
         # init loads or compiles kernels: a KeyboardInterrupt raised in there can land in one of llvmlite's
         # finalizers, which swallow it and leave numba half-way through; the signal waits for init instead.
@@ -791,7 +810,7 @@ def simulate(scenario: Scenario, seed: int | None = None, chunk_steps: int = 200
         while state.status == Status.RUNNING:
             step(state, chunk_steps)
             if progress is not None:
-                progress(state.t, scenario.duration)
+                progress(state.t, state.scenario.duration)
             if interrupted():
                 interrupt(state)
     return result(state)
