@@ -181,6 +181,25 @@ def test_actions_of_another_shape_or_for_unknown_agents_are_refused_not_reshaped
         par.step([(0.0, 0.0)] * 3)
 
 
+def test_reset_refuses_a_seed_it_would_wrap_or_misread():
+    env = FormationEnv("lossy-links")
+    for seed in (2**63, -1, 2.5, True):
+        with pytest.raises((ValueError, gym.error.Error)):
+            env.reset(seed=seed)
+    with pytest.raises(ValueError, match="seed = 9223372036854775808 is not allowed"):
+        env.reset(seed=2**63)  # (it played seed 0's episode)
+    env.reset(seed=np.int64(3))
+    vec = FormationVectorEnv(2, "lossy-links")
+    for seed, words in (("1234", "must be an integer"), (2.5, "must be an integer"), ([2**63] * 2, r"2\^63 - 1"),
+                        ([1, 2, 3], "3 seeds for 2 teams")):
+        with pytest.raises(ValueError, match=words):
+            vec.reset(seed=seed)
+    a = vec.reset(seed=np.int64(3))[0].copy()
+    assert np.array_equal(a, vec.reset(seed=[3, 4])[0])
+    with pytest.raises(ValueError, match="seed = -1 is not allowed"):
+        parallel_env("lossy-links").reset(seed=-1)
+
+
 def test_random_start_draws_start_poses_from_the_seed():
     env = FormationEnv("obstacles", random_start=True)
     p1 = env.reset(seed=11)[0][:, :2].copy()

@@ -55,6 +55,14 @@ def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_step
     return p
 
 
+def check_seed(seed) -> int:
+    """seed as an int if it is an integer from 0 to 2^63 - 1 (a Python or numpy one), else a ValueError."""
+    if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))
+            and 0 <= seed <= MAX_SEED):
+        raise ValueError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1.")
+    return int(seed)
+
+
 def as_actions(action, shape: tuple, what: str) -> np.ndarray:
     """action as floats of exactly shape, or a ValueError that says which shape: an action of another shape
     (another team size, another batch) is refused rather than reshaped into a wrong one."""
@@ -108,7 +116,7 @@ class TeamRun:
         """The engine's seed of an episode: reset's seed; without one, the scenario's seed the first time
         (so a plain reset runs the scenario as simulate() does), then a draw of the environment's RNG."""
         if seed is not None:
-            return int(seed) % (MAX_SEED + 1)
+            return check_seed(seed)
         if self.resets == 0:
             return self.scenario.seed
         return int(rng.integers(0, MAX_SEED, endpoint=True))

@@ -12,7 +12,16 @@ from numba import typed
 from ..sim import engine
 from ..sim.result import Status
 from . import kernels
-from .core import MAX_SEED, TeamRun, as_actions, as_scenario, copy_state, env_params, start_poses
+from .core import (
+    MAX_SEED,
+    TeamRun,
+    as_actions,
+    as_scenario,
+    check_seed,
+    copy_state,
+    env_params,
+    start_poses,
+)
 from .kernels import new_extras, obs_size, team_of
 from .views import RunViews
 
@@ -47,7 +56,8 @@ class FormationEnv(RunViews, gym.Env):
         self._renderer = None
 
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
+        seed = None if seed is None else check_seed(seed)  # (reset's options are accepted and unused, as the API
+        super().reset(seed=seed)                           # checks expect)
         self.run.reset(seed, self.np_random)
         return self.run.obs.copy(), self._info()
 
@@ -138,18 +148,21 @@ class FormationVectorEnv(VectorEnv):
             if self._resets == 0:
                 return [(self.scenario.seed + b) % (MAX_SEED + 1) for b in range(B)]
             return [int(s) for s in self.np_random.integers(0, MAX_SEED, size=B, endpoint=True)]
-        if isinstance(seed, int):
-            return [(seed + b) % (MAX_SEED + 1) for b in range(B)]
-        seeds = [int(s) for s in seed]
+        if isinstance(seed, (int, np.integer)):
+            return [(check_seed(seed) + b) % (MAX_SEED + 1) for b in range(B)]
+        if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+            raise ValueError(f"seed = {seed!r} is not allowed; it must be an integer (team b gets seed + b) or one "
+                             f"integer per team ({B}).")
+        seeds = [check_seed(s) for s in seed]
         if len(seeds) != B:
-            raise ValueError(f"{len(seeds)} seeds for {B} teams")
+            raise ValueError(f"{len(seeds)} seeds for {B} teams; give one per team, or one integer (team b gets "
+                             "seed + b).")
         return seeds
 
     def reset(self, *, seed=None, options=None):
+        seeds = self._seeds(seed)  # checked before anything changes
         if seed is not None:
-            first = seed if isinstance(seed, int) else int(list(seed)[0])
-            self._np_random, _ = gym.utils.seeding.np_random(first)
-        seeds = self._seeds(seed)
+            self._np_random, _ = gym.utils.seeding.np_random(seeds[0])
         self._resets += 1
         if self.teams is None:  # built once: typed lists cost milliseconds per team to build or change
             self.states = [engine.init(self.scenario, s) for s in seeds]

@@ -9,7 +9,7 @@ try:
 except ImportError as e:  # pragma: no cover - the rl extra brings it
     raise ImportError("airground.env.parallel_env needs PettingZoo: pip install 'airground[rl]'") from e
 
-from .core import TeamRun, as_actions
+from .core import TeamRun, as_actions, check_seed
 from .views import RunViews
 
 
@@ -48,6 +48,7 @@ class AirGroundParallelEnv(RunViews, ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed=None, options=None):
+        seed = None if seed is None else check_seed(seed)
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
         self.run.reset(seed, self._np_random)
