@@ -84,6 +84,16 @@ def test_bad_values_name_file_key_and_what_is_allowed(tmp_path, edit, words):
         assert w in msg
 
 
+def test_replace_and_load_refuse_what_is_no_key_or_no_scenario():
+    sc = load_scenario("paper-3")
+    for dotted in ("network.uav_delay_s.x", "seed.x", "duration.x"):
+        with pytest.raises(ScenarioError, match=f"{dotted} is not a scenario key: .* is a value, not a section"):
+            sc.replace(**{dotted: 1})
+    for bad in (b"paper-3", None, 3):
+        with pytest.raises(ScenarioError, match="is not a scenario; give a built-in name"):
+            load_scenario(bad)
+
+
 def test_an_empty_name_or_a_folder_is_not_a_scenario_file(tmp_path):
     with pytest.raises(ScenarioError, match="the scenario is an empty name; .*paper-3"):
         load_scenario("")

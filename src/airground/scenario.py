@@ -5,6 +5,7 @@ with its default, its allowed range and its meaning; docs/scenario.md documents 
 import dataclasses
 import inspect
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -383,8 +384,12 @@ class Scenario:
         for dotted, value in changes.items():
             parts = dotted.split(".")
             node = d
-            for p in parts[:-1]:
+            for k, p in enumerate(parts[:-1]):
                 node = node.setdefault(p, {})
+                if not isinstance(node, dict):
+                    key = ".".join(parts[:k + 1])
+                    raise ScenarioError(f"{self.source}: {dotted} is not a scenario key: {key} is a value, not a "
+                                        "section (docs/scenario.md lists the keys).")
             if value is None:
                 node.pop(parts[-1], None)
             else:
@@ -772,6 +777,9 @@ def read_toml(name_or_path, package: str, kind: str, error=None):
 
 def load_scenario(name_or_path) -> Scenario:
     """A built-in scenario by name (e.g. "paper-3") or a scenario file by path; raises ScenarioError."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ScenarioError(f"{name_or_path!r} is not a scenario; give a built-in name (a str) or the path of a "
+                            "scenario file (.toml).")
     raw, source, _, stem = read_toml(name_or_path, BUILTIN_PACKAGE, "scenario")
     return scenario_from_dict(raw, source, default_name=stem)
 
