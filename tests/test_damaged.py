@@ -151,6 +151,11 @@ def test_a_damaged_folder_is_one_sentence_naming_the_file(run, capsys, damage):
         refused(capsys, [argv[0], str(run), *argv[1:]], *words)
 
 
+def test_an_empty_folder_name_is_not_the_current_folder(capsys):
+    for argv in READERS:
+        refused(capsys, [argv[0], "", *argv[1:]], "the results folder is an empty name")
+
+
 @pytest.mark.parametrize("what", ["empty", "foreign", "file", "nowhere"])
 def test_a_folder_that_is_not_a_run(tmp_path, capsys, what):
     d = tmp_path / "x"

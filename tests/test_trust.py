@@ -188,6 +188,8 @@ def test_huge_sweeps_are_one_sentence(tmp_path, text, match):
     (["fly", "--duration", "nan"], ["--duration nan"]),
     (["fly", "--start", "1e308", "0", "3"], ["--start 1e+308", "1e+06 m"]),
     (["fly", "--goal", "0", "inf", "3"], ["--goal inf"]),
+    (["fly", "--start", "0", "0", "-5"], ["--start 0 0 -5 is below the ground", "z must be >= 0"]),
+    (["fly", "--goal", "0", "0", "-50"], ["--goal 0 0 -50 is below the ground"]),
     (["sweep", "delay-vs-team", "--workers", "100000"], ["workers = 100000", "1 to 256"]),
     (["check", "nowhere", "--near-miss", "1e300"], ["--near-miss 1e+300", "100 m"]),
     (["check", "nowhere", "--near-miss", "-1"], ["--near-miss -1"]),

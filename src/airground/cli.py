@@ -715,6 +715,9 @@ def _cmd_fly(args) -> int:
     for option, point in (("--start", args.start), ("--goal", args.goal)):
         for v in point:
             _number_in(option, v, -MAX_COORD, MAX_COORD, unit=" m")
+        if point[2] < 0.0:  # as a scenario's uav.position
+            raise ScenarioError(f"{option} {' '.join(f'{v:g}' for v in point)} is below the ground; its z must be >= 0 "
+                                "(up), m.")
     f = fly(args.start, args.goal, args.duration, quadrotor_params(args.params))
     print(f"final error {f.final_error * 100:.3f} cm, max tilt {np.degrees(tilt(f.x).max()):.2f} deg, "
           f"rotor speeds {np.array2string(f.w[-1], precision=2)} rad/s")
@@ -1018,6 +1021,8 @@ def main(argv=None) -> int:
     except ValueError:  # not the main thread
         previous = previous_int = None
     try:
+        if not str(getattr(args, "run_dir", "x")).strip():  # Path("") would be the current folder
+            raise ScenarioError("the results folder is an empty name; give the folder of a run.")
         with _compile_notice(getattr(args, "quiet", False) or not getattr(args, "compiles", True)):
             return args.func(args)
     except KeyboardInterrupt:
