@@ -200,6 +200,32 @@ def test_reset_refuses_a_seed_it_would_wrap_or_misread():
         parallel_env("lossy-links").reset(seed=-1)
 
 
+@pytest.mark.parametrize("options, words", [
+    ({"k_msg": 2.7}, "k_msg = 2.7 is not allowed; it must be an integer from 0 to 1000"),
+    ({"k_msg": "x"}, "k_msg = 'x'"),
+    ({"k_sense": 10**6}, "k_sense = 1000000"),
+    ({"control_steps": 1.9}, "control_steps = 1.9"),
+    ({"control_steps": None}, "control_steps = None"),
+    ({"random_start": "no"}, "random_start = 'no' is not allowed; it must be True or False"),
+    ({"terminate_on_failure": "False"}, "terminate_on_failure = 'False'"),
+    ({"rewards": ["circle"]}, "rewards = \\['circle'\\] is not allowed; it must be a dict"),
+    ({"rewards": {"circle": "big"}}, "rewards\\['circle'\\] = 'big' is not allowed; a weight is a finite number"),
+    ({"rewards": {"circle": float("nan")}}, "rewards\\['circle'\\] = nan"),
+    ({"action": "steer"}, "action = 'steer' is not allowed; it must be one of"),
+])
+def test_environment_options_are_checked_not_bent(options, words):
+    """Each option of the environments is what it says or a ValueError naming it (2.7 was truncated to 2, the
+    string 'False' taken as True, a NaN weight gave NaN rewards)."""
+    with pytest.raises(ValueError, match=words):
+        FormationEnv("paper-3", **options)
+    if "terminate_on_failure" not in options:
+        with pytest.raises(ValueError, match=words):
+            parallel_env("paper-3", **options)
+    for n in (2.5, "2", 0):
+        with pytest.raises(ValueError, match="num_envs = .* is not allowed"):
+            FormationVectorEnv(n, "paper-3")
+
+
 def test_random_start_draws_start_poses_from_the_seed():
     env = FormationEnv("obstacles", random_start=True)
     p1 = env.reset(seed=11)[0][:, :2].copy()

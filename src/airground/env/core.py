@@ -35,17 +35,42 @@ def as_scenario(scenario) -> Scenario:
     raise TypeError(f"scenario must be a Scenario, a built-in name or a path, got {type(scenario).__name__}")
 
 
+MAX_NEAREST = 1000  # k_msg and k_sense: an agent's observation holds 6 numbers per row of each
+MAX_TEAMS = 100_000  # num_envs of the batch
+
+
+def int_option(name: str, v, low: int, high: int) -> int:
+    """An integer option of an environment, or a ValueError that says what is allowed (2.7 was truncated)."""
+    if not (isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and low <= v <= high):
+        raise ValueError(f"{name} = {v!r} is not allowed; it must be an integer from {low} to {high}.")
+    return int(v)
+
+
+def check_flag(name: str, v) -> bool:
+    """A True/False option of an environment, or a ValueError (the string 'False' was taken as True)."""
+    if not isinstance(v, (bool, np.bool_)):
+        raise ValueError(f"{name} = {v!r} is not allowed; it must be True or False.")
+    return bool(v)
+
+
 def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_steps: int, rewards) -> np.ndarray:
+    """The environment's parameters (kernels.ENV_PARAMS) from its options, each checked: a ValueError in one
+    sentence names the option and what is allowed."""
     if action not in ACTIONS:
-        raise ValueError(f"action must be one of {', '.join(ACTIONS)}, got {action!r}")
-    if int(control_steps) < 1:
-        raise ValueError(f"control_steps must be at least 1, got {control_steps}")
-    if int(k_msg) < 0 or int(k_sense) < 0:
-        raise ValueError("k_msg and k_sense must be at least 0")
+        raise ValueError(f"action = {action!r} is not allowed; it must be one of {', '.join(ACTIONS)}.")
+    control_steps = int_option("control_steps", control_steps, 1, int(round(sc.duration / sc.sim.ugv_dt)))
+    k_msg = int_option("k_msg", k_msg, 0, MAX_NEAREST)
+    k_sense = int_option("k_sense", k_sense, 0, MAX_NEAREST)
+    if rewards is not None and not isinstance(rewards, dict):
+        raise ValueError(f"rewards = {rewards!r} is not allowed; it must be a dict of weights by name: "
+                         f"{', '.join(REWARDS)}.")
     weights = dict(REWARDS)
     unknown = set(rewards or {}) - set(REWARDS)
     if unknown:
         raise ValueError(f"unknown reward weights {sorted(unknown)}; the weights are {', '.join(REWARDS)}")
+    for name, w in (rewards or {}).items():
+        if not (isinstance(w, (int, float, np.integer, np.floating)) and not isinstance(w, bool) and math.isfinite(w)):
+            raise ValueError(f"rewards[{name!r}] = {w!r} is not allowed; a weight is a finite number.")
     weights.update(rewards or {})
     p = np.zeros(1, ENV_PARAMS)
     p[0]["k_msg"], p[0]["k_sense"], p[0]["n_possible"] = k_msg, k_sense, sc.n_ugv
@@ -99,9 +124,9 @@ class TeamRun:
                  random_start=False):
         self.scenario = sc = as_scenario(scenario)
         self.action = action
-        self.params = env_params(sc, action, int(k_msg), int(k_sense), int(control_steps), rewards)
+        self.params = env_params(sc, action, k_msg, k_sense, control_steps, rewards)
         self.control_steps = int(control_steps)
-        self.random_start = bool(random_start)
+        self.random_start = check_flag("random_start", random_start)
         self.n = n = sc.n_ugv
         self.obs_dim = obs_size(int(k_msg), int(k_sense))
         self.obs = np.zeros((n, self.obs_dim), np.float32)

@@ -14,12 +14,15 @@ from ..sim.result import Status
 from . import kernels
 from .core import (
     MAX_SEED,
+    MAX_TEAMS,
     TeamRun,
     as_actions,
     as_scenario,
+    check_flag,
     check_seed,
     copy_state,
     env_params,
+    int_option,
     start_poses,
 )
 from .kernels import new_extras, obs_size, team_of
@@ -50,7 +53,7 @@ class FormationEnv(RunViews, gym.Env):
         self.render_mode = render_mode
         self.run = TeamRun(scenario, action, k_msg, k_sense, control_steps, rewards, random_start)
         self.scenario = self.run.scenario
-        self.terminate_on_failure = bool(terminate_on_failure)
+        self.terminate_on_failure = check_flag("terminate_on_failure", terminate_on_failure)
         self.observation_space, self.action_space = _spaces(self.scenario, action, self.run.obs_dim)
         self._np_random, _ = gym.utils.seeding.np_random(self.scenario.seed)
         self._renderer = None
@@ -90,14 +93,12 @@ class FormationVectorEnv(VectorEnv):
                  rewards=None, random_start=False, terminate_on_failure=True, render_mode=None):
         if render_mode is not None:
             raise ValueError("FormationVectorEnv does not render; render one FormationEnv instead")
-        self.num_envs = B = int(num_envs)
-        if B < 1:
-            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.num_envs = B = int_option("num_envs", num_envs, 1, MAX_TEAMS)
         self.scenario = sc = as_scenario(scenario)
         self.action = action
-        self.params = env_params(sc, action, int(k_msg), int(k_sense), int(control_steps), rewards)
-        self.random_start = bool(random_start)
-        self.terminate_on_failure = bool(terminate_on_failure)
+        self.params = env_params(sc, action, k_msg, k_sense, control_steps, rewards)
+        self.random_start = check_flag("random_start", random_start)
+        self.terminate_on_failure = check_flag("terminate_on_failure", terminate_on_failure)
         n = sc.n_ugv
         self.n = n
         D = obs_size(int(k_msg), int(k_sense))
