@@ -157,9 +157,11 @@ def test_an_episode_observes_its_own_seed_s_messages_whatever_the_episodes_befor
 
 
 def test_actions_of_another_shape_or_for_unknown_agents_are_refused_not_reshaped():
-    env = FormationEnv("paper-3")
-    with pytest.raises(RuntimeError, match="reset"):
-        env.step(np.zeros((3, 2)))
+    env = FormationEnv("paper-3", render_mode="rgb_array")
+    for before_reset in (lambda: env.step(np.zeros((3, 2))), env.render, env.result, env.state,
+                         parallel_env("paper-3").state):
+        with pytest.raises(RuntimeError, match="reset"):
+            before_reset()
     env.reset(seed=0)
     for bad in (np.zeros((2, 3)), np.zeros(6), np.zeros((3, 2, 1))):
         with pytest.raises(ValueError, match=r"must have shape \(3, 2\); got one of shape"):

@@ -9,11 +9,18 @@ class RunViews:
 
     def state(self):
         """The global state (for centralised critics): TeamRun.global_state."""
+        self._started()
         return self.run.global_state()
 
     def result(self):
         """The episode's SimResult (TeamRun.result): airground's metrics, figures and reports work on it."""
+        self._started()
         return self.run.result()
+
+    def _started(self):
+        """A RuntimeError until the first reset: there is no episode to show."""
+        if self.run.state is None:
+            raise RuntimeError("call reset() first: there is no episode yet")
 
     @property
     def engine_state(self):
@@ -23,6 +30,7 @@ class RunViews:
     def render(self):
         if self.render_mode is None:
             return None
+        self._started()
         if self._renderer is None:
             self._renderer = Renderer(self.scenario)
         return self._renderer.draw(self.run)
