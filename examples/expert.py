@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 import airground.env  # noqa: F401  (registers airground/Formation-v0)
-from airground import load_scenario, simulate
+from airground import ScenarioError, load_scenario, simulate
 from airground.env import expert_policy
 from airground.metrics import summary
 
@@ -21,9 +21,12 @@ def main(argv=None):
     p.add_argument("--scenario", default="paper-3", help="a built-in scenario or a scenario file")
     p.add_argument("--duration", type=float, default=None, help="shorten the scenario to this many seconds")
     args = p.parse_args(argv)
-    sc = load_scenario(args.scenario)
-    if args.duration is not None:
-        sc = sc.replace(duration=args.duration)
+    try:
+        sc = load_scenario(args.scenario)
+        if args.duration is not None:
+            sc = sc.replace(duration=args.duration)
+    except ScenarioError as e:  # one sentence and exit 2, as airground's own commands
+        p.error(str(e).replace("duration = ", "--duration "))
     env = gym.make("airground/Formation-v0", scenario=sc)
     policy = expert_policy(env)
     obs, info = env.reset(seed=sc.seed)

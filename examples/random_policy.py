@@ -20,7 +20,12 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-steps", type=int, default=None, help="stop an episode after this many steps")
     args = p.parse_args(argv)
-    env = parallel_env(args.scenario)
+    if args.episodes < 1 or (args.max_steps is not None and args.max_steps < 1):
+        p.error("--episodes and --max-steps must be at least 1")
+    try:
+        env = parallel_env(args.scenario)
+    except ValueError as e:  # (ScenarioError is one): one sentence and exit 2, as airground's own commands
+        p.error(str(e))
     for agent in env.possible_agents:
         env.action_space(agent).seed(args.seed + env.possible_agents.index(agent))
     for episode in range(args.episodes):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from airground import load_scenario
+from airground import ScenarioError, load_scenario
 from airground.env import FormationVectorEnv, observation_fields
 
 
@@ -62,7 +62,14 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="cem_learning_curve.png")
     args = p.parse_args(argv)
-    sc = load_scenario(args.scenario).replace(duration=args.duration)
+    if args.iterations < 1 or args.population < 2 or not 1 <= args.elite < args.population:
+        p.error("--iterations must be at least 1, --population at least 2 and --elite from 1 to --population - 1")
+    if not args.out.endswith(".png"):
+        p.error(f"--out {args.out}: the learning curve is a PNG file, its name ends in .png")
+    try:
+        sc = load_scenario(args.scenario).replace(duration=args.duration)
+    except ScenarioError as e:  # one sentence and exit 2, as airground's own commands
+        p.error(str(e).replace("duration = ", "--duration "))
     envs = FormationVectorEnv(args.population, sc, control_steps=args.control_steps)
     n, D = envs.n, envs.single_observation_space.shape[1]
     scale = feature_scale(4, 4)

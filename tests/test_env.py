@@ -488,3 +488,19 @@ def test_the_examples_run(tmp_path, capsys):
                                         "--elite", "2", "--duration", "2", "--out", str(png)])
     assert png.stat().st_size > 0 and curve.shape == (2, 3)
     assert "episode 0: 50 steps" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name, argv, words", [
+    ("expert", ["--duration", "-5"], "--duration -5.0 is not allowed"),
+    ("random_policy", ["--scenario", "nope"], "nope: no such scenario file"),
+    ("train_cem", ["--iterations", "0"], "--iterations must be at least 1"),
+    ("train_cem", ["--elite", "9", "--population", "4"], "--elite from 1 to --population - 1"),
+    ("train_cem", ["--out", "notes.txt"], "ends in .png"),
+])
+def test_the_examples_say_what_is_wrong_with_their_arguments(name, argv, words, capsys):
+    """Bad arguments are one argparse error and exit 2, before any episode runs (tracebacks, an IndexError after
+    the expert's episode, or an elite bigger than the population used as the whole population, before)."""
+    with pytest.raises(SystemExit) as e:
+        _example(name).main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and words in err and "Traceback" not in err, err
