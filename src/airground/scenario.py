@@ -27,6 +27,12 @@ class ScenarioError(ValueError):
     """A scenario file or dictionary that cannot be used; the message is one sentence for people."""
 
 
+def is_integer(v) -> bool:
+    """Whether v is an integer, a Python or a numpy one, and not a bool (the check of every seed and count an
+    API takes)."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
 # Bounds on the values that size memory or time, or that no robot could reach (checked with the other keys).
 MAX_COORD = 1e6  # m: positions and lengths
 MAX_ANGLE = 1e3  # rad: start headings

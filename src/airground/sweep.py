@@ -29,6 +29,7 @@ from .scenario import (
     MAX_UGV,
     Scenario,
     ScenarioError,
+    is_integer,
     key_unit,
     load_scenario,
     name_and_description,
@@ -182,14 +183,10 @@ def _fail(source, keypath, value, allowed):
     raise SweepError(f"{source}: {keypath} = {value!r} is not allowed; {allowed}.")
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
 def _seeds(source, v) -> tuple:
-    if _is_int(v) and 1 <= v <= MAX_RUNS:
+    if is_integer(v) and 1 <= v <= MAX_RUNS:
         return tuple(range(v))
-    if (isinstance(v, list) and 0 < len(v) <= MAX_RUNS and all(_is_int(s) and 0 <= s <= MAX_SEED for s in v)
+    if (isinstance(v, list) and 0 < len(v) <= MAX_RUNS and all(is_integer(s) and 0 <= s <= MAX_SEED for s in v)
             and len(set(v)) == len(v)):
         return tuple(v)
     shown = v if not isinstance(v, list) or len(v) <= 10 else f"<a list of {len(v)}>"
@@ -230,7 +227,7 @@ def _axis_values(source, k, v) -> tuple:
         _fail(source, f"axes.{k}", v, "it must be a non-empty list of values")
     if len({_same(x) for x in v}) != len(v):
         _fail(source, f"axes.{k}", v, "its values must be distinct")
-    if k == N_UGV and not all(_is_int(n) and 2 <= n <= MAX_UGV for n in v):
+    if k == N_UGV and not all(is_integer(n) and 2 <= n <= MAX_UGV for n in v):
         _fail(source, f"axes.{k}", v, f"it must be a list of integers from 2 to {MAX_UGV}")
     return tuple(v)
 
@@ -434,7 +431,7 @@ def _saved_statuses() -> set:
 def _is_whole_row(row, statuses: set) -> bool:
     """Whether a row read back is one run_one returns: a table with an integer seed, a status of a run's end or
     error (statuses), wall_time_s a number, message a string and every metric of COLUMNS a number or null."""
-    return (isinstance(row, dict) and _is_int(row.get("seed")) and isinstance(row.get("status"), str)
+    return (isinstance(row, dict) and is_integer(row.get("seed")) and isinstance(row.get("status"), str)
             and row["status"] in statuses and _is_number(row.get("wall_time_s"))
             and isinstance(row.get("message"), str)
             and all(row[c] is None or _is_number(row[c]) for c in COLUMNS if c in row))
@@ -525,7 +522,7 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     progress: a bar of runs done on stderr when it is a terminal (report.progress), and a line when
     resuming or interrupted; False for neither.
     """
-    if workers is not None and (not _is_int(workers) or not 1 <= workers <= MAX_WORKERS):
+    if workers is not None and (not is_integer(workers) or not 1 <= workers <= MAX_WORKERS):
         raise SweepError(f"workers = {workers!r} is not allowed; it must be an integer from 1 to {MAX_WORKERS}.")
     if workers is not None and scheduler is not None:
         raise SweepError(f"workers = {workers} applies to local processes only; a Dask cluster has its own "

@@ -11,7 +11,7 @@ from numba import typed
 
 from ..brain.records import PHASE_NAMES
 from ..coordination.obstacles import clearances
-from ..scenario import Scenario, load_scenario
+from ..scenario import MAX_SEED, Scenario, is_integer, load_scenario
 from ..sim import engine
 from ..sim.result import Status
 from ..swarm import random_poses
@@ -23,7 +23,6 @@ RUNNING = int(Status.RUNNING)
 # Reward weights (kernels.observe_team, and the docstring of airground.env).
 REWARDS = {"circle": 1.0, "slot": 1.0, "spacing": 0.1, "heading": 1.0, "done": 10.0, "collision": 10.0,
            "near": 1.0, "effort": 0.01}
-MAX_SEED = 2**63 - 1
 
 
 def as_scenario(scenario) -> Scenario:
@@ -41,7 +40,7 @@ MAX_TEAMS = 100_000  # num_envs of the batch
 
 def int_option(name: str, v, low: int, high: int) -> int:
     """An integer option of an environment, or a ValueError that says what is allowed (2.7 was truncated)."""
-    if not (isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and low <= v <= high):
+    if not (is_integer(v) and low <= v <= high):
         raise ValueError(f"{name} = {v!r} is not allowed; it must be an integer from {low} to {high}.")
     return int(v)
 
@@ -82,8 +81,7 @@ def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_step
 
 def check_seed(seed) -> int:
     """seed as an int if it is an integer from 0 to 2^63 - 1 (a Python or numpy one), else a ValueError."""
-    if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))
-            and 0 <= seed <= MAX_SEED):
+    if not (is_integer(seed) and 0 <= seed <= MAX_SEED):
         raise ValueError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1.")
     return int(seed)
 

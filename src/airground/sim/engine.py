@@ -49,7 +49,7 @@ from ..network.links import (
     senders_grid,
     track_moves,
 )
-from ..scenario import MAX_SEED, Scenario, ScenarioError, load_scenario
+from ..scenario import MAX_SEED, Scenario, ScenarioError, is_integer, load_scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.path import target_at, waypoints
@@ -654,22 +654,18 @@ def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, l
     (default: the temporary folder; sim.logstore). Bad arguments raise ScenarioError, before any work."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    if seed is not None and not (_is_int(seed) and 0 <= seed <= MAX_SEED):
+    if seed is not None and not (is_integer(seed) and 0 <= seed <= MAX_SEED):
         raise ScenarioError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1 (or None: "
                             "the scenario's).")
-    if not (_is_int(chunk_steps) and chunk_steps >= 1):
+    if not (is_integer(chunk_steps) and chunk_steps >= 1):
         raise ScenarioError(f"chunk_steps = {chunk_steps!r} is not allowed; it must be an integer >= 1.")
     return State(scenario, scenario.seed if seed is None else int(seed), int(chunk_steps), logs_dir)
 
 
-def _is_int(v) -> bool:
-    """Whether v is an integer (a Python or numpy one, not a bool)."""
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
 
 def step(state: State, n_steps: int = 1) -> Status:
     """Advance the run by n_steps control steps, or until it stops; returns its status."""
-    if not (_is_int(n_steps) and n_steps >= 0):
+    if not (is_integer(n_steps) and n_steps >= 0):
         raise ScenarioError(f"n_steps = {n_steps!r} is not allowed; it must be an integer >= 0.")
     k_end = min(int(state.st[0]["k"]) + n_steps, int(state.cw["n_steps"]))
     s = state.st[0]
