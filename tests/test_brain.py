@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from airground import Status, load_scenario, simulate
+from airground import ScenarioError, Status, load_scenario, simulate
 from airground.brain import Sensed, hear_uav, ugv_fail, ugv_step
 from airground.brain.inbox import heard, new_inbox
 from airground.brain.records import (
@@ -373,6 +373,9 @@ def test_stepping_the_engine_one_step_at_a_time_is_simulate():
 def test_a_host_can_replace_one_robots_command():
     sc = load_scenario("paper-3").replace(duration=10.0)
     state = engine.init(sc)
+    for args in ((-1, 0.0, 0.0), (state.scenario.n_ugv, 0.0, 0.0), (1, 0.1), (1, float("nan"), 0.0), (1, "0", 0.0)):
+        with pytest.raises(ScenarioError):  # no UGV, or not a command (a NaN was saturated to a full one)
+            engine.set_command(state, *args)
     engine.set_command(state, 1, 0.0, 5.0)  # R2 held still, turning as fast as it may
     assert engine.step(state, 500) == Status.RUNNING
     assert np.allclose(state.world.pose[1, :2], sc.ugv.poses[1][:2])

@@ -680,7 +680,17 @@ def step(state: State, n_steps: int = 1) -> Status:
 
 def set_command(state: State, i: int, u1: float | None, u2: float | None = None) -> None:
     """Apply (u1, u2) to UGV i (index; saturated to its limits) instead of its brain's command from the next
-    step on, until set_command(state, i, None); its brain still runs and keeps its memory."""
+    step on, until set_command(state, i, None); its brain still runs and keeps its memory. An index that is no
+    UGV of the run, or a command that is not two numbers (u2 left out, NaN), is a ScenarioError: the engine
+    would saturate a NaN to a full command."""
+    n = state.scenario.n_ugv
+    if not (is_integer(i) and 0 <= i < n):
+        raise ScenarioError(f"i = {i!r} is not a UGV of this run; it must be an index from 0 to {n - 1}.")
+    number = (int, float, np.integer, np.floating)
+    if u1 is not None and not (isinstance(u1, number) and isinstance(u2, number) and not math.isnan(u1)
+                               and not math.isnan(u2)):
+        raise ScenarioError(f"({u1!r}, {u2!r}) is not a command; it must be two numbers u1, u2 (not NaN): "
+                            f"set_command(state, {i}, None) gives the UGV back to its brain.")
     if u1 is None:
         state.world.override[i] = False
         return
