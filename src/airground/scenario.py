@@ -33,6 +33,14 @@ def is_integer(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
+def check_seed(seed) -> int:
+    """seed as an int if it is an integer from 0 to 2^63 - 1 (a Python or numpy one: the link draws take it as
+    64 bits), else a ScenarioError in one sentence."""
+    if not (is_integer(seed) and 0 <= seed <= MAX_SEED):
+        raise ScenarioError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1.")
+    return int(seed)
+
+
 # Bounds on the values that size memory or time, or that no robot could reach (checked with the other keys).
 MAX_COORD = 1e6  # m: positions and lengths
 MAX_ANGLE = 1e3  # rad: start headings

@@ -11,7 +11,7 @@ from numba import typed
 
 from ..brain.records import PHASE_NAMES
 from ..coordination.obstacles import clearances
-from ..scenario import MAX_SEED, Scenario, is_integer, load_scenario
+from ..scenario import MAX_SEED, Scenario, check_seed, is_integer, load_scenario
 from ..sim import engine
 from ..sim.result import Status
 from ..swarm import random_poses
@@ -77,13 +77,6 @@ def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_step
     for name, w in weights.items():
         p[0][f"w_{name}"] = float(w)
     return p
-
-
-def check_seed(seed) -> int:
-    """seed as an int if it is an integer from 0 to 2^63 - 1 (a Python or numpy one), else a ValueError."""
-    if not (is_integer(seed) and 0 <= seed <= MAX_SEED):
-        raise ValueError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1.")
-    return int(seed)
 
 
 def as_actions(action, shape: tuple, what: str) -> np.ndarray:

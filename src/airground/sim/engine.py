@@ -49,7 +49,7 @@ from ..network.links import (
     senders_grid,
     track_moves,
 )
-from ..scenario import MAX_SEED, Scenario, ScenarioError, is_integer, load_scenario
+from ..scenario import Scenario, ScenarioError, check_seed, is_integer, load_scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.path import target_at, waypoints
@@ -654,9 +654,8 @@ def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, l
     (default: the temporary folder; sim.logstore). Bad arguments raise ScenarioError, before any work."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    if seed is not None and not (is_integer(seed) and 0 <= seed <= MAX_SEED):
-        raise ScenarioError(f"seed = {seed!r} is not allowed; it must be an integer from 0 to 2^63 - 1 (or None: "
-                            "the scenario's).")
+    if seed is not None:
+        check_seed(seed)
     if not (is_integer(chunk_steps) and chunk_steps >= 1):
         raise ScenarioError(f"chunk_steps = {chunk_steps!r} is not allowed; it must be an integer >= 1.")
     return State(scenario, scenario.seed if seed is None else int(seed), int(chunk_steps), logs_dir)
