@@ -10,10 +10,18 @@ import pytest
 
 from airground import load_scenario, simulate
 from airground.cli import main
+from airground.report import animation, figures
 from airground.sim import engine
 from airground.sim.io import save_result
 
 READERS = [["check"], ["report"], ["animate", "--gif"], ["export", "--mcap"], ["figures"]]
+
+
+@pytest.fixture(autouse=True)
+def few_pixels(monkeypatch):
+    """The same figures and animation with fewer pixels: these tests are about reading damaged folders."""
+    monkeypatch.setattr(figures, "DPI", 20)
+    monkeypatch.setitem(animation.DEFAULTS["gif"], "dpi", 15)
 
 
 @pytest.fixture(scope="module")
