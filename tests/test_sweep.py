@@ -461,6 +461,22 @@ def test_the_folder_of_the_same_sweep_is_used_again_also_without_its_partial_fil
     assert code == 2 and "notes.txt" in one_sentence(err)
 
 
+def test_a_folder_another_sweep_or_run_is_writing_is_refused_and_left_alone(tmp_path, capsys):
+    """One writer per folder, as for runs: while another process holds the folder's lock (a sweep into it, or a
+    run), a sweep says so in one sentence and writes nothing; once it is free the sweep runs."""
+    from airground.sim.io import results_lock
+
+    path = write(tmp_path, ONE_RUN)
+    out = tmp_path / "out"
+    out.mkdir()
+    with results_lock(out):  # (flock: a second lock of the same file is refused also within one process)
+        code, err = sweep_cli(capsys, path, "--out", out)
+    assert code == 2 and "being written by another airground process" in one_sentence(err), err
+    assert list(out.iterdir()) == []
+    assert sweep_cli(capsys, path, "--out", out)[0] == 0 and len(table(out)) == 1
+    assert not list(tmp_path.glob(".out.lock"))  # released, and its file removed
+
+
 def test_list_and_table_axis_values_are_plotted_and_labelled(tmp_path):
     from airground.sweep import plot_sweep
 
@@ -531,6 +547,24 @@ def test_a_key_written_twice_in_one_table_is_refused_naming_it(tmp_path, capsys,
     assert code == 2 and not (tmp_path / "out").exists()
     table_name = "set" if "[set]" in text else "axes"
     assert f"{path}: [{table_name}] network.uav_delay_s is written twice" in one_sentence(err), err
+
+
+@pytest.mark.parametrize("text", [
+    '[axes]\nnetwork = [{loss = 0.1}, {loss = 0.2}]\n"network.loss" = [0.3]\n',
+    '[axes]\n"network.loss" = [0.3]\nnetwork = [{loss = 0.1}]\n',
+    '[axes]\n"target.position" = [[0.0, 0.0]]\ntarget = [{position = [1.0, 1.0]}]\n',
+])
+def test_an_axis_inside_another_axis_is_refused_naming_both(tmp_path, capsys, text):
+    """A table axis sets every key inside it: sweeping one of those keys as well would let one of the two silently
+    override the other in every run."""
+    path = write(tmp_path, 'base = "paper-3"\nseeds = 1\n' + text)
+    code, err = sweep_cli(capsys, path, "--out", tmp_path / "out")
+    assert code == 2 and not (tmp_path / "out").exists()
+    outer, inner = ("target", "target.position") if "target" in text else ("network", "network.loss")
+    assert f"[axes] sweeps both {outer} and {inner}, which lies inside it" in one_sentence(err), err
+    siblings = load_sweep(write(tmp_path, 'base = "paper-3"\nseeds = 1\n[axes]\n"network.loss" = [0.1]\n'
+                                '"network.jitter_s" = [0.2]\n', "siblings.toml"))
+    assert list(siblings.axes) == ["network.loss", "network.jitter_s"]  # keys side by side are not inside each other
 
 
 @pytest.mark.parametrize("values", ["[1, 1.0]", "[0.5, 1, 1.0]", "[[0, 0], [0.0, 0.0]]", "[0.0, -0.0]"])

@@ -17,7 +17,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -168,6 +168,11 @@ def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
     axes = {k: _axis_values(source, k, v) for k, v in _flat_table(source, "axes", d.get("axes", {})).items()}
     if "seed" in axes:
         raise SweepError(f"{source}: [axes] cannot sweep seed; list the seeds in the top-level key seeds.")
+    for a in axes:
+        inner = next((b for b in axes if b.startswith(a + ".")), None)
+        if inner is not None:
+            raise SweepError(f"{source}: [axes] sweeps both {a} and {inner}, which lies inside it, so that one would "
+                             "silently override the other; sweep one of the two.")
     if N_UGV in axes and "ugv.poses" in axes:
         raise SweepError(f"{source}: [axes] cannot sweep both n_ugv and ugv.poses; n_ugv places the UGVs.")
     n_runs = math.prod(len(v) for v in axes.values()) * len(seeds)
@@ -517,8 +522,8 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     out_dir defaults to results/sweep-<name>/. scheduler: a Dask scheduler address ("tcp://host:8786")
     to run on that cluster instead of local processes; workers: local processes (default os.cpu_count()).
     Runs found in out_dir/runs.partial.jsonl are not run again. Writes runs.csv and, if plot, sweep.png.
-    out_dir must be new, empty or a sweep's own (it holds nothing airground did not write), else SweepError before
-    anything runs.
+    out_dir must be new, empty or a sweep's own (it holds nothing airground did not write) and not being written
+    by another sweep or run (the lock of sim.io.results_lock), else SweepError before anything runs.
     progress: a bar of runs done on stderr when it is a terminal (report.progress), and a line when
     resuming or interrupted; False for neither.
     """
@@ -530,48 +535,55 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     sw = sweep if isinstance(sweep, Sweep) else load_sweep(sweep)
     out = out_folder(sw, out_dir)
     check_out_folder(out)
-    partial = out / PARTIAL
-    try:
-        stored = read_partial(partial)
-    except OSError as e:
-        raise SweepError(f"{partial} cannot be read ({e.strerror or e}); choose another --out.") from None
-    rows = {t.key: stored[t.key] for t in sw.tasks if t.key in stored and _is_row_of(stored[t.key], t)}
-    todo = [t for t in sw.tasks if t.key not in rows]
-    from .report.progress import progress_bar
+    from .sim.io import ResultsFolderError, results_lock
 
-    quiet = not progress
-    if rows and not quiet:
-        print(f"sweep {sw.name}: {len(rows)} of {len(sw.tasks)} runs already done", file=sys.stderr)
-    if todo:
-        with (_engine(scheduler, workers, len(todo)) as ex, _append(partial) as log,
-              progress_bar(len(sw.tasks), f"sweep {sw.name}", "run", quiet=quiet, initial=len(rows)) as bar):
-            futures = {ex.submit(run_one, t): t for t in todo}
-            try:
-                for fut in as_completed(futures):
-                    task = futures[fut]
-                    try:
-                        row = fut.result()
-                    except Exception as e:  # noqa: BLE001 - the engine failed, not the run
-                        # Not saved in the partial file, so that a resume runs it again.
-                        row = _row(task, {"status": "error"}, math.nan, f"engine: {type(e).__name__}: {e}")
-                    else:
-                        if row.get("status") != "interrupted":  # cut short by Ctrl-C: run it again on resume
-                            log.write(json.dumps({"key": task.key, "row": row}) + "\n")
-                            log.flush()
-                    rows[task.key] = row
-                    bar.update()
-            except KeyboardInterrupt:
-                for f in futures:
-                    f.cancel()
-                bar.close()
-                if not quiet:
-                    print(f"sweep {sw.name}: interrupted; finished runs are in {partial}, run again to resume",
-                          file=sys.stderr)
-                raise
-    table = [rows[t.key] for t in sw.tasks]
-    write_table(table, list(sw.axes), out / TABLE)
-    if plot:
-        plot_sweep(table, sw, out / FIGURE)
+    with ExitStack() as held:
+        try:  # one writer per folder, as for a run: a second sweep (or a run) into it is refused
+            held.enter_context(results_lock(out))
+        except ResultsFolderError as e:
+            raise SweepError(str(e)) from None
+        partial = out / PARTIAL
+        try:
+            stored = read_partial(partial)
+        except OSError as e:
+            raise SweepError(f"{partial} cannot be read ({e.strerror or e}); choose another --out.") from None
+        rows = {t.key: stored[t.key] for t in sw.tasks if t.key in stored and _is_row_of(stored[t.key], t)}
+        todo = [t for t in sw.tasks if t.key not in rows]
+        from .report.progress import progress_bar
+
+        quiet = not progress
+        if rows and not quiet:
+            print(f"sweep {sw.name}: {len(rows)} of {len(sw.tasks)} runs already done", file=sys.stderr)
+        if todo:
+            with (_engine(scheduler, workers, len(todo)) as ex, _append(partial) as log,
+                  progress_bar(len(sw.tasks), f"sweep {sw.name}", "run", quiet=quiet, initial=len(rows)) as bar):
+                futures = {ex.submit(run_one, t): t for t in todo}
+                try:
+                    for fut in as_completed(futures):
+                        task = futures[fut]
+                        try:
+                            row = fut.result()
+                        except Exception as e:  # noqa: BLE001 - the engine failed, not the run
+                            # Not saved in the partial file, so that a resume runs it again.
+                            row = _row(task, {"status": "error"}, math.nan, f"engine: {type(e).__name__}: {e}")
+                        else:
+                            if row.get("status") != "interrupted":  # cut short by Ctrl-C: run it again on resume
+                                log.write(json.dumps({"key": task.key, "row": row}) + "\n")
+                                log.flush()
+                        rows[task.key] = row
+                        bar.update()
+                except KeyboardInterrupt:
+                    for f in futures:
+                        f.cancel()
+                    bar.close()
+                    if not quiet:
+                        print(f"sweep {sw.name}: interrupted; finished runs are in {partial}, run again to resume",
+                              file=sys.stderr)
+                    raise
+        table = [rows[t.key] for t in sw.tasks]
+        write_table(table, list(sw.axes), out / TABLE)
+        if plot:
+            plot_sweep(table, sw, out / FIGURE)
     return out
 
 
