@@ -461,6 +461,19 @@ def test_the_folder_of_the_same_sweep_is_used_again_also_without_its_partial_fil
     assert code == 2 and "notes.txt" in one_sentence(err)
 
 
+def test_a_run_into_a_sweeps_folder_is_refused_as_a_sweeps_folder(tmp_path, capsys):
+    from airground.cli import main
+
+    path = write(tmp_path, ONE_RUN)
+    out = tmp_path / "out"
+    assert sweep_cli(capsys, path, "--out", out)[0] == 0
+    before = folder_bytes(out)
+    assert main(["run", "paper-3", "--out", str(out), "--no-figures", "--force", "--quiet"]) == 2
+    err = one_sentence(capsys.readouterr().err)
+    assert f"{out} is the folder of a sweep (runs.csv, runs.partial.jsonl, sweep.png), not of a run" in err, err
+    assert folder_bytes(out) == before
+
+
 def test_a_folder_another_sweep_or_run_is_writing_is_refused_and_left_alone(tmp_path, capsys):
     """One writer per folder, as for runs: while another process holds the folder's lock (a sweep into it, or a
     run), a sweep says so in one sentence and writes nothing; once it is free the sweep runs."""

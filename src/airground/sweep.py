@@ -463,6 +463,11 @@ def _is_ours(folder: Path, name: str) -> bool:
     return bool(_partial_keys(folder / PARTIAL)) or _is_ours(folder, TABLE)  # the figure of the table beside it
 
 
+def is_sweep_folder(folder: Path) -> bool:
+    """Whether folder holds a sweep's own table or partial file (_is_ours): the folder of a sweep."""
+    return any(_is_ours(Path(folder), name) for name in (PARTIAL, TABLE))
+
+
 def _partial_keys(path: Path) -> int | None:
     """The lines of task keys in a partial file that a sweep wrote (0 when it is empty), or None when the file is
     missing, not a file or not a sweep's: it has lines and none has a task key. A line has one when it is a JSON

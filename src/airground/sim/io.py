@@ -109,7 +109,12 @@ def _check_replaceable(out: Path, real: Path, force: bool) -> None:
     except OSError as e:
         raise ResultsFolderError(f"{out} cannot be read ({e.strerror}); choose another --out.") from None
     if foreign:
+        from ..sweep import is_sweep_folder
+
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        if is_sweep_folder(real):
+            raise ResultsFolderError(f"{out} is the folder of a sweep ({shown}), not of a run, and a run never "
+                                     "replaces it; choose another --out.")
         raise ResultsFolderError(f"{out} holds files airground does not write ({shown}), so it is not a results "
                                  f"folder and is never replaced; choose another --out.")
     if not empty and not force:
