@@ -373,7 +373,8 @@ def test_stepping_the_engine_one_step_at_a_time_is_simulate():
 def test_a_host_can_replace_one_robots_command():
     sc = load_scenario("paper-3").replace(duration=10.0)
     state = engine.init(sc)
-    for args in ((-1, 0.0, 0.0), (state.scenario.n_ugv, 0.0, 0.0), (1, 0.1), (1, float("nan"), 0.0), (1, "0", 0.0)):
+    for args in ((-1, 0.0, 0.0), (state.scenario.n_ugv, 0.0, 0.0), (1, 0.1), (1, float("nan"), 0.0), (1, "0", 0.0),
+                 (1, True, 0.0)):
         with pytest.raises(ScenarioError):  # no UGV, or not a command (a NaN was saturated to a full one)
             engine.set_command(state, *args)
     engine.set_command(state, 1, 0.0, 5.0)  # R2 held still, turning as fast as it may

@@ -17,6 +17,7 @@ from airground.cli import estimate_run
 from airground.metrics import summary, tracking
 from airground.sim import engine, logstore
 from airground.sim.io import save_result
+from airground.sim.result import Status
 
 LOGS = ("ugv_t", "ugv_pose", "ugv_u", "ugv_phase", "uav_t", "uav_x", "uav_w", "uav_ref")
 
@@ -54,6 +55,23 @@ def test_tracking_in_chunks_is_tracking_at_once():
     for per in (1, 7, 100):
         parts = [tracking(r, slice(k, k + per)) for k in range(0, len(r.ugv_t), per)]
         assert np.array_equal(np.concatenate(parts), whole, equal_nan=True)
+
+
+def test_the_result_of_a_run_still_going_has_its_logs_up_to_now_and_the_run_goes_on_the_same():
+    """Read after 150 control steps (before the log buffers are full), the result has every row logged so far,
+    not only those of the buffers' last flush; the run then ends as simulate's, bit for bit."""
+    sc = load_scenario("paper-3")
+    state = engine.init(sc)
+    engine.step(state, 150)
+    early = engine.result(state)
+    assert early.status == Status.RUNNING
+    assert len(early.ugv_t) > 0 and abs(early.ugv_t[-1] - state.t) <= 1.0 / sc.log.ugv_rate_hz + 1e-9
+    assert len(early.uav_t) > 0 and abs(early.uav_t[-1] - state.t) <= 1.0 / sc.log.uav_rate_hz + 1e-9
+    engine.step(state, 10**9)
+    whole, alone = engine.result(state), simulate(sc)
+    for name in ("ugv_t", "ugv_pose", "ugv_u", "ugv_phase", "uav_t", "uav_x"):
+        assert np.array_equal(getattr(whole, name), getattr(alone, name)), name
+    assert np.array_equal(whole.ugv_pose[:len(early.ugv_t)], early.ugv_pose)
 
 
 def test_a_host_can_read_the_result_and_go_on(monkeypatch):

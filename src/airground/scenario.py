@@ -33,6 +33,12 @@ def is_integer(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
+def is_number(v) -> bool:
+    """Whether v is a real number, a Python or a numpy one, and not a bool (the check of every command and weight
+    an API takes; NaN and inf are numbers: the caller says which it allows)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 def check_seed(seed) -> int:
     """seed as an int if it is an integer from 0 to 2^63 - 1 (a Python or numpy one: the link draws take it as
     64 bits), else a ScenarioError in one sentence."""

@@ -11,7 +11,7 @@ from numba import typed
 
 from ..brain.records import PHASE_NAMES
 from ..coordination.obstacles import clearances
-from ..scenario import MAX_SEED, Scenario, check_seed, is_integer, load_scenario
+from ..scenario import MAX_SEED, Scenario, check_seed, is_integer, is_number, load_scenario
 from ..sim import engine
 from ..sim.result import Status
 from ..swarm import random_poses
@@ -68,7 +68,7 @@ def env_params(sc: Scenario, action: str, k_msg: int, k_sense: int, control_step
     if unknown:
         raise ValueError(f"unknown reward weights {sorted(unknown)}; the weights are {', '.join(REWARDS)}")
     for name, w in (rewards or {}).items():
-        if not (isinstance(w, (int, float, np.integer, np.floating)) and not isinstance(w, bool) and math.isfinite(w)):
+        if not (is_number(w) and math.isfinite(w)):
             raise ValueError(f"rewards[{name!r}] = {w!r} is not allowed; a weight is a finite number.")
     weights.update(rewards or {})
     p = np.zeros(1, ENV_PARAMS)

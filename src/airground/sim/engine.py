@@ -49,7 +49,7 @@ from ..network.links import (
     senders_grid,
     track_moves,
 )
-from ..scenario import Scenario, ScenarioError, check_seed, is_integer, load_scenario
+from ..scenario import Scenario, ScenarioError, check_seed, is_integer, is_number, load_scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.path import target_at, waypoints
@@ -685,9 +685,7 @@ def set_command(state: State, i: int, u1: float | None, u2: float | None = None)
     n = state.scenario.n_ugv
     if not (is_integer(i) and 0 <= i < n):
         raise ScenarioError(f"i = {i!r} is not a UGV of this run; it must be an index from 0 to {n - 1}.")
-    number = (int, float, np.integer, np.floating)
-    if u1 is not None and not (isinstance(u1, number) and isinstance(u2, number) and not math.isnan(u1)
-                               and not math.isnan(u2)):
+    if u1 is not None and not (is_number(u1) and is_number(u2) and not math.isnan(u1) and not math.isnan(u2)):
         raise ScenarioError(f"({u1!r}, {u2!r}) is not a command; it must be two numbers u1, u2 (not NaN): "
                             f"set_command(state, {i}, None) gives the UGV back to its brain.")
     if u1 is None:
@@ -727,9 +725,13 @@ def interrupt(state: State) -> None:
 
 
 def result(state: State) -> SimResult:
-    """The SimResult of a stopped run (its logs: read-only memory maps of the store's files for a long run)."""
+    """The SimResult of the run so far: of a stopped run, or of one still going (status RUNNING, its logs up to
+    now; a host may read it and go on). Its logs are read-only memory maps of the store's
+    files for a long run."""
     sc = state.scenario
     s = state.st[0]
+    if int(s["n_ugv_log"]) or int(s["n_uav_log"]):  # a run still going: the rows not yet in the store too
+        state.keep_logs()
     ugv_all, phase_all, uav_all = state.parts.arrays()
     b = state.medium.bcast[: int(s["n_bcast"])]
     res = SimResult(
