@@ -5,13 +5,14 @@ Every UGV runs the same linear policy over its own observation (decentralised, s
 Each iteration draws a population of parameter vectors from a Gaussian, runs one episode per vector, all in
 one FormationVectorEnv (one team per candidate, stepped together in compiled code), keeps the elite and
 refits the Gaussian to it. The learning curve (population mean, elite mean, best, against the built-in
-law's return on the same episode) goes to a PNG.
+law's return on the same episode) goes to a PNG, which replaces an earlier one only with --force.
 
     python examples/train_cem.py                       # paper-3, 40 s episodes, under a minute
     python examples/train_cem.py --iterations 30 --population 48 --out cem.png
 """
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -60,12 +61,15 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=40.0, help="episode length, s (the scenario's is shortened)")
     p.add_argument("--control-steps", type=int, default=10, help="control steps of 10 ms per decision")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="cem_learning_curve.png")
+    p.add_argument("--out", default="cem_learning_curve.png", help="the learning curve's PNG (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
     args = p.parse_args(argv)
     if args.iterations < 1 or args.population < 2 or not 1 <= args.elite < args.population:
         p.error("--iterations must be at least 1, --population at least 2 and --elite from 1 to --population - 1")
     if not args.out.endswith(".png"):
         p.error(f"--out {args.out}: the learning curve is a PNG file, its name ends in .png")
+    if os.path.lexists(args.out) and not args.force:
+        p.error(f"--out {args.out} exists; pass --force to replace it, or choose another --out")
     try:
         sc = load_scenario(args.scenario).replace(duration=args.duration)
     except ScenarioError as e:  # one sentence and exit 2, as airground's own commands

@@ -488,6 +488,9 @@ def test_the_examples_run(tmp_path, capsys):
                                         "--elite", "2", "--duration", "2", "--out", str(png)])
     assert png.stat().st_size > 0 and curve.shape == (2, 3)
     assert "episode 0: 50 steps" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:  # an earlier curve is replaced only with --force
+        _example("train_cem").main(["--out", str(png)])
+    assert e.value.code == 2 and "exists; pass --force" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name, argv, words", [
