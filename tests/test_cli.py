@@ -389,6 +389,14 @@ def test_schema_and_new_replace_nothing_of_the_users_and_say_where_they_cannot_w
     assert afile.read_text() == "x"
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="Linux's /proc")
+def test_a_run_into_a_file_system_of_no_size_says_so(capsys):
+    """/proc lets root pass os.access, and has 0 bytes free: the sentence named its 0 MB free, as if it were full."""
+    assert main(["run", "paper-3", "--out", "/proc/x", "--no-figures", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "/proc/x cannot be written: /proc is on a file system of no size" in err, err
+
+
 def _kernel_rule_breaks(package: Path) -> list[str]:
     """Where the kernels (functions decorated with airground.jit.kernel) under package break jit's rule that
     the source can show: a call of sort or argsort, and an array assigned into a slice (a[:] = b; a constant

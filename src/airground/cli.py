@@ -256,9 +256,13 @@ def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     try:
-        free = shutil.disk_usage(parent).free
+        usage = shutil.disk_usage(parent)
     except OSError:
         return
+    if usage.total == 0:  # /proc, /sys: a file system of no size, which holds no results (root may "write" there)
+        raise ScenarioError(f"{out} cannot be written: {parent} is on a file system of no size (such as /proc), "
+                            "which holds no files; choose another --out.")
+    free = usage.free
     if est["output"] + est["scratch"] > free:
         scratch = f" (and {_gb(est['scratch'])} of logs during the run)" if est["scratch"] else ""
         raise ScenarioError(f"{sc.source}: the run would write about {_gb(est['output'])}{scratch} into {out}, and "
