@@ -30,6 +30,7 @@ from .scenario import (
     Scenario,
     ScenarioError,
     is_integer,
+    is_number,
     key_unit,
     load_scenario,
     name_and_description,
@@ -437,9 +438,9 @@ def _is_whole_row(row, statuses: set) -> bool:
     """Whether a row read back is one run_one returns: a table with an integer seed, a status of a run's end or
     error (statuses), wall_time_s a number, message a string and every metric of COLUMNS a number or null."""
     return (isinstance(row, dict) and is_integer(row.get("seed")) and isinstance(row.get("status"), str)
-            and row["status"] in statuses and _is_number(row.get("wall_time_s"))
+            and row["status"] in statuses and is_number(row.get("wall_time_s"))
             and isinstance(row.get("message"), str)
-            and all(row[c] is None or _is_number(row[c]) for c in COLUMNS if c in row))
+            and all(row[c] is None or is_number(row[c]) for c in COLUMNS if c in row))
 
 
 def _is_row_of(row: dict, task: Task) -> bool:
@@ -645,10 +646,6 @@ def write_table(rows: list[dict], axes: list[str], path: Path):
     atomic_path(path, write)
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
     """sweep.png: the fraction of runs done and each varying metric against each axis; returns the Figure.
 
@@ -668,7 +665,7 @@ def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
         values = [r.get(c) for r in rows if r.get(c) is not None]
         if c in axes or c in NOT_PLOTTED or c == "wall_time_s" or not values:
             continue
-        if not all(map(_is_number, values)):
+        if not all(map(is_number, values)):
             continue
         if len(set(values)) == 1:
             constant[c] = values[0]
@@ -700,7 +697,7 @@ def _plot_axis(column, rows, a, others, panels):
         by_value.setdefault(_same(r[a]), r[a])
         by_group.setdefault(tuple(_same(r[b]) for b in others), tuple(r[b] for b in others))
     values = list(by_value.values())
-    numeric = all(map(_is_number, values))
+    numeric = all(map(is_number, values))
     xs = [float(v) for v in values] if numeric else list(range(len(values)))
     gap = min(np.diff(sorted(xs)), default=1.0) or 1.0
     groups = list(by_group.items())

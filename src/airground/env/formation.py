@@ -65,9 +65,8 @@ class FormationEnv(RunViews, gym.Env):
         return self.run.obs.copy(), self._info()
 
     def step(self, action):
+        self._started()
         run = self.run
-        if run.state is None:
-            raise RuntimeError("call reset() first")
         alive = ~run.term
         run.step(as_actions(action, (run.n, 2), "the action (one row (u1, u2) or (vx, vy) per UGV)"))
         status = run.status_code

@@ -661,7 +661,6 @@ def init(scenario: Scenario, seed: int | None = None, chunk_steps: int = 2000, l
     return State(scenario, scenario.seed if seed is None else int(seed), int(chunk_steps), logs_dir)
 
 
-
 def step(state: State, n_steps: int = 1) -> Status:
     """Advance the run by n_steps control steps, or until it stops; returns its status."""
     if not (is_integer(n_steps) and n_steps >= 0):
