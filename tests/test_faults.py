@@ -39,7 +39,7 @@ def _slow_run(tmp_path, extra=(), **changes):
     sc = slow_scenario(changes.pop("base", "paper-3"), **changes)
     slow.write_text(tomli_w.dumps(sc.to_dict()))
     simulate(sc.replace(duration=0.01))  # compiled kernels in the cache before the clock starts
-    p = subprocess.Popen([sys.executable, "-m", "airground.cli", "run", str(slow), "--out", str(out), *extra],
+    p = subprocess.Popen([sys.executable, "-m", "airground", "run", str(slow), "--out", str(out), *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     return p, out, sc
 
@@ -133,3 +133,17 @@ def test_existing_results_are_kept_unless_forced(paper3, tmp_path):
     assert (out / "distances.png").read_bytes() == b"an old figure"
     save_result(paper3, out, force=True)
     assert not (out / "distances.png").exists()  # --force replaces the whole folder
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_while_the_command_starts_is_one_line_and_exit_130(tmp_path, signum):
+    """Within its first second the command imports numpy, scipy and numba: a signal then ends it as later on,
+    not with Python's traceback (nor, for SIGTERM, in silence), and it writes nothing."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "airground", "run", "paper-3", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.15)  # Python is up and importing (airground.cli alone takes about a second)
+    p.send_signal(signum)
+    stdout, stderr = p.communicate(timeout=120)
+    assert (p.returncode, stderr, stdout) == (130, "airground: interrupted.\n", "")
+    assert os.listdir(tmp_path) == []

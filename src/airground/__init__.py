@@ -1,13 +1,24 @@
-"""airground: coordinated motion of UGVs and a quadrotor UAV (Ulun and Unel)."""
+"""airground: coordinated motion of UGVs and a quadrotor UAV (Ulun and Unel).
 
-from . import jit
-
-jit.configure()
+The public names are imported on first use, so that `import airground` (and the command's first moments,
+airground.__main__) stays light: numba and the kernels load only when a name that needs them is asked for.
+"""
 
 __version__ = "0.1.0"
 
-from .scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
-from .sim.engine import simulate  # noqa: E402
-from .sim.result import SimResult, Status  # noqa: E402
+# name -> the module that defines it
+_PUBLIC = {"Scenario": "scenario", "ScenarioError": "scenario", "load_scenario": "scenario",
+           "simulate": "sim.engine", "SimResult": "sim.result", "Status": "sim.result"}
+__all__ = list(_PUBLIC)
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "simulate", "SimResult", "Status"]
+
+def __getattr__(name):
+    if name in _PUBLIC:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{_PUBLIC[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_PUBLIC])

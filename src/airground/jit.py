@@ -21,8 +21,9 @@ import hashlib
 import os
 from pathlib import Path
 
-FRONT_END = {"cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swarm.py", "sim/io.py", "env/__init__.py",
-             "env/core.py", "env/expert.py", "env/formation.py", "env/parallel.py", "env/render.py", "env/views.py"}
+FRONT_END = {"__init__.py", "__main__.py", "cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swarm.py",
+             "sim/io.py", "env/__init__.py", "env/core.py", "env/expert.py", "env/formation.py", "env/parallel.py",
+             "env/render.py", "env/views.py"}
 
 
 def configure() -> None:
@@ -87,3 +88,7 @@ def kernel(fn=None, **options):
     if fn is None:
         return lambda f: numba.njit(**settings)(f)
     return numba.njit(**settings)(fn)
+
+
+# Before any kernel is defined: every module that defines one imports this one first.
+configure()

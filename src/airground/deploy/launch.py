@@ -55,7 +55,7 @@ class Launch:
         self.logs.mkdir(parents=True, exist_ok=True)
         arg = str(Path(scenario_arg).resolve()) if Path(scenario_arg).is_file() else scenario_arg
         common = [arg, "--clock", clock, "--prefix", prefix] + ([] if seed is None else ["--seed", str(seed)])
-        base = [sys.executable, "-m", "airground.cli", "node"]
+        base = [sys.executable, "-m", "airground", "node"]
         self.cmds = {"world": base + ["world", *common, "--listen", self.endpoint, "--out", str(out), "--speed",
                                       repr(speed), "--wait", repr(wait), "--patience", repr(patience), "--no-figures",
                                       "--launcher", str(os.getpid())]

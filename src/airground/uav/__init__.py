@@ -1,9 +1,19 @@
 """The quadrotor UAV: Newton-Euler model (eqs 7-9), cascaded controller (eqs 10-12), reference path."""
 
-from .control import UAVGains
-from .dynamics import STATE_NAMES, quadrotor_rhs, rotor_inputs, rotor_speeds
-from .flight import Flight, fly, tilt, transfer_path
-from .params import PARAMETER_SETS, QuadrotorParams, quadrotor_params
+_EXPORTS = {
+    "UAVGains": "control",
+    "STATE_NAMES": "dynamics", "quadrotor_rhs": "dynamics", "rotor_inputs": "dynamics", "rotor_speeds": "dynamics",
+    "Flight": "flight", "fly": "flight", "tilt": "flight", "transfer_path": "flight",
+    "PARAMETER_SETS": "params", "QuadrotorParams": "params", "quadrotor_params": "params",
+}
+__all__ = sorted(_EXPORTS)
 
-__all__ = ["QuadrotorParams", "PARAMETER_SETS", "quadrotor_params", "UAVGains", "quadrotor_rhs",
-           "rotor_inputs", "rotor_speeds", "STATE_NAMES", "Flight", "fly", "tilt", "transfer_path"]
+
+def __getattr__(name):
+    # Lazy, as airground.brain's: the UAV's brain imports the controller from here, and the flight (which runs
+    # that brain) must not be loaded half-way through it.
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
