@@ -136,6 +136,24 @@ def test_round_trip_and_replace():
         sc.replace(**{"network.uav_delay_s": -1.0})
 
 
+def test_replace_takes_numpy_numbers_as_python_ones_and_refuses_bools(tmp_path):
+    """A value computed with numpy is a number (as values.is_number says everywhere else) and is stored as a
+    Python one, so that the scenario still writes as TOML; True is neither a speed nor a coordinate."""
+    import numpy as np
+    import tomli_w
+
+    sc = load_scenario("paper-3").replace(**{"ugv.v_max": np.float32(0.5), "seed": np.int64(4),
+                                             "target.position": [np.float64(1.0), np.int32(2)]})
+    assert (sc.ugv.v_max, sc.seed, sc.target.position) == (0.5, 4, (1.0, 2.0))
+    assert type(sc.ugv.v_max) is float and type(sc.seed) is int
+    assert "v_max = 0.5" in tomli_w.dumps(sc.to_dict())
+    for bad, words in (({"ugv.v_max": True}, "ugv.v_max = True is not allowed; it must be a number"),
+                       ({"seed": 2.0}, "seed = 2.0 is not allowed; it must be an integer"),
+                       ({"target.position": [True, 0.0]}, "it must be a list of 2 finite numbers")):
+        with pytest.raises(ScenarioError, match=words.replace("(", r"\(").replace(")", r"\)")):
+            sc.replace(**bad)
+
+
 def test_every_key_is_documented_and_the_page_is_current():
     scenario_doc = repo_module("tools", "scenario_doc")
     text = DOCS.read_text()

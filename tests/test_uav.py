@@ -32,6 +32,18 @@ def test_bresciani_is_default_and_hover_speed_matches_spec():
         quadrotor_params("nope")
 
 
+def test_parameters_and_gains_take_real_numbers_as_floats_and_refuse_bools():
+    """A numpy number is a number (stored as a float); True is not a mass of 1 kg, nor False a gain of 0."""
+    assert QuadrotorParams(m=np.float32(0.5)).m == 0.5 and type(QuadrotorParams(m=np.float32(0.5)).m) is float
+    assert type(UAVGains(kp_xy=np.int64(2)).kp_xy) is float
+    with pytest.raises(ValueError, match="QuadrotorParams.m must be a number, got True"):
+        QuadrotorParams(m=True)
+    with pytest.raises(ValueError, match="UAVGains.kp_xy must be a number, got False"):
+        UAVGains(kp_xy=False)
+    with pytest.raises(ValueError, match="must be a number, got 'x'"):
+        QuadrotorParams(b="x")
+
+
 @pytest.mark.parametrize("name", ["bresciani", "os4"])
 def test_hover_derivative_is_zero(name):
     p = quadrotor_params(name)

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .sim.io import DamagedRunError, load_result, read_summary, read_tracking
+from .values import is_number
 
 
 @dataclass
@@ -117,13 +118,11 @@ def disagreements(r, written: dict) -> list[str]:
         for k in ("max_distance_error_pct", "max_neighbour_error_pct", "mean_neighbour_error_pct",
                   "max_heading_error_deg", "uav_final_error"):
             if k in written and not (written[k] is None and mine[k] is None) and not (
-                    isinstance(written[k], (int, float)) and not isinstance(written[k], bool)
-                    and _close(float(written[k]), mine[k], 1e-6)):
+                    is_number(written[k]) and _close(float(written[k]), mine[k], 1e-6)):
                 out.append(f"{k} {written[k]!r} but the final logged poses give {mine[k]:.6g}"
                            if mine[k] is not None else f"{k} {written[k]!r} but there is no such value")
         if "target" in written and not (isinstance(written["target"], list) and len(written["target"]) == 2 and all(
-                isinstance(v, (int, float)) and _close(float(v), w, 1e-9) for v, w in zip(written["target"],
-                                                                                           mine["target"]))):
+                is_number(v) and _close(float(v), w, 1e-9) for v, w in zip(written["target"], mine["target"]))):
             out.append(f"target {written['target']!r} but the scenario's target is at {mine['target']!r} at the end")
         for k in ("distance_to_target", "neighbour_distance"):
             if k in written and not (isinstance(written[k], list) and len(written[k]) == len(mine[k])):

@@ -19,24 +19,13 @@ from scipy.spatial import cKDTree
 from .geometry import chord
 from .strategies import AVOIDANCE, FALLBACK, PAPER_PARKING, SPACING
 from .uav.params import UAVGains
+from .values import is_integer, is_number
 
 BUILTIN_PACKAGE = "airground.scenarios"
 
 
 class ScenarioError(ValueError):
     """A scenario file or dictionary that cannot be used; the message is one sentence for people."""
-
-
-def is_integer(v) -> bool:
-    """Whether v is an integer, a Python or a numpy one, and not a bool (the check of every seed and count an
-    API takes)."""
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
-def is_number(v) -> bool:
-    """Whether v is a real number, a Python or a numpy one, and not a bool (the check of every command and weight
-    an API takes; NaN and inf are numbers: the caller says which it allows)."""
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 def check_seed(seed) -> int:
@@ -436,7 +425,7 @@ def _fail(source, keypath, value, allowed):
 
 
 def _number(source, keypath, v, meta, integer=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+    if not (is_integer(v) if integer else is_number(v)):
         _fail(source, keypath, v, "it must be " + ("an integer" if integer else "a number"))
     if not math.isfinite(v):
         _fail(source, keypath, v, "it must be a finite number")
@@ -452,7 +441,7 @@ def _number(source, keypath, v, meta, integer=False):
 def _vector(source, keypath, v, n, what, limits=()):
     """A list of n finite numbers; limits: (name, largest |value|, unit) per component, or () for none."""
     if not isinstance(v, (list, tuple)) or len(v) != n or any(
-            isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in v):
+            not is_number(c) or not math.isfinite(c) for c in v):
         _fail(source, keypath, v, f"it must be a list of {n} finite numbers ({what})")
     for c, (name, limit, unit) in zip(v, limits):
         if abs(c) > limit:

@@ -29,14 +29,13 @@ from .scenario import (
     MAX_UGV,
     Scenario,
     ScenarioError,
-    is_integer,
-    is_number,
     key_unit,
     load_scenario,
     name_and_description,
     read_toml,
 )
 from .swarm import random_poses
+from .values import is_integer, is_number
 
 BUILTIN_PACKAGE = "airground.sweeps"
 PARTIAL = "runs.partial.jsonl"

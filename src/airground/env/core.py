@@ -11,10 +11,11 @@ from numba import typed
 
 from ..brain.records import PHASE_NAMES
 from ..coordination.obstacles import clearances
-from ..scenario import MAX_SEED, Scenario, check_seed, is_integer, is_number, load_scenario
+from ..scenario import MAX_SEED, Scenario, check_seed, load_scenario
 from ..sim import engine
 from ..sim.result import Status
 from ..swarm import random_poses
+from ..values import is_integer, is_number
 from . import kernels
 from .kernels import ENV_PARAMS, new_extras, obs_size, team_of
 

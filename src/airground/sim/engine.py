@@ -49,11 +49,12 @@ from ..network.links import (
     senders_grid,
     track_moves,
 )
-from ..scenario import Scenario, ScenarioError, check_seed, is_integer, is_number, load_scenario
+from ..scenario import Scenario, ScenarioError, check_seed, load_scenario
 from ..strategies import EVEN, PAPER
 from ..uav.dynamics import rk4_step
 from ..uav.path import target_at, waypoints
 from ..ugv.kinematics import unicycle_step
+from ..values import is_integer, is_number
 from .build import STALL_S, flight_plan, held_steps, link_params, pack_obstacles, uav_params, ugv_params, world_params
 from .logstore import LogStore
 from .result import SimResult, Status

@@ -7,6 +7,17 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..brain.records import UAV_PARAMS
+from ..values import is_number
+
+
+def _number(params, name: str) -> float:
+    """Field name of a frozen parameter dataclass as a float, once it is a real number (values.is_number: a
+    Python or numpy one, not a bool); else ValueError."""
+    v = getattr(params, name)
+    if not is_number(v):
+        raise ValueError(f"{type(params).__name__}.{name} must be a number, got {v!r}")
+    object.__setattr__(params, name, float(v))
+    return float(v)
 
 
 @dataclass(frozen=True)
@@ -26,8 +37,8 @@ class QuadrotorParams:
 
     def __post_init__(self):
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            v = _number(self, f.name)
+            if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"QuadrotorParams.{f.name} must be a positive finite number, got {v!r}")
 
     @property
@@ -64,8 +75,8 @@ class UAVGains:
 
     def __post_init__(self):
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            v = _number(self, f.name)
+            if not math.isfinite(v):
                 raise ValueError(f"UAVGains.{f.name} must be a finite number, got {v!r}")
             if f.name != "psi_d" and v < 0:
                 raise ValueError(f"UAVGains.{f.name} must be >= 0, got {v!r}")
