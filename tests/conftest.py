@@ -28,22 +28,20 @@ def even50():
     return run_builtin("even-50")
 
 
-# The order of the tests, longest first (as a scheduler packs jobs onto machines): the xdist groups, which run
-# in one process each, one test after the other (README: two test processes, --dist loadgroup): the
-# deployed launches (five minutes) and the learning environments (two and a half); then the long runs
-# (marked slow); then the rest, in file order. Each of the two processes begins with a group while the
-# other tests fill both around them. In file order the launches began part-way through and the suite ended
-# on them with one process idle: a clean clone's suite took 560 s of tests, and 484 s with the groups first.
+# The xdist groups (README: two test processes, --dist loadgroup) run in one process each, one test after the
+# other: the deployed launches (five minutes) and the learning environments (two and a half). Started first,
+# each process begins with one of them while the other tests fill both processes around them; left in file
+# order, the launches began part-way through and the suite ended on them, one process idle (a clean clone's
+# suite: 560 s of tests in file order, 484 s with the groups first). The long runs (marked slow) next, before
+# the rest, was slower (540 s, a CPU minute more: the two processes then compiled the same kernels at once).
 LONG_GROUPS = ("deploy", "env")
 
 
-def _rank(item) -> int:
+def _group(item) -> str | None:
     mark = item.get_closest_marker("xdist_group")
-    group = None if mark is None else (mark.args[0] if mark.args else mark.kwargs.get("name"))
-    if group in LONG_GROUPS:
-        return LONG_GROUPS.index(group)
-    return len(LONG_GROUPS) + (item.get_closest_marker("slow") is None)
+    return None if mark is None else (mark.args[0] if mark.args else mark.kwargs.get("name"))
 
 
 def pytest_collection_modifyitems(config, items):
-    items.sort(key=_rank)
+    items.sort(key=lambda item: LONG_GROUPS.index(_group(item)) if _group(item) in LONG_GROUPS
+               else len(LONG_GROUPS))
