@@ -6,18 +6,13 @@ airground.__main__) stays light: numba and the kernels load only when a name tha
 
 __version__ = "0.1.0"
 
+from .lazy import exports
+
 # name -> the module that defines it
 _PUBLIC = {"Scenario": "scenario", "ScenarioError": "scenario", "load_scenario": "scenario",
            "simulate": "sim.engine", "SimResult": "sim.result", "Status": "sim.result"}
 __all__ = list(_PUBLIC)
-
-
-def __getattr__(name):
-    if name in _PUBLIC:
-        import importlib
-
-        return getattr(importlib.import_module(f"{__name__}.{_PUBLIC[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = exports(__name__, _PUBLIC)
 
 
 def __dir__():

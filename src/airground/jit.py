@@ -23,7 +23,7 @@ from pathlib import Path
 
 FRONT_END = {"__init__.py", "__main__.py", "cli.py", "check.py", "metrics.py", "scenario.py", "sweep.py", "swarm.py",
              "sim/io.py", "env/__init__.py", "env/core.py", "env/expert.py", "env/formation.py", "env/parallel.py",
-             "env/render.py", "env/views.py"}
+             "env/render.py", "env/views.py", "lazy.py", "values.py"}
 
 
 def configure() -> None:

@@ -5,6 +5,8 @@ knows the simulator or the scenario file.
     from airground.brain import ugv_step, uav_step, Sensed, Inbox
 """
 
+from ..lazy import exports
+
 _EXPORTS = {
     "ugv_step": "ugv", "ugv_decide": "ugv", "ugv_receive": "ugv", "ugv_fail": "ugv", "hear_uav": "ugv",
     "known_target": "ugv", "Sensed": "ugv",
@@ -12,12 +14,5 @@ _EXPORTS = {
     "Inbox": "inbox", "new_inbox": "inbox", "receive": "inbox",
 }
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    # Lazy, so that the records can be imported by the laws' own packages without a cycle.
-    if name in _EXPORTS:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# Lazy, so that the records can be imported by the laws' own packages without a cycle.
+__getattr__ = exports(__name__, _EXPORTS)
