@@ -1,6 +1,7 @@
 """Scenario files: validation with one clear sentence per error, defaults, round trips, documentation."""
 
 import math
+import re
 import subprocess
 import sys
 from dataclasses import fields
@@ -136,7 +137,7 @@ def test_round_trip_and_replace():
         sc.replace(**{"network.uav_delay_s": -1.0})
 
 
-def test_replace_takes_numpy_numbers_as_python_ones_and_refuses_bools(tmp_path):
+def test_replace_takes_numpy_numbers_as_python_ones_and_refuses_bools():
     """A value computed with numpy is a number (as values.is_number says everywhere else) and is stored as a
     Python one, so that the scenario still writes as TOML; True is neither a speed nor a coordinate."""
     import numpy as np
@@ -150,7 +151,7 @@ def test_replace_takes_numpy_numbers_as_python_ones_and_refuses_bools(tmp_path):
     for bad, words in (({"ugv.v_max": True}, "ugv.v_max = True is not allowed; it must be a number"),
                        ({"seed": 2.0}, "seed = 2.0 is not allowed; it must be an integer"),
                        ({"target.position": [True, 0.0]}, "it must be a list of 2 finite numbers")):
-        with pytest.raises(ScenarioError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        with pytest.raises(ScenarioError, match=re.escape(words)):
             sc.replace(**bad)
 
 
