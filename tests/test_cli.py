@@ -397,12 +397,24 @@ def test_a_run_into_a_file_system_of_no_size_says_so(capsys):
     assert err.count("\n") == 1 and "/proc/x cannot be written: /proc is on a file system of no size" in err, err
 
 
+# The numpy functions that make an array (airground.jit.kernel's allocates).
+_MAKERS = {"empty", "zeros", "ones", "full", "array", "arange", "empty_like", "zeros_like", "ones_like", "full_like",
+           "concatenate", "stack", "copy", "linspace", "where", "unique", "cumsum", "asarray"}
+
+
 def _kernel_rule_breaks(package: Path) -> list[str]:
-    """Where the kernels (functions decorated with airground.jit.kernel) under package break jit's rule that
-    the source can show: a call of sort or argsort, and an array assigned into a slice (a[:] = b; a constant
-    filled into one is allowed). A row assigned from a row (a[i] = b[j]) needs the types to be seen."""
+    """Where the kernels (functions decorated with airground.jit.kernel) under package break jit's rules that
+    the source can show: a call of sort or argsort, an array assigned into a slice (a[:] = b; a constant
+    filled into one is allowed), and an array made (np.empty, ..., a.copy()) in a kernel not marked
+    allocates. A row assigned from a row (a[i] = b[j]), or arithmetic on whole arrays, needs the types to be
+    seen."""
     def is_kernel(d):
         return isinstance(d, ast.Name) and d.id == "kernel" or isinstance(d, ast.Call) and is_kernel(d.func)
+
+    def allocates(fn):
+        return any(isinstance(d, ast.Call) and is_kernel(d) and any(
+            k.arg == "allocates" and isinstance(k.value, ast.Constant) and k.value.value is True for k in d.keywords)
+            for d in fn.decorator_list)
 
     def sliced(index):
         return isinstance(index, ast.Slice) or isinstance(index, ast.Tuple) and any(map(sliced, index.elts))
@@ -420,6 +432,9 @@ def _kernel_rule_breaks(package: Path) -> list[str]:
                 if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in (
                         "sort", "argsort"):
                     found.append(f"{where}: {node.func.attr}")
+                if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and (
+                        node.func.attr in _MAKERS) and not allocates(fn):
+                    found.append(f"{where}: {node.func.attr} in a kernel not marked allocates")
                 if isinstance(node, (ast.Assign, ast.AugAssign)):
                     targets = node.targets if isinstance(node, ast.Assign) else [node.target]
                     if any(isinstance(t, ast.Subscript) and sliced(t.slice) for t in targets) and not constant(
@@ -429,15 +444,27 @@ def _kernel_rule_breaks(package: Path) -> list[str]:
 
 
 def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_path):
-    """airground.jit's rule for compile time (docs/design.md, "Engine"), read from the source: both cost seconds
-    of every first run. The check itself finds both in a kernel written to break them."""
+    """airground.jit's rules, read from the source: sorting with numpy and assigning arrays into slices both
+    cost seconds of every first run (docs/design.md, "Engine"), and a kernel that makes an array says
+    allocates, so that it compiles whichever kernel calls it first (an uncounted caller would compile it
+    uncounted, where making an array fails). The check itself finds each in kernels written to break them."""
     import airground
 
     assert _kernel_rule_breaks(Path(airground.__file__).parent) == []
     (tmp_path / "bad.py").write_text("@kernel\ndef f(a, b):\n    a[:] = np.sort(b)\n    a[1:, 0] = 0.0\n"
-                                     "\n\n@kernel(parallel=True)\ndef g(a, b):\n    a[0, :] += b[0]\n")
+                                     "\n\n@kernel(parallel=True)\ndef g(a, b):\n    a[0, :] += b[0]\n"
+                                     "\n\n@kernel(uncounted=True)\ndef h(a):\n    return a.copy()\n"
+                                     "\n\n@kernel(allocates=True)\ndef ok(n):\n    return np.empty(n)\n")
     assert _kernel_rule_breaks(tmp_path) == ["bad.py:3 (f): an array assigned into a slice", "bad.py:3 (f): sort",
-                                             "bad.py:9 (g): an array assigned into a slice"]
+                                             "bad.py:9 (g): an array assigned into a slice",
+                                             "bad.py:14 (h): copy in a kernel not marked allocates"]
+    from airground.jit import kernel
+    from airground.sim import engine
+
+    with pytest.raises(ValueError, match="cannot be uncounted"):
+        kernel(allocates=True, uncounted=True)
+    # The per-UGV loops (docs/design.md, "Engine") are the uncounted ones.
+    assert [engine._decide_range.targetoptions["_nrt"], engine._hear_and_decide.targetoptions["_nrt"]] == [False, False]
 
 
 def test_a_first_run_compiles_only_its_own_way_to_decide():

@@ -165,6 +165,8 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
     team size and the network's ring of messages (longer, to cover network.ugv_timeout_s, when loss, jitter or
     range make links differ). The logs stream to disk in chunks (sim.logstore), so their memory is bounded;
     "scratch" is the disk they take beside the results folder during the run (freed at its end)."""
+    from numba import get_num_threads
+
     from .brain.records import BROADCAST
     from .metrics import TRACKING_ROWS
     from .sim.build import held_steps, ring_steps
@@ -189,6 +191,7 @@ def estimate_run(sc, figures: bool = True, animate: bool = False, mcap: bool = F
         "the ring of UGV messages ((network.ugv_delay_s + network.jitter_s) / sim.ugv_dt x team size)":
             ring * n * 5 * 8,
         "the UAV broadcasts (duration x network.uav_rate_hz)": n_bcast * BROADCAST.itemsize * 2,
+        "what the UGVs sense (a row per UGV for each thread)": get_num_threads() * n * 6 * 8,
     }
     if sc.network.per_link:
         held = held_steps(sc) - ring

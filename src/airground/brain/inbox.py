@@ -29,7 +29,7 @@ def new_inbox(n: int) -> Inbox:
                  np.zeros(n, dtype=np.bool_), empty_grid(n), empty_slots(n), np.arange(n, dtype=np.int64))
 
 
-@kernel
+@kernel(uncounted=True)
 def heard(sent_t, t, valid, timeout, rows):
     """valid[j] for the rows listed (Inbox.rows): a message from j is held and j was heard within the timeout
     (s). Returns how many UGVs this receiver still counts in the team: all but those silent for longer than
@@ -53,7 +53,7 @@ def parked_in_team(phase, team, my_team):
     return phase >= PARK and team == my_team
 
 
-@kernel
+@kernel(uncounted=True)
 def count_parked(inbox, my_team):
     """How many valid messages of the inbox say parked with this team count (parked_in_team)."""
     n = 0
@@ -72,7 +72,7 @@ def failed_clearance(c):
     return c.safe_distance + c.region_base
 
 
-@kernel
+@kernel(uncounted=True)
 def receive(t, tx, ty, has_target, inbox, c):
     """The receive rules at time t: which senders are valid, how many UGVs the team counts, the indexes the
     spacing law queries (a grid of the received positions for the paper's law when c.grid_cell > 0; the

@@ -49,7 +49,7 @@ TURN_FIRST = 0.5 * math.pi
 SLIDE_ANGLE = 0.1
 
 
-@kernel
+@kernel(uncounted=True)
 def _nearest_row(near, m):
     """The row of the nearest of the m sensed UGVs in near (Sensed), -1 if none."""
     k = -1
@@ -59,7 +59,7 @@ def _nearest_row(near, m):
     return k
 
 
-@kernel
+@kernel(uncounted=True)
 def _brake_holder(near, m, c):
     """The row of near (Sensed) of the UGV the safety brake holds a UGV for: the nearest sensed one, if it is
     within the brake's reach of one step (safe_distance + v_max dt); -1 if none."""
@@ -67,7 +67,7 @@ def _brake_holder(near, m, c):
     return k if k >= 0 and near[k, 2] < c.safe_distance + c.v_max * c.dt else -1
 
 
-@kernel
+@kernel(uncounted=True)
 def _in_the_open(px, py, inbox, sensed, c):
     """Whether nothing but working UGVs lies within sensing: no sensed UGV fell silent and no obstacle is
     nearer than the sensing radius and the obstacles' standoff. Only there does the even law approach faster
@@ -113,7 +113,7 @@ def hear_uav(t, mem, uav):
         mem.park_flag_t = t
 
 
-@kernel
+@kernel(uncounted=True)
 def ugv_receive(t, mem, inbox, c):
     """The receive rules (brain.inbox.receive) around the target this UGV knows: returns (team, parked)."""
     tx, ty = known_target(mem, t, c)

@@ -85,7 +85,7 @@ def _region(vx, vy, radius, near, m, pieces, p, c):
     return 0.0, 0.0
 
 
-@kernel
+@kernel(allocates=True)
 def _sort_by_distance(near, m):
     """Sort the m gathered neighbours nearest first (ties: lower index), in place: RVO2's order. (Column by
     column, as airground.jit asks.)"""
@@ -157,7 +157,7 @@ def orca_line(rpx, rpy, rvx, rvy, ovx, ovy, combined, inv_tau, inv_dt):
     return ovx + 0.5 * ux, ovy + 0.5 * uy, dx, dy
 
 
-@kernel
+@kernel(allocates=True)
 def _orca(ovx, ovy, vx, vy, near, m, pieces, p, c):
     """ORCA velocity of UGV i (see avoid)."""
     tau = c.time_horizon
@@ -223,7 +223,7 @@ def barrier_velocity(lines, n, v_max, vx, vy):
     return (rx, ry) if fail == n else (0.0, 0.0)
 
 
-@kernel
+@kernel(allocates=True)
 def _cbf(ovx, ovy, vx, vy, near, m, pieces, p, c):
     """Control barrier function velocity of UGV i (see avoid)."""
     step = c.v_max * c.dt
@@ -233,7 +233,7 @@ def _cbf(ovx, ovy, vx, vy, near, m, pieces, p, c):
     return barrier_velocity(lines, n, c.v_max, vx, vy)
 
 
-@kernel
+@kernel(uncounted=True)
 def avoid(px, py, psi, ovx, ovy, vx, vy, near, m, sent, valid, obstacles, c):
     """Collision-free velocity for a UGV at (px, py), heading psi, sensed velocity (ovx, ovy), from its
     desired velocity (vx, vy).
@@ -297,7 +297,7 @@ def _silent_pieces(near, m, sent, valid, radius, reach, out, p):
     return p
 
 
-@kernel
+@kernel(allocates=True)
 def _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, sent, valid, obstacles, c):
     """avoid() past its shortcuts: the obstacle pieces within sensing, the steering around them and the
     silent UGVs, then the strategy (which holds the UGVs as the neighbours they are)."""
@@ -318,7 +318,7 @@ def _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, sent, valid, obstac
     return _region(vx, vy, radius, near, m, pieces, p, c)
 
 
-@kernel
+@kernel(uncounted=True)
 def brake(px, py, psi, u1, dt, near, m, d_safe):
     """Safety layer under every strategy: u1 = 0 if driving on for one step would bring the UGV closer than
     d_safe to another sensed UGV, and closer to it than it is. Turning in place never moves the centre, so

@@ -48,7 +48,7 @@ def _before(a, b, keys, by_key):
     return a < b
 
 
-@kernel
+@kernel(allocates=True)
 def merge_sort(order, keys, by_key):
     """Sort order (distinct integers) in place: by (keys[o], o) when by_key, else by o itself (keys unread). A
     bottom-up merge sort, O(n log n), with scratch of n.
@@ -79,7 +79,7 @@ def merge_sort(order, keys, by_key):
         order[k] = src[k]
 
 
-@kernel
+@kernel(uncounted=True)
 def sort_rows(raw, order):
     """Sort order (distinct rows of raw: all of them, or the rows an inbox holds) by (raw[row], row), in
     place.
@@ -110,7 +110,7 @@ def _slot(key, mask):
     return ((key * 0x9E3779B1) ^ (key >> 29)) & mask
 
 
-@kernel
+@kernel(allocates=True)
 def build_grid(pos, valid, h, keys, order, meta, table):
     """Fill (keys, order, meta, table) with a grid of cell size h over the valid rows of pos (N, 2, or wider:
     columns 0 and 1 are read, so that poses (N, 3) need no slice, which would compile a second copy of every
@@ -152,7 +152,7 @@ def build_grid(pos, valid, h, keys, order, meta, table):
     meta[4] = k
 
 
-@kernel
+@kernel(uncounted=True)
 def _hashed_cell(table, cx, cy, rows):
     """Range [lo, hi) of the sorted robots in cell (cx, cy)."""
     if cx < 0 or cy < 0 or cx > _MAX_CELL or cy > _MAX_CELL:
@@ -185,6 +185,20 @@ def _keep_two(d, j, j1, d1, j2, d2):
 
 
 @kernel
+def _scan_two(i, px, py, pos, valid):
+    """nearest_two by a scan of every row."""
+    j1 = -1
+    j2 = -1
+    d1 = math.inf
+    d2 = math.inf
+    for j in range(pos.shape[0]):
+        if j == i or not valid[j]:
+            continue
+        j1, d1, j2, d2 = _keep_two(math.hypot(pos[j, 0] - px, pos[j, 1] - py), j, j1, d1, j2, d2)
+    return j1, d1, j2, d2
+
+
+@kernel
 def nearest_two(i, px, py, pos, valid, grid):
     """Indices and distances (j1, d1, j2, d2) of the two nearest valid rows of pos other than i;
     j = -1 and d = inf where there is none.
@@ -198,11 +212,7 @@ def nearest_two(i, px, py, pos, valid, grid):
     d2 = math.inf
     h = meta[2]
     if h == 0.0:
-        for j in range(pos.shape[0]):
-            if j == i or not valid[j]:
-                continue
-            j1, d1, j2, d2 = _keep_two(math.hypot(pos[j, 0] - px, pos[j, 1] - py), j, j1, d1, j2, d2)
-        return j1, d1, j2, d2
+        return _scan_two(i, px, py, pos, valid)
     cx = _cell(px, meta[0], h)
     cy = _cell(py, meta[1], h)
     n_valid = int(meta[4])
@@ -225,7 +235,7 @@ def nearest_two(i, px, py, pos, valid, grid):
             return j1, d1, j2, d2
         ring += 1
         if ring * ring > 4 * n_valid + 16:  # far from everybody: a scan is cheaper than more rings
-            return nearest_two(i, px, py, pos, valid, (keys, order, np.zeros(5), table))
+            return _scan_two(i, px, py, pos, valid)
 
 
 @kernel
@@ -233,7 +243,7 @@ def _rings(radius, h):
     return int(math.ceil(radius / h))
 
 
-@kernel
+@kernel(uncounted=True)
 def cells_around(px, py, radius, meta):
     """Cell ranges (x_lo, x_hi, y_lo, y_hi) that hold every robot within radius of (px, py); a single
     pseudo-cell (everyone) when there is no grid. With cell_members, the walk of a grid from meta = grid[2]:
@@ -247,7 +257,7 @@ def cells_around(px, py, radius, meta):
     return cx - r, cx + r, cy - r, cy + r
 
 
-@kernel
+@kernel(uncounted=True)
 def cell_members(table, ix, iy, meta, n):
     """Range [lo, hi) into the grid's order of the robots in cell (ix, iy); all n when there is no grid."""
     if meta[2] == 0.0:
@@ -278,7 +288,7 @@ def row_of(rows, q, n):
     return q if rows.shape[0] == n else rows[q]
 
 
-@kernel
+@kernel(uncounted=True)
 def build_slots(cx, cy, pos, valid, rows, slots):
     """The even slots on a circle around (cx, cy) for the valid rows of pos (N, 2) among rows (those an
     inbox may hold: brain.inbox.Inbox.rows), into slots = (rank, order, bearing, meta) from empty_slots.
@@ -337,7 +347,7 @@ def fell_silent(sent, valid, j):
     return sent[j] >= 0.0 and not valid[j]
 
 
-@kernel
+@kernel(allocates=True)
 def keep_clear(slots, pos, sent, valid, rows, d, clear):
     """Turn the even slots of build_slots (on the circle of radius d) so that no slot lies within clear of
     a robot that fell silent (sent[j] >= 0: a message is held, and it is not valid: too old): a failed
@@ -441,13 +451,13 @@ def _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length):
     return best
 
 
-@kernel
+@kernel(allocates=True)
 def empty_slots(n):
     """Storage for the slots of n robots (build_slots)."""
     return np.full(n, -1, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(n), np.zeros(5)
 
 
-@kernel
+@kernel(allocates=True)
 def closest_pair_below(pos, radius, grid):
     """Smallest distance between two rows of pos (N, 2, or wider, as build_grid) if it is below radius, else
     inf: through the grid, each row's nearest by gather (every pair is seen from both ends, which give the same
@@ -465,7 +475,7 @@ def closest_pair_below(pos, radius, grid):
     return best
 
 
-@kernel(_nrt=False)
+@kernel(uncounted=True)
 def gather(i, px, py, radius, pos, grid, out):
     """The one walk of the grid that every query within a radius filters (sensing, the closest pair):
     [dx, dy, distance, index, vx, vy] of every other robot closer than radius to (px, py), into out (K, 6)
@@ -504,7 +514,7 @@ def gather(i, px, py, radius, pos, grid, out):
     return m, nearest
 
 
-@kernel
+@kernel(allocates=True)
 def closest_pair(pos, h, grid):
     """Smallest distance between two rows of pos (N, 2, or wider, as build_grid): each row's nearest
     neighbour, found through a grid of cell size h built here (h = 0: a scan of every pair)."""

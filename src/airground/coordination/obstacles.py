@@ -161,7 +161,7 @@ def near_pieces(px, py, reach, obstacles, out):
     return p
 
 
-@kernel
+@kernel(uncounted=True)
 def clearance(px, py, obstacles):
     """Smallest signed distance (m) from (px, py) to the boundary of any obstacle (inf when there are none)."""
     best = math.inf
@@ -239,7 +239,7 @@ def steer_around(vx, vy, mx, my, horizon, standoff, pieces, p):
     return vx, vy
 
 
-@kernel
+@kernel(uncounted=True)
 def obstacle_brake(px, py, psi, u1, u2, dt, obstacles, standoff):
     """Safety layer for obstacles under every strategy: u1 = 0 if the step (the exact unicycle arc of u1, u2
     over dt) would end within standoff of an obstacle's boundary and closer to it than now. Each step then

@@ -29,7 +29,7 @@ from ..uav.path import target_at
 Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # What the environment keeps beside a run: the potentials of the progress rewards (N, 2) [circle, slot], the
 # even slots around the true target (coordination.index), who holds each slot (N,), scratch for what the UGVs
-# sense (N, 4), their sensed neighbours (K, 6), the validity of received messages (N,) and their senders'
+# sense (N, 4), their sensed neighbours (N, 6), the validity of received messages (N,) and their senders'
 # distances (N,), who still works (N,), the target's way-points (K, 3) (none when it is fixed) and the
 # distance of each UGV to its nearest other one (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
@@ -146,7 +146,7 @@ def _next_nearest(d, ids, m, last_d, last_j):
     return bk
 
 
-@kernel
+@kernel(allocates=True)
 def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, rows, sensed, sgrid, near, valid, dist,
                    obstacles, p, out):
     """Agent i's observation at time t into out (D,): what its brain knows (mem: its memory record; pos,
@@ -277,7 +277,7 @@ def _potentials(tx, ty, pose, mem, c, alive, rows, slots, who, dist, slot_dist):
     return m, d_neigh
 
 
-@kernel
+@kernel(allocates=True)
 def observe_team(team, ex, p, seed, t_before, first, obs, rew, term, trunc):
     """Observations (N, D), rewards (N,) and per-agent terminated / truncated flags of a team after a step
     begun at t_before (first: just reset, rewards zero). The rewards (airground.env docs):

@@ -147,7 +147,7 @@ def received_slot(k, delay_steps, n_slots):
     return (k - delay_steps) % n_slots
 
 
-@kernel
+@kernel(uncounted=True)
 def _last_in_reach(apart, lo, hi, travel, i, j, reach):
     """The newest step s in (lo, hi) at which i and j may have been within reach, or lo: their distance then
     is at least apart + travel[i, s] + travel[j, s] (track_moves), which only shrinks the older s is, so the
@@ -165,7 +165,7 @@ def _last_in_reach(apart, lo, hi, travel, i, j, reach):
     return lo
 
 
-@kernel
+@kernel(uncounted=True)
 def _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter):
     """newest_arrived (below) where every message is in range: no range limit, or i == j (a range check can
     only fail on NaN, which it lets through). Called on its own for every link without a range limit, so
@@ -187,7 +187,7 @@ def _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss,
     return -1
 
 
-@kernel(_nrt=False)
+@kernel(uncounted=True)
 def newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps, loss, base, jitter, reach):
     """The step at which j sent the newest of its messages in the ring (ring_t: Ring.t; hist: the ring by
     sender, track_moves, which a range limit reads) that has reached receiver i by control step k, or -1. A
@@ -275,7 +275,7 @@ def senders_grid(k, ring_pos, moved, reach, everyone, grid):
                grid[3])
 
 
-@kernel
+@kernel(uncounted=True)
 def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, seed, dt, delay_steps, loss, base,
                   jitter, reach, grid, sparse, pos, phase, team, sent, rows):
     """Receiver i's inbox at control step k on per-link delivery (brain.inbox.Inbox columns pos, phase, team,

@@ -83,12 +83,13 @@ RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED, STALLED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
     int(Status.INTERRUPTED), int(Status.STALLED))
 UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
-SENSED_NEIGHBOURS = 64  # rows of the buffer a UGV's sensed neighbours go into (a larger crowd: a larger one)
+SENSED_NEIGHBOURS = 64  # rows of a deployed UGV's buffer of sensed neighbours (a larger crowd: a larger one)
 
 # The plants and the world around them: UGV poses (N, 3) and the commands applied (N, 2), the distance to the
 # nearest robot each sensed, failure times, who still talks, what the UGVs sense of each other (N, 4)
-# [x, y, vx, vy] and its grid, per-thread scratch for the sensed neighbours, the hosts' command overrides,
-# and the poses at the start of the stall window.
+# [x, y, vx, vy] and its grid, per-thread scratch for the sensed neighbours (a row per UGV, so that the
+# uncounted decision never makes an array: airground.jit), the hosts' command overrides, and the poses at the
+# start of the stall window.
 World = namedtuple("World", "pose u nearest fail_t talking sensed sgrid near override command snapshot")
 # The medium's state: the ring of sent status messages, the per-link scratch (network.links.LinkScratch: one
 # receiver's inbox per thread, only when links differ), the broadcast log and what each UGV last received of
@@ -197,7 +198,7 @@ def obstacle_clearance(pose, obstacles, c, st):
     return best < 0.0
 
 
-@kernel(inline="always")
+@kernel(inline="always", allocates=True)
 def _grid_of_positions(world, c):
     keys, order, meta, table = world.sgrid
     if c.grid_cell > 0.0:
@@ -208,13 +209,10 @@ def _grid_of_positions(world, c):
 @kernel(inline="always")
 def _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, override, command, near,
                       obstacles, c):
-    """UGV i senses the others (the world's sensor: every UGV within its sensing radius, in near, or in a
-    larger buffer for a crowd) and its brain decides; the command applied is the brain's unless a host
-    replaced it."""
+    """UGV i senses the others (the world's sensor: every UGV within its sensing radius, in near, which has
+    a row for every UGV) and its brain decides; the command applied is the brain's unless a host replaced
+    it."""
     m, near_d = gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, sgrid, near)
-    if m > near.shape[0]:
-        near = np.empty((m, 6))
-        gather(i, pose[i, 0], pose[i, 1], c.sense_radius, everyone, sgrid, near)
     nearest[i] = near_d
     sensed = Sensed(pose[i, 0], pose[i, 1], pose[i, 2], everyone[i, 2], everyone[i, 3], near, m, obstacles)
     u1, u2 = ugv_decide(t, mem[i], inbox, team, parked, sensed, c)
@@ -225,7 +223,7 @@ def _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nea
     u[i, 1] = u2
 
 
-@kernel
+@kernel(uncounted=True)
 def _decide_range(lo, hi, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, talking, override, command,
                   near, obstacles, c):
     """The working UGVs lo .. hi - 1 sense and decide from the same inbox. (One call for a range of UGVs: a
@@ -264,7 +262,7 @@ def decide_all(t, mem, inbox, team, parked, world, obstacles, cs):
                         cs)
 
 
-@kernel
+@kernel(uncounted=True)
 def _hear_and_decide(lo, hi, w, k, t, mem, rpos, rphase, rteam, rt, moved, hist, seed, dt, delay_steps, loss, base,
                      jitter, reach, senders, pos, phase, team_of, sent, valid, lgrid, lslots, lrows, pose, sensed,
                      sgrid, nearest, u, talking, override, command, near, obstacles, c):
@@ -372,7 +370,7 @@ def _decide_path(k, t, mem, medium, world, obstacles, cs, cl, cw):
     return decide
 
 
-@kernel
+@kernel(allocates=True)
 def formation_holds(t, mem, world, path, cw, st):
     """The world's verdict when every working UGV believes it is DONE: the true formation around where the
     target really is keeps what the spacing law promises (every UGV within verdict_radius of the circle,
@@ -578,7 +576,7 @@ class State:
             fail_t[sc.ugv_names.index(f.ugv)] = f.at
         pose = np.array(sc.ugv.poses, dtype=np.float64).reshape(n, 3)
         self.world = World(pose, np.zeros((n, 2)), np.full(n, np.inf), fail_t, np.ones(n, dtype=np.bool_),
-                           np.empty((n, 4)), empty_grid(n), np.empty((get_num_threads(), SENSED_NEIGHBOURS, 6)),
+                           np.empty((n, 4)), empty_grid(n), np.empty((get_num_threads(), max(n, 1), 6)),
                            np.zeros(n, dtype=np.bool_), np.zeros((n, 2)), pose.copy())
         n_bcast = int(math.ceil(sc.duration * sc.network.uav_rate_hz)) + 2
         workers = get_num_threads()

@@ -87,7 +87,7 @@ def rhs(x, w, p, out):
     out[11] = (Ixx - Iyy) / Izz * dphi * dtheta + U4 / Izz
 
 
-@kernel
+@kernel(allocates=True)
 def rk4_step(x, w, dt, p, work=None):
     """One classical Runge-Kutta step of eqs 7-8 with the rotor speeds w held over the step; in place.
     work: scratch (5, 12) for the four slopes and the stage state, which a caller that steps many times

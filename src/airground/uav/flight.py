@@ -12,7 +12,7 @@ from .params import QuadrotorParams, UAVGains, uav_record
 from .path import min_jerk_duration
 
 
-@kernel
+@kernel(allocates=True)
 def _fly(mem, x, path, n_steps, dt, p, log_x, log_w, log_ref, log_att):
     saturated = 0
     work = np.empty((5, 12))
