@@ -350,3 +350,34 @@ def test_a_velocity_along_the_tangent_of_the_safety_disc_does_not_approach():
     lean = 1e-6
     vx, vy = tx * math.cos(lean) + dx / d * math.sin(lean), ty * math.cos(lean) + dy / d * math.sin(lean)
     assert in_region(dx, dy, d, vx, vy, 1.0, 0.9, math.cos(math.pi / 4), 0.51)
+
+
+def test_the_distance_tests_by_squares_answer_as_hypot_does():
+    """index.surely_farther and surely_within never claim what math.hypot denies, and farther gives
+    hypot(dx, dy) > r itself, to the bit: on random offsets, on radii at the distance and one unit in the
+    last place either side of it, at zero, and for NaN, inf, and the tiny and huge values where the squares
+    under- or overflow (docs/design.md, "Engine")."""
+    import numba
+
+    from airground.coordination.index import farther, surely_farther, surely_within
+
+    # The hypot the kernels call (libm's, which may differ from Python's math.hypot in the last bit).
+    hypot = numba.njit(lambda dx, dy: math.hypot(dx, dy))
+    rng = np.random.default_rng(7)
+    cases = []
+    for dx, dy in rng.normal(0.0, 10.0, (3000, 2)):
+        d = hypot(dx, dy)
+        for r in (d, math.nextafter(d, 0.0), math.nextafter(d, math.inf), 0.5 * d, 2.0 * d, 0.0):
+            cases.append((dx, dy, r))
+    for v in (math.nan, math.inf, -math.inf, 1e-200, 1e200, 0.0):
+        for r in (1.0, 1e-160, 1e160, math.inf, 0.0):
+            cases += [(v, 1.0, r), (1.0, v, r), (v, v, r)]
+    for dx, dy, r in cases:
+        beyond = hypot(dx, dy) > r
+        assert farther(dx, dy, r) == beyond, (dx, dy, r)
+        assert not (surely_farther(dx, dy, r) and not beyond), (dx, dy, r)
+        assert not (surely_within(dx, dy, r) and beyond), (dx, dy, r)
+    # Away from the boundary they decide by themselves (else they would save nothing): every radius of half
+    # or twice the distance.
+    away = [(dx, dy, r) for k, (dx, dy, r) in enumerate(cases[:18000]) if k % 6 in (3, 4)]
+    assert len(away) == 6000 and all(surely_farther(dx, dy, r) or surely_within(dx, dy, r) for dx, dy, r in away)

@@ -9,7 +9,7 @@ from ..geometry import rotate
 from ..jit import kernel
 from ..strategies import CBF, NONE, ORCA, REGION, REGION_NEAREST
 from .halfplanes import halfplane_row, linear_program2, linear_program3
-from .index import fell_silent, in_region
+from .index import fell_silent, in_region, surely_farther
 from .obstacles import approaches, max_pieces, near_pieces, steer_around
 
 VELOCITY_NEIGHBOURS = 64  # ORCA and the barrier functions constrain the velocity for this many nearest
@@ -328,6 +328,8 @@ def brake(px, py, psi, u1, dt, near, m, d_safe):
     for k in range(m):
         qx = px + near[k, 0]
         qy = py + near[k, 1]
+        if surely_farther(qx - nx, qy - ny, d_safe):
+            continue
         d_next = math.hypot(qx - nx, qy - ny)
         if d_next < d_safe and d_next < near[k, 2]:
             return 0.0

@@ -32,6 +32,34 @@ def empty_grid(n):
     return np.zeros(n, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(5), np.full((cap, 3), -1, np.int64)
 
 
+# The relative margin of the squared-distance tests below: far above the rounding of dx * dx + dy * dy and
+# of r * r (a few units in the last place), far below any distance that matters.
+_SQUARE_MARGIN = 1e-12
+
+
+@kernel(inline="always")
+def surely_farther(dx, dy, r):
+    """Whether math.hypot(dx, dy) > r, where the squares alone make it certain (no square root, which the
+    walks of the grid pay for every robot they look at); False where they do not: within a relative 1e-12
+    of r, NaN, or r outside (1e-150, 1e150), where the caller computes the distance. A test `hypot > r`
+    behind it gives the same answers."""
+    return dx * dx + dy * dy > r * r * (1.0 + _SQUARE_MARGIN) and 1e-150 < r < 1e150
+
+
+@kernel(inline="always")
+def surely_within(dx, dy, r):
+    """Whether math.hypot(dx, dy) <= r, where the squares alone make it certain; False where they do not
+    (as surely_farther)."""
+    return dx * dx + dy * dy < r * r * (1.0 - _SQUARE_MARGIN) and 1e-150 < r < 1e150
+
+
+@kernel(inline="always")
+def farther(dx, dy, r):
+    """math.hypot(dx, dy) > r, the same answer to the bit, the squares deciding wherever they make it certain
+    (a test of range that needs no distance)."""
+    return not surely_within(dx, dy, r) and (surely_farther(dx, dy, r) or math.hypot(dx, dy) > r)
+
+
 @kernel
 def _cell(v, v0, h):
     c = math.floor((v - v0) / h)
@@ -500,6 +528,8 @@ def gather(i, px, py, radius, pos, grid, out):
                     continue
                 dx = pos[j, 0] - px
                 dy = pos[j, 1] - py
+                if surely_farther(dx, dy, radius):
+                    continue
                 d = math.hypot(dx, dy)
                 if d < radius:
                     nearest = min(nearest, d)

@@ -16,7 +16,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..coordination.index import build_grid, cell_members, cells_around, empty_grid, empty_slots, merge_sort
+from ..coordination.index import build_grid, cell_members, cells_around, empty_grid, empty_slots, farther, merge_sort
 from ..jit import kernel
 
 LINK_PARAMS = np.dtype([
@@ -147,6 +147,14 @@ def received_slot(k, delay_steps, n_slots):
     return (k - delay_steps) % n_slots
 
 
+@kernel(inline="always")
+def _apart(dx, dy):
+    """The distance of (dx, dy) for the bounds of _last_in_reach, whose margin covers its rounding: the square
+    root of the sum of squares, faster than math.hypot (which the tests of range use, where the last bit can
+    matter) and within a unit in the last place of it."""
+    return math.sqrt(dx * dx + dy * dy)
+
+
 @kernel(uncounted=True)
 def _last_in_reach(apart, lo, hi, travel, i, j, reach):
     """The newest step s in (lo, hi) at which i and j may have been within reach, or lo: their distance then
@@ -216,14 +224,16 @@ def newest_arrived(k, i, j, ring_t, hist, loss_hash, delay_hash, dt, delay_steps
     hpos, ht, travel = hist
     margin = 1e-9 * (1.0 + reach)  # for the rounding of the distances and the travel
     cur = k % n_slots
-    d = math.hypot(hpos[i, cur, 0] - hpos[j, cur, 0], hpos[i, cur, 1] - hpos[j, cur, 1])
+    d = _apart(hpos[i, cur, 0] - hpos[j, cur, 0], hpos[i, cur, 1] - hpos[j, cur, 1])
     s = _last_in_reach(d - travel[i, cur] - travel[j, cur] - margin, oldest, newest + 1, travel, i, j, reach)
     while s > oldest:
         slot = s % n_slots
         if ht[j, slot] == s * dt:  # else j sent nothing at step s
-            d = math.hypot(hpos[i, slot, 0] - hpos[j, slot, 0], hpos[i, slot, 1] - hpos[j, slot, 1])
-            if d > reach:
-                s = _last_in_reach(d - travel[i, slot] - travel[j, slot] - margin, oldest, s, travel, i, j, reach)
+            dx = hpos[i, slot, 0] - hpos[j, slot, 0]
+            dy = hpos[i, slot, 1] - hpos[j, slot, 1]
+            if farther(dx, dy, reach):
+                apart = _apart(dx, dy) - travel[i, slot] - travel[j, slot] - margin
+                s = _last_in_reach(apart, oldest, s, travel, i, j, reach)
                 continue
             delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
             if not (s * dt + delay > now) and not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
@@ -306,8 +316,10 @@ def receive_links(k, i, ring_pos, ring_phase, ring_team, ring_t, moved, hist, se
                 lo, hi = cell_members(table, ix, iy, meta, n)
                 for q in range(lo, hi):
                     j = order[q]
+                    dx = ring_pos[cur, j, 0] - px
+                    dy = ring_pos[cur, j, 1] - py
                     # (a NaN distance is not farther: such a sender is visited, as in the scan)
-                    if not math.hypot(ring_pos[cur, j, 0] - px, ring_pos[cur, j, 1] - py) > far:
+                    if not farther(dx, dy, far):
                         rows[m] = j
                         m += 1
         for q in range(int(meta[4]), n):  # the senders the grid does not hold: not at a finite position
