@@ -158,9 +158,9 @@ def profile(scenario, seconds):
                 rk4_step(x, mem[0].w, uav_dt, cu, work)
 
     @njit
-    def observe_only(teams, extras, p_arr, n, obs, rew, term, trunc):
+    def observe_only(teams, extras, p_arr, seed, n, obs, rew, term, trunc):
         for _ in range(n):
-            kernels.observe_team(teams[0], extras[0], p_arr[0], 0.0, False, obs, rew, term, trunc)
+            kernels.observe_team(teams[0], extras[0], p_arr[0], seed, 0.0, False, obs, rew, term, trunc)
 
     out = {}
     steps = 2000
@@ -191,10 +191,10 @@ def profile(scenario, seconds):
     obs, rew = np.zeros_like(run.obs), np.zeros(run.n)
     term, trunc = np.zeros(run.n, np.bool_), np.zeros(run.n, np.bool_)
     teams, extras = typed.List([run.teams[0]]), typed.List([run.extras[0]])
-    observe_only(teams, extras, run.params, 1, obs, rew, term, trunc)
+    observe_only(teams, extras, run.params, np.int64(run.state.seed), 1, obs, rew, term, trunc)
 
     def observe_part():
-        observe_only(teams, extras, run.params, steps, obs, rew, term, trunc)
+        observe_only(teams, extras, run.params, np.int64(run.state.seed), steps, obs, rew, term, trunc)
 
     calls, _, cpu = _timed(observe_part, seconds)
     out["observe_us"] = 1e6 * cpu / (calls * steps)
