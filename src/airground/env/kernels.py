@@ -146,7 +146,7 @@ def _next_nearest(d, ids, m, last_d, last_j):
     return bk
 
 
-@kernel(allocates=True)
+@kernel
 def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, rows, sensed, sgrid, near, valid, dist,
                    obstacles, p, out):
     """Agent i's observation at time t into out (D,): what its brain knows (mem: its memory record; pos,
@@ -205,10 +205,7 @@ def _observe_agent(i, t, t_decided, pose, u, mem, c, pos, phase, sent, rows, sen
         taken += 1
     q += p.k_msg * 5
     # Sensed robots, as the engine's sensor gives them to the brain (coordination.index.gather).
-    m, nearest = gather(i, x, y, c.sense_radius, sensed, sgrid, near)
-    if m > near.shape[0]:
-        near = np.empty((m, 6))
-        gather(i, x, y, c.sense_radius, sensed, sgrid, near)
+    m, nearest = gather(i, x, y, c.sense_radius, sensed, sgrid, near)  # (near has a row per UGV: Extras)
     taken = 0
     last_d = -1.0
     last_j = -1.0
