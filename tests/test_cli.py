@@ -397,9 +397,9 @@ def test_a_run_into_a_file_system_of_no_size_says_so(capsys):
     assert err.count("\n") == 1 and "/proc/x cannot be written: /proc is on a file system of no size" in err, err
 
 
-# The numpy functions that make an array (airground.jit.kernel's allocates).
+# The numpy functions and methods that make an array, or a view of one (airground.jit.kernel's allocates).
 _MAKERS = {"empty", "zeros", "ones", "full", "array", "arange", "empty_like", "zeros_like", "ones_like", "full_like",
-           "concatenate", "stack", "copy", "linspace", "where", "unique", "cumsum", "asarray"}
+           "concatenate", "stack", "copy", "linspace", "where", "unique", "cumsum", "asarray", "reshape", "ravel"}
 
 
 def _kernel_rule_breaks(package: Path) -> list[str]:
@@ -463,8 +463,43 @@ def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_p
 
     with pytest.raises(ValueError, match="cannot be uncounted"):
         kernel(allocates=True, uncounted=True)
-    # The per-UGV loops (docs/design.md, "Engine") are the uncounted ones.
-    assert [engine._decide_range.targetoptions["_nrt"], engine._hear_and_decide.targetoptions["_nrt"]] == [False, False]
+    # The engine's loop and the per-UGV loops (docs/design.md, "Engine") are the uncounted ones.
+    assert [engine.run_steps.targetoptions["_nrt"], engine._decide_range.targetoptions["_nrt"],
+            engine._hear_and_decide.targetoptions["_nrt"]] == [False, False, False]
+
+
+def test_the_uncounted_kernels_neither_leak_nor_free_what_is_in_use():
+    """Runs of every way to decide (one shared inbox, per-link inboxes, serial and parallel, with obstacles)
+    and the learning environment's steps, counted by numba's allocation statistics: after the first round,
+    every further round frees what it made, and nothing is freed twice (which would also crash the process).
+    An uncounted kernel given an array by a counted one, or handing one back, breaks this
+    (airground.jit.kernel)."""
+    code = """
+import gc, json
+from numba.core.runtime import rtsys
+from airground import load_scenario, simulate
+from airground.env import parallel_env
+from airground.swarm import swarm_scenario
+def outstanding():
+    gc.collect()
+    s = rtsys.get_allocation_stats()
+    return [s.alloc - s.free, s.mi_alloc - s.mi_free]
+env = parallel_env("lossy-links")
+seen = []
+for r in range(3):
+    for name in ("paper-3", "lossy-links", "obstacles", "failure"):
+        simulate(load_scenario(name).replace(duration=3.0))
+    simulate(swarm_scenario(300).replace(duration=1.0))
+    env.reset(seed=r)
+    for _ in range(20):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    seen.append(outstanding())
+print(json.dumps(seen))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "NUMBA_NRT_STATS": "1"})
+    seen = json.loads(out.stdout.strip().splitlines()[-1])
+    assert seen[1] == seen[0] and seen[2] == seen[0], seen
 
 
 def test_a_first_run_compiles_only_its_own_way_to_decide():

@@ -84,15 +84,16 @@ def kernel(fn=None, *, allocates=False, uncounted=False, **options):
     gives inf or NaN, which the engine reports as a diverged run, instead of raising in a compiled loop).
 
     uncounted: compiled without numba's reference counting, and so is every kernel it calls that is not
-    marked allocates (a callee inherits the setting). For the loops that run for every UGV at every step,
-    where counting the references of the arrays each call is passed (every member of a tuple of arrays)
-    cost more than the work itself: half of a swarm's step (docs/design.md, "Engine"). Such a kernel must
-    make no array, nor may any kernel it calls unless that one is marked allocates; and none of them may
-    return an array, since a counted caller of the same compiled callee would release a reference it was
-    never given (a tuple of arrays rebuilt and returned, tried for the learning environment's observations,
-    freed arrays still in use).
-    allocates: the kernel makes arrays (np.empty, np.zeros, ...), so it keeps the counting even when an
-    uncounted kernel calls it; every kernel that makes one says so (tests/test_cli.py reads the source)."""
+    marked allocates (a callee inherits the setting). For the engine's loop (run_steps) and the loops that
+    run for every UGV at every step, where counting the references of the arrays each call is passed (every
+    member of a tuple of arrays) cost more than the work itself: half of a swarm's step (docs/design.md,
+    "Engine"). Such a kernel must make no array, nor may any kernel it calls unless that one is marked
+    allocates; and none of them may return an array, since a counted caller of the same compiled callee
+    would release a reference it was never given (a tuple of arrays rebuilt and returned, tried for the
+    learning environment's observations, freed arrays still in use).
+    allocates: the kernel makes arrays (np.empty, np.zeros, ...), views of them (a.reshape) or returns
+    arrays, so it keeps the counting even when an uncounted kernel calls it; every kernel that makes one
+    says so (tests/test_cli.py reads the source)."""
     import numba
 
     if allocates and uncounted:

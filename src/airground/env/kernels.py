@@ -99,7 +99,7 @@ def _frame(dx, dy, c, s):
     return c * dx + s * dy, -s * dx + c * dy
 
 
-@kernel
+@kernel(allocates=True)
 def _received(medium, per_link, cl, k, i):
     """What UGV i received at its last decision (control step k - 1): the newest status message of each
     sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none). Per-link: made again from the ring,
@@ -424,7 +424,7 @@ def command(world, u):
             world.command[i, 1] = u[i, 1]
 
 
-@kernel
+@kernel(allocates=True)
 def _with_seed(m, seed):
     """The medium m with another seed for its link draws (the same arrays)."""
     return Medium(m.ring, m.links, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard,

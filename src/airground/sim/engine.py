@@ -198,7 +198,7 @@ def obstacle_clearance(pose, obstacles, c, st):
     return best < 0.0
 
 
-@kernel(inline="always", allocates=True)
+@kernel(allocates=True)
 def _grid_of_positions(world, c):
     keys, order, meta, table = world.sgrid
     if c.grid_cell > 0.0:
@@ -443,7 +443,7 @@ def finish(st, mem, uav, world, logs, grid, cw):
     _log_uav(st, st.t_end, uav.x, uav.mem[0], logs)
 
 
-@kernel
+@kernel(uncounted=True)
 def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacles):
     """Advance the mission from step st.k to k_end (exclusive), until it stops, or until the log buffers are
     full; in place. cs (an array of one), cu, cl, cw: the UGV, UAV, link and world parameter records

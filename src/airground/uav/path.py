@@ -33,7 +33,7 @@ def target_at(t, waypoints):
     return waypoints[k - 1, 1] + vx * (t - t0), waypoints[k - 1, 2] + vy * (t - t0), vx, vy
 
 
-@kernel
+@kernel(allocates=True)
 def waypoints(path):
     """The target's way-points (K, 3) = [t, x, y] of a packed path (min_jerk); K = 0 for a fixed target."""
     n_wp = int(path[8])
