@@ -490,6 +490,7 @@ for r in range(3):
     for name in ("paper-3", "lossy-links", "obstacles", "failure"):
         simulate(load_scenario(name).replace(duration=3.0))
     simulate(swarm_scenario(300).replace(duration=1.0))
+    simulate(swarm_scenario(300).replace(duration=1.0, **{"network.loss": 0.1}))
     env.reset(seed=r)
     for _ in range(20):
         env.step({a: env.action_space(a).sample() for a in env.agents})
