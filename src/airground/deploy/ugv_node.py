@@ -20,7 +20,7 @@ from ..brain.records import KIND_STATUS, STATUS, new_record
 from ..brain.ugv import Sensed, ugv_fail, ugv_step
 from ..network.links import UAV_SENDER
 from ..sim.build import link_params, pack_obstacles, ring_steps, ugv_params
-from ..sim.engine import SENSED_NEIGHBOURS, new_memories
+from ..sim.engine import new_memories
 from . import wire
 from .medium import Receiver
 from .net import Node, Stopped, install_stop_signals
@@ -32,7 +32,7 @@ def warm_up(sc) -> None:
     """Load (or compile) the brain's kernels for the argument types a node calls them with."""
     n = sc.n_ugv
     mem = new_memories(sc.ugv.poses)
-    near = np.zeros((SENSED_NEIGHBOURS, 6))
+    near = np.zeros((wire.SENSED_NEIGHBOURS, 6))
     p = sc.ugv.poses[0]
     s = Sensed(np.float64(p[0]), np.float64(p[1]), np.float64(p[2]), np.float64(0.0), np.float64(0.0), near, 0,
                pack_obstacles(sc))
@@ -74,7 +74,7 @@ def _loop(node: Node, sc, i: int, n: int, seed: int, lockstep: bool, log) -> int
     rx = Receiver(i, n, cl, seed, ring_steps(sc), np.array(sc.network.outages, dtype=np.float64).reshape(-1, 2),
                   1.0 / sc.network.uav_rate_hz)
     delay = int(cl["ugv_delay_steps"])
-    near = np.zeros((SENSED_NEIGHBOURS, 6))
+    near = np.zeros((wire.SENSED_NEIGHBOURS, 6))
     status_key, cmd_key = keys.status(name), keys.cmd(name)
     masks: dict[int, np.ndarray] = {}
     suspects: set[int] = set()

@@ -52,6 +52,8 @@ STOP = np.dtype([("t", "<f8"), ("status", "<i8")])
 _FIXED = {KIND_BROADCAST: BROADCAST, KIND_STATUS: STATUS, KIND_SENSED: SENSED, KIND_UGV_COMMAND: UGV_COMMAND,
           KIND_UAV_STATE: UAV_STATE, KIND_UAV_COMMAND: UAV_COMMAND, KIND_STOP: STOP}
 ROW = np.dtype(("<f8", (6,)))
+# Rows of a deployed node's buffer of the sensed neighbours (ROW each; a larger crowd: a larger buffer).
+SENSED_NEIGHBOURS = 64
 # The same layouts for struct, to pack the messages that go out at every step without building a record.
 _SENSED = struct.Struct("<dqdddddqqqq")
 _UGV_COMMAND = struct.Struct("<dqddqq")

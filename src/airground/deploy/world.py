@@ -73,7 +73,7 @@ class World:
         self.st = s.st[0]
         self.n = sc.n_ugv
         self.dt, self.uav_dt, self.n_sub = float(s.cw["dt"]), float(s.cw["uav_dt"]), int(s.cw["n_sub"])
-        self.near = np.empty((engine.SENSED_NEIGHBOURS, 6))
+        self.near = np.empty((wire.SENSED_NEIGHBOURS, 6))
         self.cmds = [None] * self.n  # newest UGV_COMMAND of each UGV
         self.cmd_arrival = np.full(self.n, -math.inf)  # wall time of each UGV's newest command
         self.uav_reply = None

@@ -83,7 +83,6 @@ RUNNING, DONE_, TIMEOUT, COLLISION, DIVERGED, INTERRUPTED, STALLED = (
     int(Status.RUNNING), int(Status.DONE), int(Status.TIMEOUT), int(Status.COLLISION), int(Status.DIVERGED),
     int(Status.INTERRUPTED), int(Status.STALLED))
 UAV_LOG_COLUMNS = 1 + 12 + 4 + 3 + 3  # t, state, rotor speeds, position reference, attitude reference
-SENSED_NEIGHBOURS = 64  # rows of a deployed UGV's buffer of sensed neighbours (a larger crowd: a larger one)
 
 # The plants and the world around them: UGV poses (N, 3) and the commands applied (N, 2), the distance to the
 # nearest robot each sensed, failure times, who still talks, what the UGVs sense of each other (N, 4)
