@@ -68,7 +68,7 @@ def parse_args(argv=None):
 
 def kernel_cache_dir_now() -> str:
     """The numba cache folder a fresh process would use now (it is named by a hash of the source)."""
-    code = "import airground, numba; print(numba.config.CACHE_DIR)"
+    code = "import airground.jit, numba; print(numba.config.CACHE_DIR)"  # (the package itself loads lazily)
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.strip()
 
 
@@ -147,8 +147,7 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     import numba
 
-    import airground  # noqa: F401  (configures numba's cache folder)
-    from airground.jit import cache_is_warm
+    from airground.jit import cache_is_warm  # (importing airground.jit configures numba's cache folder)
 
     versions = {d: version(d) for d in DISTRIBUTIONS}
     cache_dir = numba.config.CACHE_DIR

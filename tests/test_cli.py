@@ -17,6 +17,7 @@ from airground import load_scenario, simulate
 from airground.cli import COMPILING, _compile_notice, main
 from airground.report import progress as progress_mod
 from airground.report.progress import RunProgress, progress_bar
+from helpers import repo_module
 
 
 class Terminal(io.StringIO):
@@ -121,6 +122,17 @@ def test_no_compile_notice_from_a_warm_cache(tmp_path):
                             str(tmp_path / str(k))], capture_output=True, text=True)
         assert p.returncode == 0, p.stderr
     assert COMPILING not in p.stderr
+
+
+def test_the_benchmarks_see_the_cache_folder_a_fresh_process_uses():
+    """bench/run.py warns that its numbers may include a compile when the source changed during the run, by
+    the cache folder a fresh process would use; with the package's names loading lazily, that process named
+    no folder at all, and every run warned."""
+    import numba
+
+    import airground.jit  # noqa: F401  (configures the folder of this process)
+
+    assert numba.config.CACHE_DIR and repo_module("bench", "run").kernel_cache_dir_now() == numba.config.CACHE_DIR
 
 
 def test_cache_is_warm_sees_another_checkout_and_an_edit(tmp_path, monkeypatch):
