@@ -8,7 +8,8 @@ Parts (all by default):
             command is held, never waited for), for N = 3, 5, 8, ...: a team holds real time when at least
             99 % of the UGV commands are applied in the step they were computed for and the world's clock
             slipped by less than 1 % of the run (it slips when it falls 20 ms behind); also how late the
-            world's steps were (p99) and the CPU of every node during the run (% of one core)
+            world's steps were (p99) and the CPU of every node during the run (% of one core);
+            one untimed launch of the first team comes first
   lockstep  `airground launch paper-3 --clock lockstep` over its first 20 s: control steps per second
 
 Writes bench/results-deploy.json (git-ignored; --only updates the parts it runs). Needs the extra 'deploy'.
@@ -134,6 +135,11 @@ def _cpu(report: dict) -> dict:
 def part_team(ns, duration: float, work: Path) -> dict:
     from airground.swarm import swarm_scenario
 
+    # One untimed launch first, as the peers get one untimed step: the first launch of a run missed real time
+    # where the same team launched again held it (2026-12-24: 3 UGVs, 94.5 % and then 99.9 % on time).
+    warm = work / "warm-up.toml"
+    warm.write_text(tomli_w.dumps(swarm_scenario(ns[0], seed=0, duration=2.0).replace(name="warm-up").to_dict()))
+    _launch(warm, work / "warm-up", "--clock", "wall", "--speed", "1", "--patience", "0")
     rows = []
     for n in ns:
         sc = swarm_scenario(n, seed=0, duration=duration).replace(name=f"swarm-{n}")
