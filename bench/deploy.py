@@ -132,21 +132,24 @@ def _cpu(report: dict) -> dict:
             "ugv_pct_mean": float(np.mean(ugvs)) if ugvs else None, "ugv_pct_max": max(ugvs) if ugvs else None}
 
 
-def part_team(ns, duration: float, work: Path) -> dict:
+def _team_launch(n: int, duration: float, work: Path, name: str) -> dict:
+    """`airground launch` of swarm_scenario(n) for duration simulated seconds, wall clock at 1x with
+    --patience 0 (the team part's setting): its deploy.json."""
     from airground.swarm import swarm_scenario
 
+    path = work / f"{name}.toml"
+    path.write_text(tomli_w.dumps(swarm_scenario(n, seed=0, duration=duration).replace(name=name).to_dict()))
+    return _launch(path, work / name, "--clock", "wall", "--speed", "1", "--patience", "0")
+
+
+def part_team(ns, duration: float, work: Path) -> dict:
     # One untimed launch first, as the peers get one untimed step: the first launch of a run missed real time
     # where the same team launched again held it (2026-12-24: 3 UGVs, 94.5 % and then 99.9 % on time).
-    warm = work / "warm-up.toml"
-    warm.write_text(tomli_w.dumps(swarm_scenario(ns[0], seed=0, duration=2.0).replace(name="warm-up").to_dict()))
-    _launch(warm, work / "warm-up", "--clock", "wall", "--speed", "1", "--patience", "0")
+    _team_launch(ns[0], 2.0, work, "warm-up")
     rows = []
     for n in ns:
-        sc = swarm_scenario(n, seed=0, duration=duration).replace(name=f"swarm-{n}")
-        path = work / f"swarm-{n}.toml"
-        path.write_text(tomli_w.dumps(sc.to_dict()))
         print(f"team: {n} UGVs, {duration:g} s at 1x (load {load_average():.1f}) ...", flush=True)
-        rep = _launch(path, work / f"team-{n}", "--clock", "wall", "--speed", "1", "--patience", "0")
+        rep = _team_launch(n, duration, work, f"swarm-{n}")
         lateness = rep["step_lateness"]["p99_ms"] if rep["step_lateness"] else None
         on_time = rep["commands_on_time_pct"]
         holds = on_time is not None and on_time >= 99.0 and rep["clock_slipped_s"] < 0.01 * duration
