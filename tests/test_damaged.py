@@ -3,6 +3,7 @@ file and what is wrong, exit 2, never a traceback; exit 1 stays "a rule is broke
 from the logs what summary.json says."""
 
 import json
+import math
 import shutil
 
 import numpy as np
@@ -269,6 +270,28 @@ def test_contact_in_the_logs_fails_the_check(run, capsys):
     code, captured = run_cli(["check", str(run)], capsys)
     assert code == 1
     assert "FAIL  collisions" in captured.out and "collisions 0 but two UGVs are 0.000 m apart" in captured.out
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 65, 90])  # many rows at a time up to 64 UGVs, a k-d tree per row beyond
+def test_check_measures_every_pair_in_every_row(n):
+    """check's closest approach and near misses (check.separations) are the distances of every pair of UGVs
+    in every row listed, by brute force; the rows not listed (not finite) are skipped."""
+    from airground.check import separations
+
+    rng = np.random.default_rng(n)
+    poses = rng.uniform(-3.0, 3.0, (40, n, 3)) * np.sqrt(n)
+    poses[7, 0, 0] = np.nan
+    rows = np.array([k for k in range(40) if k != 7])
+    threshold = 0.8
+    closest, n_near, pairs = separations(poses, rows, threshold)
+    want_closest, want_near, want_pairs = [], 0, set()
+    for k in rows:
+        d = [(math.dist(poses[k, i, :2], poses[k, j, :2]), i, j) for i in range(n) for j in range(i + 1, n)]
+        want_closest.append(min((x for x, _, _ in d), default=math.inf))
+        want_near += sum(x <= threshold for x, _, _ in d)
+        want_pairs |= {(i, j) for x, i, j in d if x <= threshold}
+    assert np.allclose(closest, want_closest, rtol=1e-12, atol=0.0) and n_near == want_near and pairs == want_pairs
+    assert (n < 5 or want_near > 0) and np.array_equal(separations(poses, rows)[0], closest)
 
 
 def _poison_r2(monkeypatch):

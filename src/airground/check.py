@@ -49,6 +49,44 @@ def finite_rows(r) -> np.ndarray:
     return np.all(np.isfinite(r.ugv_pose), axis=(1, 2))
 
 
+PAIRS_AT_ONCE = 2**22  # UGV pairs whose distances separations computes in one array (about 100 MB of scratch)
+
+
+def separations(poses, rows, threshold: float | None = None):
+    """The distances between the UGVs in the logged rows of poses (K, N, 3) listed in rows: the closest two
+    in each of them (inf for fewer than two UGVs) and, with threshold, how many (row, pair) samples are within
+    it and the pairs (i, j), i < j, that ever are. Small teams, whose rows are many, go many rows at a time;
+    big teams one row at a time through a k-d tree."""
+    n = poses.shape[1]
+    closest = np.full(len(rows), np.inf)
+    n_near, pairs = 0, set()
+    if n < 2:
+        return closest, n_near, pairs
+    if n <= 64:
+        a, b = np.triu_indices(n, 1)
+        per = max(1, PAIRS_AT_ONCE // len(a))
+        for q0 in range(0, len(rows), per):
+            xy = poses[rows[q0:q0 + per]]
+            dx = xy[:, a, 0] - xy[:, b, 0]
+            dy = xy[:, a, 1] - xy[:, b, 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            closest[q0:q0 + per] = d.min(axis=1)
+            if threshold is not None:
+                near = d <= threshold
+                n_near += int(near.sum())
+                pairs.update((int(a[q]), int(b[q])) for q in np.flatnonzero(near.any(axis=0)))
+        return closest, n_near, pairs
+    for q, k in enumerate(rows):
+        tree = cKDTree(poses[k, :, :2])
+        d, _ = tree.query(poses[k, :, :2], k=2)
+        closest[q] = float(d[:, 1].min())
+        if threshold is not None:
+            near = tree.query_pairs(threshold)
+            n_near += len(near)
+            pairs.update(near)
+    return closest, n_near, pairs
+
+
 def disagreements(r, written: dict) -> list[str]:
     """What summary.json says that the logs contradict: the end time, the status (what the final logged state
     shows for done, timeout, collision, diverged, interrupted), the collisions and the closest approach, and
@@ -68,13 +106,9 @@ def disagreements(r, written: dict) -> list[str]:
     finite = bool(np.isfinite(final).all() and np.isfinite(r.uav_x[-1]).all())
     contact = 2 * sc.ugv.radius
     ok = finite_rows(r)
-    closest = math.inf
-    final_closest = math.inf
-    for k in np.flatnonzero(ok):
-        d, _ = cKDTree(r.ugv_pose[k, :, :2]).query(r.ugv_pose[k, :, :2], k=2)
-        closest = min(closest, float(d[:, 1].min()))
-        if k == len(ok) - 1:
-            final_closest = float(d[:, 1].min())
+    per_row = separations(r.ugv_pose, np.flatnonzero(ok))[0]
+    closest = float(per_row.min(initial=math.inf))
+    final_closest = float(per_row[-1]) if ok[-1] else math.inf
     touching = final_closest < contact or bool(finite and sc.obstacles and min(
         float(o.distance(final[:, :2]).min()) for o in sc.obstacles) < sc.ugv.radius)
     if status == "done":
@@ -171,17 +205,8 @@ def check_run(run_dir, near_miss: float | None = None, max_saturation_s: float =
 
     contact = 2 * sc.ugv.radius
     threshold = contact + 0.05 if near_miss is None else near_miss
-    pairs = set()
-    n_near = 0
-    closest = np.inf
-    for k in np.flatnonzero(ok):
-        poses = r.ugv_pose[k]
-        tree = cKDTree(poses[:, :2])
-        d, _ = tree.query(poses[:, :2], k=2)
-        closest = min(closest, float(d[:, 1].min()))
-        near = tree.query_pairs(threshold)
-        n_near += len(near)
-        pairs.update(near)
+    per_row, n_near, pairs = separations(r.ugv_pose, np.flatnonzero(ok), threshold)
+    closest = float(per_row.min(initial=math.inf))
     if math.isfinite(r.min_separation):
         closest = min(closest, r.min_separation)
     rep.rules.append(Rule("collisions", r.collisions == 0 and closest >= contact,

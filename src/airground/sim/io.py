@@ -17,6 +17,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from ..brain.records import PHASE_NAMES
@@ -369,10 +370,6 @@ def json_safe(v):
     return v
 
 
-def _f(v) -> str:
-    return repr(float(v))
-
-
 CHUNK_ROWS = 20_000  # CSV rows built at a time: the save's memory does not grow with the run
 
 
@@ -389,30 +386,36 @@ def save_files(result: SimResult, out: Path, progress=None) -> Path:
     n = result.n_ugv
     report = (lambda name: None) if progress is None else (lambda name: lambda f: progress(name, f))
 
+    # Rows as Python floats (tolist), which the csv module writes as repr does: the shortest text that reads
+    # back as the same float.
     def ugv_rows():
         t_all = result.ugv_t
         for k0, k1 in _chunks(len(t_all), n):
-            yield k1 / max(len(t_all), 1), [
-                [_f(t_all[k]), names[i], *map(_f, result.ugv_pose[k, i]), *map(_f, result.ugv_u[k, i]),
-                 PHASE_NAMES[result.ugv_phase[k, i]]] for k in range(k0, k1) for i in range(n)]
+            t = np.repeat(t_all[k0:k1], n).tolist()
+            pose = result.ugv_pose[k0:k1].reshape(-1, 3).tolist()
+            u = result.ugv_u[k0:k1].reshape(-1, 2).tolist()
+            phase = [PHASE_NAMES[p] for p in result.ugv_phase[k0:k1].ravel().tolist()]
+            yield k1 / max(len(t_all), 1), [[tk, name, *x, *v, ph] for tk, name, x, v, ph in
+                                            zip(t, names * (k1 - k0), pose, u, phase)]
 
     def uav_rows():
         t_all = result.uav_t
         for k0, k1 in _chunks(len(t_all), 1):
-            yield k1 / max(len(t_all), 1), [
-                [_f(t_all[k]), *map(_f, result.uav_x[k]), *map(_f, result.uav_w[k]), *map(_f, result.uav_ref[k])]
-                for k in range(k0, k1)]
+            yield k1 / max(len(t_all), 1), np.column_stack(
+                [t_all[k0:k1], result.uav_x[k0:k1], result.uav_w[k0:k1], result.uav_ref[k0:k1]]).tolist()
 
     def tracking_rows():
         t_all = result.ugv_t
         for k0, k1 in _chunks(len(t_all), n):
-            yield k1 / max(len(t_all), 1), [list(map(_f, row)) for row in tracking(result, slice(k0, k1))]
+            yield k1 / max(len(t_all), 1), tracking(result, slice(k0, k1)).tolist()
 
     def broadcast_rows():
         b = result.broadcasts
         for k0, k1 in _chunks(len(b), 1):
-            yield k1 / len(b), [[_f(r[0]), _f(r[1]), _f(r[2]), _f(r[3]), int(r[4]), *map(_f, r[5:9])]
-                                for r in b[k0:k1]]
+            rows = b[k0:k1].tolist()
+            for row in rows:
+                row[4] = int(row[4])
+            yield k1 / len(b), rows
         if not len(b):
             yield 1.0, []
 
@@ -573,7 +576,6 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
     One sentence for a missing file, a wrong header, a line with the wrong number of fields, a value that is
     not a number or not one of those allowed. A row per line (airground writes no quoted line breaks), so
     the arrays are sized from the line count."""
-    import numpy as np
 
     coded = coded or {}
     width = len(columns)
@@ -663,8 +665,6 @@ def load_result(run_dir) -> SimResult:
     and what is wrong (what it can read but disagrees with itself, airground check reports)."""
     import tomllib
 
-    import numpy as np
-
     from ..scenario import ScenarioError, scenario_from_dict
 
     d = Path(run_dir)
@@ -743,7 +743,6 @@ def load_result(run_dir) -> SimResult:
 
 def _check_times(path: Path, t, line_of) -> None:
     """Logged times: finite, from 0 on, increasing."""
-    import numpy as np
 
     bad = np.flatnonzero(~np.isfinite(t) | (t < 0))
     if len(bad):
@@ -762,7 +761,6 @@ def drawable(result: SimResult, run_dir=None) -> SimResult:
     run itself when all of it can be; DamagedRunError when nothing can."""
     import dataclasses
 
-    import numpy as np
 
     def finite(a, axis):  # chunk by chunk: a long run's logs are memory maps (SimResult.release)
         per = max(1, CHUNK_ROWS // max(a[0].size if len(a) else 1, 1))
