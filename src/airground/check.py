@@ -49,7 +49,7 @@ def finite_rows(r) -> np.ndarray:
     return np.all(np.isfinite(r.ugv_pose), axis=(1, 2))
 
 
-PAIRS_AT_ONCE = 2**22  # UGV pairs whose distances separations computes in one array (about 100 MB of scratch)
+PAIRS_AT_ONCE = 2**20  # UGV pairs whose distances separations computes at once (a few arrays of 8 MB)
 
 
 def separations(poses, rows, threshold: float | None = None):
