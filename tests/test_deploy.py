@@ -332,17 +332,24 @@ def test_lockstep_lossy_links_and_a_failure_are_byte_identical_to_airground_run(
 # Wall clock.
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper-3", "paper-5"])
-def test_wall_clock_ends_done_within_the_in_process_bounds(tmp_path, name):
-    r = launch(name, tmp_path / "deployed", "--clock", "wall", "--speed", "2")
+@pytest.mark.parametrize("name, spacing", [("paper-5", "paper"), ("paper-3", "even")])
+def test_wall_clock_ends_done_within_the_in_process_bounds(tmp_path, name, spacing):
+    """Both laws on the wall clock, at twice real time: the paper's on its 5-UGV run, within the paper's
+    errors, and the even law from paper-3's start, within its own (0.1 % spacing, 0.5 degree; done at 15 s,
+    where the paper's law takes 104 s)."""
+    path = scenario_file(tmp_path, name, **{"formation.spacing": spacing, "name": f"{name}-{spacing}"})
+    r = launch(path, tmp_path / "deployed", "--clock", "wall", "--speed", "2")
     assert r.returncode == 0, r.stderr + r.stdout
     s = json.loads((tmp_path / "deployed" / "summary.json").read_text())
     assert s["status"] == "done"
     assert s["collisions"] == 0 and s["min_separation"] > 2 * load_scenario(name).ugv.radius
     assert all(d["error_pct"] <= 0.5 for d in s["distance_to_target"])
-    assert s["max_neighbour_error_pct"] <= PAPER_MAX[name]
-    assert s["mean_neighbour_error_pct"] <= PAPER_MEAN[name]
-    assert s["max_heading_error_deg"] <= 1.0
+    if spacing == "paper":
+        assert s["max_neighbour_error_pct"] <= PAPER_MAX[name]
+        assert s["mean_neighbour_error_pct"] <= PAPER_MEAN[name]
+        assert s["max_heading_error_deg"] <= 1.0
+    else:
+        assert s["max_neighbour_error_pct"] <= 0.1 and s["max_heading_error_deg"] <= 0.5
     assert s["uav_final_error"] <= 0.05
     report = json.loads((tmp_path / "deployed" / "deploy.json").read_text())
     assert report["clock"] == "wall" and report["speed"] == 2.0 and report["detected_failures"] == []
