@@ -334,9 +334,9 @@ def test_lockstep_lossy_links_and_a_failure_are_byte_identical_to_airground_run(
 @pytest.mark.slow
 @pytest.mark.parametrize("name, spacing", [("paper-5", "paper"), ("paper-3", "even")])
 def test_wall_clock_ends_done_within_the_in_process_bounds(tmp_path, name, spacing):
-    """Both laws on the wall clock, at twice real time: the paper's on its 5-UGV run, within the paper's
-    errors, and the even law from paper-3's start, within its own (0.1 % spacing, 0.5 degree; done at 15 s,
-    where the paper's law takes 104 s)."""
+    """Both laws on the wall clock at --speed 2 (which this machine holds at 1.2x to 1.6x): the paper's on its
+    5-UGV run, within the paper's errors, and the even law from paper-3's start, within its own (0.1 %
+    spacing, 0.5 degree; done at 15 s, where the paper's law takes 104 s)."""
     path = scenario_file(tmp_path, name, **{"formation.spacing": spacing, "name": f"{name}-{spacing}"})
     r = launch(path, tmp_path / "deployed", "--clock", "wall", "--speed", "2")
     assert r.returncode == 0, r.stderr + r.stdout

@@ -576,7 +576,6 @@ def _read_csv(path: Path, columns: list, coded: dict | None = None, min_rows: in
     One sentence for a missing file, a wrong header, a line with the wrong number of fields, a value that is
     not a number or not one of those allowed. A row per line (airground writes no quoted line breaks), so
     the arrays are sized from the line count."""
-
     coded = coded or {}
     width = len(columns)
     numeric = [j for j, c in enumerate(columns) if c not in coded]
@@ -743,7 +742,6 @@ def load_result(run_dir) -> SimResult:
 
 def _check_times(path: Path, t, line_of) -> None:
     """Logged times: finite, from 0 on, increasing."""
-
     bad = np.flatnonzero(~np.isfinite(t) | (t < 0))
     if len(bad):
         k = int(bad[0])
@@ -760,7 +758,6 @@ def drawable(result: SimResult, run_dir=None) -> SimResult:
     state are finite and within DRAWABLE (a diverged run ends in NaN or infinities), with t_end there. The
     run itself when all of it can be; DamagedRunError when nothing can."""
     import dataclasses
-
 
     def finite(a, axis):  # chunk by chunk: a long run's logs are memory maps (SimResult.release)
         per = max(1, CHUNK_ROWS // max(a[0].size if len(a) else 1, 1))
