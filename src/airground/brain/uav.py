@@ -14,7 +14,7 @@ import math
 
 from ..jit import kernel
 from ..uav.control import control
-from ..uav.path import min_jerk, target_at, waypoints
+from ..uav.path import has_waypoints, min_jerk, target_at, waypoints
 
 
 @kernel(inline="always")
@@ -25,9 +25,8 @@ def uav_mission(t, mem, x, path, p, out):
     flag and where the target it found is now (the ground point its reference path ends over, for a fixed
     target). Returns True when it wrote a broadcast into out[0]."""
     gx, gy, gvx, gvy = p.target_x, p.target_y, 0.0, 0.0
-    wp = waypoints(path)
-    if wp.shape[0] > 0:
-        gx, gy, gvx, gvy = target_at(t, wp)
+    if has_waypoints(path):
+        gx, gy, gvx, gvy = target_at(t, waypoints(path))
     if not mem.on_target:
         if (math.hypot(x[0] - gx, x[1] - gy) < p.on_target_tol
                 and math.sqrt((x[6] - gvx) ** 2 + (x[7] - gvy) ** 2 + x[8] ** 2) < p.on_target_speed):

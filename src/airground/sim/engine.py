@@ -51,7 +51,7 @@ from ..network.links import (
 )
 from ..scenario import Scenario, ScenarioError, check_seed, load_scenario
 from ..strategies import EVEN, PAPER
-from ..uav.dynamics import rk4_step
+from ..uav.dynamics import rk4
 from ..uav.path import target_at, waypoints
 from ..ugv.kinematics import unicycle_step
 from ..values import is_integer, is_number
@@ -497,7 +497,7 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
             st.sat_steps += uav_control(tu, uav.mem[0], uav.x, uav.path, cu) > 0
             if sub == 0 and k % logs.uav_every == 0:
                 _log_uav(st, t, uav.x, uav.mem[0], logs)
-            rk4_step(uav.x, uav.mem[0].w, uav_dt, cu, uav.work)
+            rk4(uav.x, uav.mem[0].w, uav_dt, cu, uav.work)
         end_step(all_done, st, mem, uav, world, cw, obstacles)
         k = st.k
     if st.status != RUNNING:

@@ -94,6 +94,14 @@ def rk4_step(x, w, dt, p, work=None):
     passes to save their allocation each step (about half of the step's time); the numbers are the same."""
     if work is None:
         work = np.empty((5, 12))
+    rk4(x, w, dt, p, work)
+
+
+@kernel(uncounted=True)
+def rk4(x, w, dt, p, work):
+    """rk4_step with its scratch work (5, 12) given: what a loop calls at every UAV step. (Uncounted: a counted
+    kernel counts a reference to every array it is passed and every row of work it takes, some forty atomic
+    counts a step, more than the arithmetic.)"""
     k1 = work[0]
     k2 = work[1]
     k3 = work[2]

@@ -7,7 +7,7 @@ import numpy as np
 from ..brain.records import UAV_MEMORY
 from ..brain.uav import uav_control
 from ..jit import kernel
-from .dynamics import rk4_step
+from .dynamics import rk4
 from .params import QuadrotorParams, UAVGains, uav_record
 from .path import min_jerk_duration
 
@@ -19,7 +19,7 @@ def _fly(mem, x, path, n_steps, dt, p, log_x, log_w, log_ref, log_att):
     for i in range(n_steps):
         log_x[i] = x
         saturated += uav_control(i * dt, mem, x, path, p) > 0
-        rk4_step(x, mem.w, dt, p, work)
+        rk4(x, mem.w, dt, p, work)
         log_w[i] = mem.w
         log_ref[i] = mem.ref
         log_att[i] = mem.att

@@ -33,6 +33,13 @@ def target_at(t, waypoints):
     return waypoints[k - 1, 1] + vx * (t - t0), waypoints[k - 1, 2] + vy * (t - t0), vx, vy
 
 
+@kernel(inline="always")
+def has_waypoints(path):
+    """Whether a packed path (min_jerk) follows a moving target: asked before waypoints(path), a counted call
+    that makes a view, which the UAV's steps of a fixed target need not pay."""
+    return path[8] > 0.0
+
+
 @kernel(allocates=True)
 def waypoints(path):
     """The target's way-points (K, 3) = [t, x, y] of a packed path (min_jerk); K = 0 for a fixed target."""
@@ -62,9 +69,8 @@ def min_jerk(t, path, ref):
         ds = 0.0
         dds = 0.0
     gx, gy, gvx, gvy = path[3], path[4], 0.0, 0.0
-    wp = waypoints(path)
-    if wp.shape[0] > 0:
-        gx, gy, gvx, gvy = target_at(t, wp)
+    if has_waypoints(path):
+        gx, gy, gvx, gvy = target_at(t, waypoints(path))
     for k, g, gv in ((0, gx, gvx), (1, gy, gvy), (2, path[5], 0.0)):
         delta = g - path[k]
         ref[k] = path[k] + delta * s
