@@ -139,7 +139,7 @@ def profile(scenario, seconds):
     from airground.env import kernels
     from airground.env.core import TeamRun
     from airground.sim import engine
-    from airground.uav.dynamics import rk4_step
+    from airground.uav.dynamics import rk4
 
     @njit
     def engine_only(teams, n):
@@ -155,12 +155,13 @@ def profile(scenario, seconds):
                 tu = (k * n_sub + sub) * uav_dt
                 uav_mission(tu, mem[0], x, path, cu, out)
                 uav_control(tu, mem[0], x, path, cu)
-                rk4_step(x, mem[0].w, uav_dt, cu, work)
+                rk4(x, mem[0].w, uav_dt, cu, work)
 
     @njit
     def observe_only(teams, extras, p_arr, seed, n, obs, rew, term, trunc):
+        team, ex = teams[0], extras[0]
         for _ in range(n):
-            kernels.observe_team(teams[0], extras[0], p_arr[0], seed, 0.0, False, obs, rew, term, trunc)
+            kernels.observe_team(team, ex, p_arr[0], seed, 0.0, False, obs, rew, term, trunc)
 
     out = {}
     steps = 2000

@@ -478,6 +478,12 @@ def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_p
     # The engine's loop and the per-UGV loops (docs/design.md, "Engine") are the uncounted ones.
     assert [engine.run_steps.targetoptions["_nrt"], engine._decide_range.targetoptions["_nrt"],
             engine._hear_and_decide.targetoptions["_nrt"]] == [False, False, False]
+    # So are the quadrotor's RK4 step (ten per control step) and the batch's per-team step and observations.
+    from airground.env import kernels as env_kernels
+    from airground.uav import dynamics
+
+    assert [dynamics.rk4.targetoptions["_nrt"], env_kernels._step_one.targetoptions["_nrt"],
+            env_kernels.observe_team.targetoptions["_nrt"]] == [False, False, False]
 
 
 def test_the_uncounted_kernels_neither_leak_nor_free_what_is_in_use():

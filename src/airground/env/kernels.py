@@ -30,13 +30,13 @@ Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # What the environment keeps beside a run: the potentials of the progress rewards (N, 2) [circle, slot], the
 # even slots around the true target (coordination.index), who holds each slot (N,), scratch for what the UGVs
 # sense (N, 4), their sensed neighbours (N, 6), the validity of received messages (N,) and their senders'
-# distances (N,), who still works (N,), the target's way-points (K, 3) (none when it is fixed) and the
-# distance of each UGV to its nearest other one (N,).
+# distances (N,), who still works (N,), the target's way-points (K, 3) (none when it is fixed), the
+# distance of each UGV to its nearest other one (N,) and to its even slot (N,).
 # The medium's fields, in the order _with_seed rebuilds it (a change to engine.Medium must come here too).
 _MEDIUM = ("ring", "links", "bcast", "last", "got", "outages", "seed", "valid", "rgrid", "slots", "not_heard",
            "rows", "decide_path")
 assert Medium._fields == _MEDIUM, f"engine.Medium is now {Medium._fields}: update env.kernels._with_seed"
-Extras = namedtuple("Extras", "phi slots who sensed near valid dist alive waypoints nearest")
+Extras = namedtuple("Extras", "phi slots who sensed near valid dist alive waypoints nearest slot_dist")
 
 ENV_PARAMS = np.dtype([
     ("k_msg", "i8"),           # received messages observed, the nearest first
@@ -90,32 +90,13 @@ def new_extras(state) -> Extras:
     wp = sc.target.path(sc.duration) if sc.target.moves else np.zeros((0, 3))
     return Extras(np.zeros((n, 2)), empty_slots(n), np.zeros(n, np.int64), np.zeros((n, 4)),
                   np.zeros((max(n, 1), 6)), np.zeros(n, np.bool_), np.zeros(n), np.ones(n, np.bool_),
-                  np.asarray(wp, np.float64), np.full(n, np.inf))
+                  np.asarray(wp, np.float64), np.full(n, np.inf), np.zeros(n))
 
 
 @kernel
 def _frame(dx, dy, c, s):
     """A world-frame vector in the frame of a robot heading (cos, sin) = (c, s)."""
     return c * dx + s * dy, -s * dx + c * dy
-
-
-@kernel(allocates=True)
-def _received(medium, per_link, cl, k, i):
-    """What UGV i received at its last decision (control step k - 1): the newest status message of each
-    sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none). Per-link: made again from the ring,
-    every row, into the first scratch row (valid until the next call; observe_team empties it again, as the
-    engine expects it). cl: the link parameters (network.links)."""
-    ring = medium.ring
-    if per_link:
-        lk = medium.links
-        receive_links(k - 1, i, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist, medium.seed, cl.dt,
-                      cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.senders, False,
-                      lk.pos[0], lk.phase[0], lk.team[0], lk.t[0], lk.rows[0])
-        return lk.pos[0], lk.phase[0], lk.t[0]
-    slot = received_slot(k - 1, cl.ugv_delay_steps, ring.t.shape[0]) if k > 0 else -1
-    if slot < 0:
-        return ring.pos[0], ring.phase[0], medium.not_heard
-    return ring.pos[slot], ring.phase[slot], ring.t[slot]
 
 
 @kernel
@@ -274,7 +255,7 @@ def _potentials(tx, ty, pose, mem, c, alive, rows, slots, who, dist, slot_dist):
     return m, d_neigh
 
 
-@kernel(allocates=True)
+@kernel(uncounted=True)
 def observe_team(team, ex, p, seed, t_before, first, obs, rew, term, trunc):
     """Observations (N, D), rewards (N,) and per-agent terminated / truncated flags of a team after a step
     begun at t_before (first: just reset, rewards zero). The rewards (airground.env docs):
@@ -296,7 +277,7 @@ def observe_team(team, ex, p, seed, t_before, first, obs, rew, term, trunc):
     pose = world.pose
     u = world.u
     mem = team.mem
-    medium = _with_seed(team.medium, seed)  # the episode's seed (the team's tuple keeps the first episode's)
+    medium = team.medium  # (its seed is the first episode's: the links draw with seed, this episode's)
     per_link = team.cw[0].per_link
     cl = team.cl[0]
     obstacles = team.obstacles
@@ -318,16 +299,29 @@ def observe_team(team, ex, p, seed, t_before, first, obs, rew, term, trunc):
         sensed[j, 1] = pose[j, 1]
         sensed[j, 2] = u[j, 0] * math.cos(pose[j, 2])
         sensed[j, 3] = u[j, 0] * math.sin(pose[j, 2])
-    pos, phase, sent = _received(medium, per_link, cl, k, 0)
+    # What the UGVs received at their last decision (control step k - 1): the newest status message of each
+    # sender, as columns (pos (N, 2), phase (N,), send time (N,), -1: none). With clean links, the ring's row
+    # of that step, shared; per link, each receiver's made again from the ring into the engine's first
+    # scratch row (network.links), emptied again afterwards, as the engine expects it.
+    ring = medium.ring
+    lk = medium.links
+    if per_link:
+        pos, phase, sent = lk.pos[0], lk.phase[0], lk.t[0]
+    else:
+        slot = received_slot(k - 1, cl.ugv_delay_steps, ring.t.shape[0]) if k > 0 else -1
+        row = max(slot, 0)
+        pos, phase, sent = ring.pos[row], ring.phase[row], ring.t[row] if slot >= 0 else medium.not_heard
     for i in range(n):
         if per_link:
-            pos, phase, sent = _received(medium, per_link, cl, k, i)
+            receive_links(k - 1, i, ring.pos, ring.phase, ring.team, ring.t, lk.moved, lk.hist, seed, cl.dt,
+                          cl.ugv_delay_steps, cl.loss, cl.ugv_delay, cl.jitter, cl.ugv_range, lk.senders, False,
+                          lk.pos[0], lk.phase[0], lk.team[0], lk.t[0], lk.rows[0])
         nearest[i] = _observe_agent(i, t, t_decided, pose, u, mem[i], c, pos, phase, sent, medium.rows, sensed, sgrid,
                                     near, valid, ex.dist, obstacles, p, obs[i])
     if per_link:
-        medium.links.t[0][:] = -1.0  # the engine's per-link scratch holds nothing between receivers
-    dist = np.empty(n)
-    slot_dist = np.empty(n)
+        lk.t[0][:] = -1.0
+    dist = ex.dist  # (its scratch of the messages' distances is free again)
+    slot_dist = ex.slot_dist
     tx, ty = target_now(t, ex.waypoints, team.cu[0])
     m, d_neigh = _potentials(tx, ty, pose, mem, c, alive, medium.rows, slots, who, dist, slot_dist)
     status = st.status
@@ -424,14 +418,15 @@ def command(world, u):
             world.command[i, 1] = u[i, 1]
 
 
-@kernel(allocates=True)
+@kernel(inline="always")
 def _with_seed(m, seed):
-    """The medium m with another seed for its link draws (the same arrays)."""
+    """The medium m with another seed for its link draws (the same arrays; a tuple made in its caller's code,
+    so that an uncounted caller takes no reference to them)."""
     return Medium(m.ring, m.links, m.bcast, m.last, m.got, m.outages, seed, m.valid, m.rgrid, m.slots, m.not_heard,
                   m.rows, m.decide_path)
 
 
-@kernel
+@kernel(uncounted=True)
 def _advance(team, k_end, seed):
     """engine.run_steps of the team up to k_end, with the link draws of seed (the medium's seed is a number
     in its tuple: a team restarted with another seed keeps its arrays and gets the new number here)."""
@@ -445,7 +440,7 @@ def _advance(team, k_end, seed):
               team.world, team.cw[0], team.logs, team.obstacles)
 
 
-@kernel
+@kernel(uncounted=True)
 def step_team(team, seed, actions, p):
     """Apply the actions (N, 2) of one team (its engine seed: seed) for p.control_steps control steps of the
     engine."""
@@ -458,6 +453,20 @@ def step_team(team, seed, actions, p):
         _advance(team, st.k + p.control_steps, seed)
 
 
+@kernel(uncounted=True)
+def _step_one(team, ex, b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t):
+    """Team b of step_batch, ex its Extras. (Uncounted: a team is a tuple of some sixty arrays, and a counted
+    kernel takes two atomic reference counts of each for every call it is passed to.)"""
+    if mode[b] != 0:
+        t0 = team.st[0].t_end
+        if mode[b] == 1:
+            step_team(team, seeds[b], actions[b], p_arr[0])
+        # (first is a value, not a constant: one compiled observe_team for both, and for observe)
+        observe_team(team, ex, p_arr[0], seeds[b], t0, mode[b] == 2, obs[b], rew[b], term[b], trunc[b])
+    status[b] = team.st[0].status
+    t[b] = team.st[0].t_end
+
+
 @kernel(parallel=True)
 def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t):
     """Step every team b with mode[b] = 1 (actions[b] (N, 2)), observe those with mode 2 (just reset), leave
@@ -465,14 +474,5 @@ def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc
     obs (B, N, D), rew, term, trunc (B, N); status (B,) and t (B,) get each team's engine status and time."""
     nb = len(teams)
     for q in prange(nb):
-        # (the record is taken inside the loop: numba passes a record into a parallel loop's body wrongly)
         b = np.int64(q)
-        team = teams[b]
-        if mode[b] != 0:
-            t0 = team.st[0].t_end
-            if mode[b] == 1:
-                step_team(team, seeds[b], actions[b], p_arr[0])
-            # (first is a value, not a constant: one compiled observe_team for both, and for observe)
-            observe_team(team, extras[b], p_arr[0], seeds[b], t0, mode[b] == 2, obs[b], rew[b], term[b], trunc[b])
-        status[b] = team.st[0].status
-        t[b] = team.st[0].t_end
+        _step_one(teams[b], extras[b], b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t)
