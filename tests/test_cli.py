@@ -488,7 +488,8 @@ def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_p
 
 def test_the_uncounted_kernels_neither_leak_nor_free_what_is_in_use():
     """Runs of every way to decide (one shared inbox, per-link inboxes, serial and parallel, with obstacles)
-    and the learning environment's steps, counted by numba's allocation statistics: after the first round,
+    and the learning environment's steps (one team, and a batch whose teams are read in place: env.kernels._item),
+    counted by numba's allocation statistics: after the first round,
     every further round frees what it made, and nothing is freed twice (which would also crash the process).
     An uncounted kernel given an array by a counted one, or handing one back, breaks this
     (airground.jit.kernel)."""
@@ -496,13 +497,14 @@ def test_the_uncounted_kernels_neither_leak_nor_free_what_is_in_use():
 import gc, json
 from numba.core.runtime import rtsys
 from airground import load_scenario, simulate
-from airground.env import parallel_env
+from airground.env import FormationVectorEnv, parallel_env
 from airground.swarm import swarm_scenario
 def outstanding():
     gc.collect()
     s = rtsys.get_allocation_stats()
     return [s.alloc - s.free, s.mi_alloc - s.mi_free]
 env = parallel_env("lossy-links")
+envs = FormationVectorEnv(3, "lossy-links")
 seen = []
 for r in range(3):
     for name in ("paper-3", "lossy-links", "obstacles", "failure"):
@@ -512,6 +514,9 @@ for r in range(3):
     env.reset(seed=r)
     for _ in range(20):
         env.step({a: env.action_space(a).sample() for a in env.agents})
+    envs.reset(seed=r)
+    for _ in range(20):
+        envs.step(envs.action_space.sample())
     seen.append(outstanding())
 print(json.dumps(seen))
 """

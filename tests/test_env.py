@@ -413,6 +413,31 @@ def test_the_batch_steps_teams_as_the_single_env_does(action):
     assert np.array_equal(vec.states[1].world.pose, ref.final_poses)
 
 
+def test_a_team_read_in_place_is_refused_to_a_counted_kernel():
+    """The batch reads each team in place, without a reference (env.kernels._item): a counted kernel would
+    release what it never took, so compiling one that reads so is an error, and an uncounted one reads the
+    item asked for."""
+    from numba import njit, typed
+
+    from airground.env.kernels import _item
+
+    items = typed.List([np.arange(3.0) + 10.0 * k for k in range(4)])
+
+    @njit(_nrt=False, no_cpython_wrapper=True)
+    def third(items, out):
+        out[0] = _item(items, 2)[1]
+
+    @njit
+    def read(items, out):
+        third(items, out)
+
+    out = np.zeros(1)
+    read(items, out)
+    assert out[0] == 21.0
+    with pytest.raises(Exception, match="uncounted kernels only"):
+        njit(lambda items: _item(items, 0)[0])(items)
+
+
 def test_the_expert_of_the_batch_gives_every_team_its_brains_commands():
     sc = load_scenario("lossy-links").replace(duration=2.0)
     a, b = FormationVectorEnv(2, sc), FormationVectorEnv(2, sc)

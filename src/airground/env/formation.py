@@ -29,6 +29,9 @@ from .kernels import new_extras, obs_size, team_of
 from .views import RunViews
 
 _ENDED = (int(Status.DONE), int(Status.COLLISION), int(Status.DIVERGED), int(Status.INTERRUPTED))
+# Whether a status code is in _ENDED, as a table: the batch's step looks its teams up in it (np.isin costs
+# more than the rest of the step's Python).
+_IS_ENDED = np.isin(np.arange(max(Status) + 1), _ENDED)
 
 
 def _spaces(sc, action: str, obs_dim: int):
@@ -196,7 +199,7 @@ class FormationVectorEnv(VectorEnv):
         alive[done] = True
         self._call(a)
         status = self._status
-        terminated = np.isin(status, _ENDED)
+        terminated = _IS_ENDED[status]
         if self.terminate_on_failure:
             terminated |= (self._term & alive).any(axis=1)
         truncated = status == int(Status.TIMEOUT)

@@ -12,7 +12,12 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import prange
+from llvmlite import ir
+from numba import prange, types
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.extending import intrinsic
+from numba.typed.typedobjectutils import _container_get_data
 
 from ..brain.inbox import heard
 from ..brain.records import FAILED, PARK
@@ -453,16 +458,44 @@ def step_team(team, seed, actions, p):
         _advance(team, st.k + p.control_steps, seed)
 
 
-@kernel(uncounted=True)
-def _step_one(team, ex, b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t):
-    """Team b of step_batch, ex its Extras. (Uncounted: a team is a tuple of some sixty arrays, and a counted
-    kernel takes two atomic reference counts of each for every call it is passed to.)"""
+@intrinsic
+def _item(typingctx, items, b):
+    """Item b of the typed list items, read in place without taking a reference (for uncounted kernels alone:
+    a counted caller would later release a reference it was never given). numba's own getitem counts a
+    reference to every array of a team, some sixty, and releases them after: 2.5 us of CPU per team and step,
+    a fifth of the batch's step (docs/speed.md, "Learning environments")."""
+    if not isinstance(items, types.ListType) or not isinstance(b, types.Integer):
+        raise TypingError("_item takes a typed list and an integer index")
+
+    def codegen(context, builder, sig, args):
+        if context.enable_nrt:
+            raise TypingError("_item is for uncounted kernels only (kernel(uncounted=True))")
+        lst, index = args
+        voidptr = cgutils.voidptr_t
+        base_ptr = cgutils.get_or_insert_function(builder.module, ir.FunctionType(voidptr, [voidptr]),
+                                                  "numba_list_base_ptr")  # numba's C list: its items, in a row
+        base = builder.call(base_ptr, [_container_get_data(context, builder, sig.args[0], lst)])
+        row = builder.bitcast(base, context.get_data_type(sig.return_type).as_pointer())
+        item = cgutils.gep(builder, row, index)
+        return context.data_model_manager[sig.return_type].load_from_data_pointer(builder, item)
+
+    return items.item_type(items, b), codegen
+
+
+# (no_cpython_wrapper: called from compiled code alone, so it needs no Python entry, which would unbox the
+# typed lists with reference counting)
+@kernel(uncounted=True, no_cpython_wrapper=True)
+def _step_one(teams, extras, b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t):
+    """Team b of step_batch. (Uncounted, and the team read in place (_item): a team is a tuple of some sixty
+    arrays, and counting takes two atomic reference counts of each for every call it is passed to.)"""
+    team = _item(teams, b)
     if mode[b] != 0:
         t0 = team.st[0].t_end
         if mode[b] == 1:
             step_team(team, seeds[b], actions[b], p_arr[0])
         # (first is a value, not a constant: one compiled observe_team for both, and for observe)
-        observe_team(team, ex, p_arr[0], seeds[b], t0, mode[b] == 2, obs[b], rew[b], term[b], trunc[b])
+        observe_team(team, _item(extras, b), p_arr[0], seeds[b], t0, mode[b] == 2, obs[b], rew[b], term[b],
+                     trunc[b])
     status[b] = team.st[0].status
     t[b] = team.st[0].t_end
 
@@ -475,4 +508,4 @@ def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc
     nb = len(teams)
     for q in prange(nb):
         b = np.int64(q)
-        _step_one(teams[b], extras[b], b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t)
+        _step_one(teams, extras, b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t)
