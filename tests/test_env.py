@@ -342,6 +342,31 @@ def test_collisions_end_the_episode_with_a_penalty_and_done_with_a_bonus():
         env.step(np.zeros((3, 2)))
 
 
+def test_a_team_held_still_stalls_and_ends_the_episode_also_without_terminate_on_failure():
+    """Commands of zero once the UAV is on target: the engine ends the run stalled (it would idle until the
+    duration) and every API ends its episode there, terminated, rather than returning the same observation
+    for ever (the engine no longer advances)."""
+    sc = load_scenario("paper-3").replace(duration=200.0)
+    for make in (lambda: FormationEnv(sc, control_steps=10), lambda: FormationEnv(sc, control_steps=10,
+                                                                                  terminate_on_failure=False)):
+        env = make()
+        env.reset(seed=0)
+        for _ in range(1000):  # 100 s of the 200
+            _, _, term, trunc, info = env.step(np.zeros((3, 2)))
+            if term or trunc:
+                break
+        assert term and not trunc and info["status"] == "stalled" and info["t"] < 100.0, info
+    vec = FormationVectorEnv(2, sc, control_steps=10, terminate_on_failure=False)
+    vec.reset(seed=0)
+    for _ in range(1000):
+        _, _, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+        if term.any() or trunc.any():
+            break
+    assert term.all() and not trunc.any() and (info["status"] == int(Status.STALLED)).all(), info
+    _, _, term, _, info = vec.step(np.zeros((2, 3, 2)))  # reset at this step: both teams run again
+    assert not term.any() and (info["t"] == 0.0).all()
+
+
 def test_truncated_at_the_duration():
     env = FormationEnv(load_scenario("paper-3").replace(duration=0.5), control_steps=10)
     env.reset()

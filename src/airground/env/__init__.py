@@ -56,9 +56,11 @@ defaults in core.REWARDS), all measured against the true target (not what a robo
 A failed UGV gets nothing from its failure on.
 
 Endings: terminated when the engine reports DONE (every working UGV DONE), a collision (two UGVs closer
-than two radii, or a UGV touching an obstacle) or a divergence; a UGV's failure terminates its agent (the
-others go on) in PettingZoo, and the episode in Gymnasium unless terminate_on_failure=False; truncated at the
-scenario's duration.
+than two radii, or a UGV touching an obstacle), a divergence, or a stall (the UAV on target, every UGV told
+to park and none moved for sim.build.STALL_S = 30 s, or all DONE off the true formation: the run would idle
+until its duration; info "status" "stalled"); a UGV's failure terminates its agent (the others go on) in
+PettingZoo, and the episode in Gymnasium unless terminate_on_failure=False; truncated at the scenario's
+duration.
 
 Seeding: reset(seed=s) runs the engine with seed s (simulate(scenario, seed=s)'s link draws) and seeds the
 environment's RNG; a reset without a seed uses the scenario's seed the first time, then a draw of that RNG.

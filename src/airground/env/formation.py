@@ -28,7 +28,10 @@ from .core import (
 from .kernels import new_extras, obs_size, team_of
 from .views import RunViews
 
-_ENDED = (int(Status.DONE), int(Status.COLLISION), int(Status.DIVERGED), int(Status.INTERRUPTED))
+# The engine's endings that terminate an episode: all but the duration's (truncated). STALLED is one: the
+# engine stops a team that no longer moves short of the formation (it would idle until the duration).
+_ENDED = (int(Status.DONE), int(Status.COLLISION), int(Status.DIVERGED), int(Status.INTERRUPTED),
+          int(Status.STALLED))
 # Whether a status code is in _ENDED, as a table: the batch's step looks its teams up in it (np.isin costs
 # more than the rest of the step's Python).
 _IS_ENDED = np.isin(np.arange(max(Status) + 1), _ENDED)
@@ -45,7 +48,8 @@ class FormationEnv(RunViews, gym.Env):
     """One airground team as a Gymnasium environment: observation (N, D) float32, one row per UGV; action
     (N, 2) float64, a command (u1, u2) per UGV (or a desired velocity, action="velocity"; a NaN row lets
     that UGV's brain drive); reward the sum of the UGVs' rewards. Terminated on DONE, a collision, a
-    divergence, or (terminate_on_failure) when a UGV fails; truncated at the scenario's duration."""
+    divergence, a stall, or (terminate_on_failure) when a UGV fails; truncated at the scenario's duration
+    (airground.env, "Endings")."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
