@@ -487,7 +487,9 @@ def _item(typingctx, items, b):
 @kernel(uncounted=True, no_cpython_wrapper=True)
 def _step_one(teams, extras, b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t):
     """Team b of step_batch. (Uncounted, and the team read in place (_item): a team is a tuple of some sixty
-    arrays, and counting takes two atomic reference counts of each for every call it is passed to.)"""
+    arrays, and counting takes two atomic reference counts of each for every call it is passed to.) The
+    parameter record is taken here, from p_arr, inside the parallel loop's body: numba passes a record into
+    such a body wrongly."""
     team = _item(teams, b)
     if mode[b] != 0:
         t0 = team.st[0].t_end
