@@ -414,12 +414,16 @@ _MAKERS = {"empty", "zeros", "ones", "full", "array", "arange", "empty_like", "z
            "concatenate", "stack", "copy", "linspace", "where", "unique", "cumsum", "asarray", "reshape", "ravel"}
 
 
+_INLINED_STATEMENTS = 6  # past these, an inlined kernel costs compile time at every call (below)
+
+
 def _kernel_rule_breaks(package: Path) -> list[str]:
     """Where the kernels (functions decorated with airground.jit.kernel) under package break jit's rules that
     the source can show: a call of sort or argsort, an array assigned into a slice (a[:] = b; a constant
-    filled into one is allowed), and an array made (np.empty, ..., a.copy()) in a kernel not marked
-    allocates. A row assigned from a row (a[i] = b[j]), or arithmetic on whole arrays, needs the types to be
-    seen."""
+    filled into one is allowed), an array made (np.empty, ..., a.copy()) in a kernel not marked allocates,
+    and a kernel inlined into its callers (inline="always") of more than a few statements that one of them
+    calls from more than one place. A row assigned from a row (a[i] = b[j]), or arithmetic on whole arrays,
+    needs the types to be seen."""
     def is_kernel(d):
         return isinstance(d, ast.Name) and d.id == "kernel" or isinstance(d, ast.Call) and is_kernel(d.func)
 
@@ -434,11 +438,25 @@ def _kernel_rule_breaks(package: Path) -> list[str]:
     def constant(v):
         return isinstance(v, ast.Constant) or isinstance(v, ast.UnaryOp) and constant(v.operand)
 
+    def inlined(fn):
+        return any(isinstance(d, ast.Call) and is_kernel(d) and any(
+            k.arg == "inline" and isinstance(k.value, ast.Constant) and k.value.value == "always" for k in d.keywords)
+            for d in fn.decorator_list)
+
+    trees = {path: ast.parse(path.read_text()) for path in sorted(package.rglob("*.py"))}
+    # Kernels inlined into their callers, and of more than a few statements: numba compiles the body again at
+    # every call, so each caller calls one from one place.
+    big = {fn.name for tree in trees.values() for fn in ast.walk(tree) if isinstance(fn, ast.FunctionDef)
+           and inlined(fn) and sum(isinstance(n, ast.stmt) for n in ast.walk(fn)) > _INLINED_STATEMENTS}
     found = []
-    for path in sorted(package.rglob("*.py")):
-        for fn in ast.walk(ast.parse(path.read_text())):
+    for path, tree in trees.items():
+        for fn in ast.walk(tree):
             if not (isinstance(fn, ast.FunctionDef) and any(map(is_kernel, fn.decorator_list))):
                 continue
+            calls = [n.func.id for n in ast.walk(fn) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)]
+            for name in sorted({c for c in calls if c in big and calls.count(c) > 1}):
+                found.append(f"{path.relative_to(package)}:{fn.lineno} ({fn.name}): {name}, inlined, called from "
+                             f"{calls.count(name)} places")
             for node in ast.walk(fn):
                 where = f"{path.relative_to(package)}:{getattr(node, 'lineno', 0)} ({fn.name})"
                 if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in (
@@ -456,8 +474,9 @@ def _kernel_rule_breaks(package: Path) -> list[str]:
 
 
 def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_path):
-    """airground.jit's rules, read from the source: sorting with numpy and assigning arrays into slices both
-    cost seconds of every first run (docs/design.md, "Engine"), and a kernel that makes an array says
+    """airground.jit's rules, read from the source: sorting with numpy, assigning arrays into slices and
+    inlining a big kernel at more than one call each cost seconds of every first run (docs/design.md,
+    "Engine"), and a kernel that makes an array says
     allocates, so that it compiles whichever kernel calls it first (an uncounted caller would compile it
     uncounted, where making an array fails). The check itself finds each in kernels written to break them."""
     import airground
@@ -466,18 +485,25 @@ def test_the_kernels_neither_sort_with_numpy_nor_assign_arrays_into_slices(tmp_p
     (tmp_path / "bad.py").write_text("@kernel\ndef f(a, b):\n    a[:] = np.sort(b)\n    a[1:, 0] = 0.0\n"
                                      "\n\n@kernel(parallel=True)\ndef g(a, b):\n    a[0, :] += b[0]\n"
                                      "\n\n@kernel(uncounted=True)\ndef h(a):\n    return a.copy()\n"
-                                     "\n\n@kernel(allocates=True)\ndef ok(n):\n    return np.empty(n)\n")
+                                     "\n\n@kernel(allocates=True)\ndef ok(n):\n    return np.empty(n)\n"
+                                     "\n\n@kernel(inline=\"always\")\ndef big(a):\n" + "    a += 1\n" * 7 +
+                                     "    return a\n\n\n@kernel\ndef twice(a):\n    return big(a) + big(a)\n")
     assert _kernel_rule_breaks(tmp_path) == ["bad.py:3 (f): an array assigned into a slice", "bad.py:3 (f): sort",
                                              "bad.py:9 (g): an array assigned into a slice",
-                                             "bad.py:14 (h): copy in a kernel not marked allocates"]
+                                             "bad.py:14 (h): copy in a kernel not marked allocates",
+                                             "bad.py:35 (twice): big, inlined, called from 2 places"]
     from airground.jit import kernel
     from airground.sim import engine
 
     with pytest.raises(ValueError, match="cannot be uncounted"):
         kernel(allocates=True, uncounted=True)
-    # The engine's loop and the per-UGV loops (docs/design.md, "Engine") are the uncounted ones.
+    # The engine's loop and the per-UGV loops (docs/design.md, "Engine") are the uncounted ones, and the UGV
+    # brain's decision, which they call (compiled on its own: inlined, it made them slow to compile).
+    from airground.brain import ugv
+
     assert [engine.run_steps.targetoptions["_nrt"], engine._decide_range.targetoptions["_nrt"],
-            engine._hear_and_decide.targetoptions["_nrt"]] == [False, False, False]
+            engine._hear_and_decide.targetoptions["_nrt"], ugv.ugv_decide.targetoptions["_nrt"]] == [False] * 4
+    assert ugv.ugv_decide.targetoptions.get("inline", "never") == "never"
     # So are the quadrotor's RK4 step (ten per control step) and the batch's per-team step and observations.
     from airground.env import kernels as env_kernels
     from airground.uav import dynamics

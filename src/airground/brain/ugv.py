@@ -151,7 +151,7 @@ def _track(px, py, psi, vx, vy, mem, inbox, sensed, c):
     return vx, vy, u1r, u2r, u1, u2
 
 
-@kernel(inline="always")
+@kernel(uncounted=True)
 def ugv_decide(t, mem, inbox, team, parked, sensed, c):
     """ugv_step after receiving: team is how many UGVs it counts in the team, parked how many messages of
     the inbox say parked with that team (brain.inbox.receive). Phase transition, commands and the reference
@@ -228,14 +228,16 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             mem.xr, mem.yr, mem.psir = px, py, psi
         else:
             mem.dock_way = POLAR  # (it docks afresh next time)
-        if not dock and phase == COORD:
-            if host:
-                vx, vy = mem.host_vx, mem.host_vy
-            vx, vy, u1r, u2r, u1, u2 = _track(px, py, psi, vx, vy, mem, inbox, sensed, c)
+        track = not dock and phase == COORD
+        if track and host:
+            vx, vy = mem.host_vx, mem.host_vy
     else:
         mem.unsettled_t = t
-        if phase == COORD and host:  # before the first broadcast only a host moves it
-            vx, vy, u1r, u2r, u1, u2 = _track(px, py, psi, mem.host_vx, mem.host_vy, mem, inbox, sensed, c)
+        track = phase == COORD and host  # before the first broadcast only a host moves it
+        if track:
+            vx, vy = mem.host_vx, mem.host_vy
+    if track:  # (one call: _track is inlined, and each call would be compiled again)
+        vx, vy, u1r, u2r, u1, u2 = _track(px, py, psi, vx, vy, mem, inbox, sensed, c)
     others_parked = parked - (1 if inbox.valid[i] and parked_in_team(inbox.phase[i], inbox.team[i], team) else 0)
     if phase == PARK and others_parked >= team - 1:
         phase = ORIENT

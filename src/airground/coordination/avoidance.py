@@ -64,24 +64,26 @@ def _region(vx, vy, radius, near, m, pieces, p, c):
     guard = c.safe_distance + c.v_max * c.dt
     horizon = c.region_gain
     standoff = obstacle_standoff(c)
-    bx, by = _blocker(vx, vy, radius, half, guard, near, m, pieces, p, horizon, standoff)
-    if math.isnan(bx):
-        return vx, vy
-    if c.avoidance == REGION:
-        for _ in range(c.max_turns):
-            vx, vy = rotate(vx, vy, -0.5 * math.pi)
-            if math.isnan(_blocker(vx, vy, radius, half, guard, near, m, pieces, p, horizon, standoff)[0]):
-                return vx, vy
-        return 0.0, 0.0
-    # Turn away from the blocker first: left if it lies to the right of v.
-    side = 1.0 if vx * by - vy * bx < 0 else -1.0
-    for turn in range(1, 5):
-        for sign in (side, -side):
-            if turn == 4 and sign != side:
-                continue
-            wx, wy = rotate(vx, vy, sign * turn * 0.25 * math.pi)
-            if math.isnan(_blocker(wx, wy, radius, half, guard, near, m, pieces, p, horizon, standoff)[0]):
-                return wx, wy
+    # The velocities tried, in turn, until one is free: v itself, then for "region" v turned by -90 degrees
+    # again and again, at most max_turns times; for "region-nearest" v turned by 45, 90, 135 and 180 degrees,
+    # at each size first away from the nearest thing in the region (left if it lies to the right of v).
+    # (One call of _blocker for every try: it is inlined, and each call would be compiled again.)
+    tries = 1 + (c.max_turns if c.avoidance == REGION else 7)
+    wx, wy = vx, vy
+    side = 1.0
+    for n in range(tries):
+        if n > 0:
+            if c.avoidance == REGION:
+                wx, wy = rotate(wx, wy, -0.5 * math.pi)
+            else:
+                turn = (n + 1) // 2
+                sign = side if n % 2 == 1 else -side
+                wx, wy = rotate(vx, vy, sign * turn * 0.25 * math.pi)
+        bx, by = _blocker(wx, wy, radius, half, guard, near, m, pieces, p, horizon, standoff)
+        if math.isnan(bx):
+            return wx, wy
+        if n == 0:
+            side = 1.0 if vx * by - vy * bx < 0 else -1.0
     return 0.0, 0.0
 
 

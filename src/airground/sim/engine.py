@@ -504,7 +504,7 @@ def run_steps(k_end, st, mem, cs, uav, cu, medium, cl, world, cw, logs, obstacle
         finish(st, mem, uav, world, logs, world.sgrid, cw)
 
 
-@kernel(inline="always")
+@kernel(uncounted=True)
 def end_step(all_done, st, mem, uav, world, cw, obstacles):
     """The world's end of control step st.k, after the brains and the UAV: the UGVs move with the commands
     applied (eq 4), the clock advances, and the checks say whether the run goes on: a state that is not
