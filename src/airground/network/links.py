@@ -187,10 +187,10 @@ def _newest_heard(k, i, j, ring_t, loss_hash, delay_hash, dt, delay_steps, loss,
         if ring_t[slot, j] == s * dt:  # else j sent nothing at step s
             if i == j:
                 return s
-            if not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
-                delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
-                if not (s * dt + delay > now):
-                    return s
+            # Whether it has arrived first: in the jitter's window most have not, and their loss is not drawn.
+            delay = base if jitter == 0.0 else base + jitter * _uniform(_fold(delay_hash, s))
+            if not (s * dt + delay > now) and not (loss > 0.0 and _uniform(_fold(loss_hash, s)) < loss):
+                return s
         slot = slot - 1 if slot > 0 else n_slots - 1
     return -1
 
