@@ -226,8 +226,9 @@ def _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nea
 def _decide_range(lo, hi, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, talking, override, command,
                   near, obstacles, c):
     """The working UGVs lo .. hi - 1 sense and decide from the same inbox. (One call for a range of UGVs: a
-    compiled call costs two atomic reference counts per array it is passed, more than a small team's
-    decision, so the per-UGV step is inlined here and called once per range.)"""
+    counted call costs two atomic reference counts per array it is passed, more than a small team's
+    decision, so the engine's per-UGV step is inlined here and called once per range; the brain's decision,
+    ugv_decide, is a call of its own, uncounted: inlined, it made this loop slow to compile.)"""
     for i in range(lo, hi):
         if talking[i]:
             _sense_and_decide(i, t, mem, inbox, team, parked, pose, everyone, sgrid, nearest, u, override, command,
