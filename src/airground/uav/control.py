@@ -17,24 +17,21 @@ def _clamp(v, lo, hi):
 
 
 @kernel
-def _outer_axis(a, x, integ, ref, dt, kp, ki, kd, limit):
-    """Eq 11 along axis a: mu_a = a_ref + Kp e + Ki int e + Kd e', its integrator (clamped to +-limit)
-    updated in place."""
-    e = ref[a] - x[a]
-    de = ref[3 + a] - x[6 + a]
-    integ[a] = _clamp(integ[a] + e * dt, -limit, limit)
-    return ref[6 + a] + kp * e + ki * integ[a] + kd * de
+def _outer_axis(e, de, a_ref, integ, dt, kp, ki, kd, limit):
+    """Eq 11 along one axis: mu = a_ref + Kp e + Ki int e + Kd e', from the position error e, its rate de and
+    the integral integ before the step. Returns (mu, the integral after the step, clamped to +-limit).
+    (Scalars: called with an axis number, numba would compile it once for each.)"""
+    integ = _clamp(integ + e * dt, -limit, limit)
+    return a_ref + kp * e + ki * integ + kd * de, integ
 
 
 @kernel
-def _attitude_axis(a, x, integ, att_ref, dt, inertia, p):
-    """Eq 10 about axis a: U = I (Kp e + Ki int e - Kd rate) (the yaw error wrapped), its integrator updated
-    in place."""
-    e = att_ref[a] - x[3 + a]
-    if a == 2:
-        e = math.atan2(math.sin(e), math.cos(e))
-    integ[3 + a] = _clamp(integ[3 + a] + e * dt, -p.att_int_limit, p.att_int_limit)
-    return inertia * (p.kp_att * e + p.ki_att * integ[3 + a] - p.kd_att * x[9 + a])
+def _attitude_axis(e, rate, integ, dt, inertia, p):
+    """Eq 10 about one axis: U = I (Kp e + Ki int e - Kd rate), from the attitude error e (the yaw error
+    wrapped by the caller), the body rate and the integral before the step. Returns (U, the integral after
+    the step, clamped to +-att_int_limit)."""
+    integ = _clamp(integ + e * dt, -p.att_int_limit, p.att_int_limit)
+    return inertia * (p.kp_att * e + p.ki_att * integ - p.kd_att * rate), integ
 
 
 @kernel
@@ -44,9 +41,12 @@ def control(x, integ, ref, dt, p, w_out, att_ref):
     w_out (4,) and [phi_d, theta_d, psi_d] into att_ref (3,). Returns how many rotors saturated. (Scalars, no
     arrays: it runs at every UAV step.)"""
     # Outer loop, eq 11.
-    mu0 = _outer_axis(0, x, integ, ref, dt, p.kp_xy, p.ki_xy, p.kd_xy, p.pos_int_limit)
-    mu1 = _outer_axis(1, x, integ, ref, dt, p.kp_xy, p.ki_xy, p.kd_xy, p.pos_int_limit)
-    mu2 = _outer_axis(2, x, integ, ref, dt, p.kp_z, p.ki_z, p.kd_z, p.pos_int_limit)
+    mu0, integ[0] = _outer_axis(ref[0] - x[0], ref[3] - x[6], ref[6], integ[0], dt, p.kp_xy, p.ki_xy, p.kd_xy,
+                                p.pos_int_limit)
+    mu1, integ[1] = _outer_axis(ref[1] - x[1], ref[4] - x[7], ref[7], integ[1], dt, p.kp_xy, p.ki_xy, p.kd_xy,
+                                p.pos_int_limit)
+    mu2, integ[2] = _outer_axis(ref[2] - x[2], ref[5] - x[8], ref[8], integ[2], dt, p.kp_z, p.ki_z, p.kd_z,
+                                p.pos_int_limit)
     g = p.g
     m = p.m
     # Keep the commanded thrust upward and the commanded tilt within tilt_max, preserving direction.
@@ -67,7 +67,8 @@ def control(x, integ, ref, dt, p, w_out, att_ref):
     att_ref[1] = theta_d
     att_ref[2] = psi_d
     # Inner loop, eq 10.
-    U2 = _attitude_axis(0, x, integ, att_ref, dt, p.Ixx, p)
-    U3 = _attitude_axis(1, x, integ, att_ref, dt, p.Iyy, p)
-    U4 = _attitude_axis(2, x, integ, att_ref, dt, p.Izz, p)
+    e_psi = att_ref[2] - x[5]
+    U2, integ[3] = _attitude_axis(att_ref[0] - x[3], x[9], integ[3], dt, p.Ixx, p)
+    U3, integ[4] = _attitude_axis(att_ref[1] - x[4], x[10], integ[4], dt, p.Iyy, p)
+    U4, integ[5] = _attitude_axis(math.atan2(math.sin(e_psi), math.cos(e_psi)), x[11], integ[5], dt, p.Izz, p)
     return inverse_mixer(U1, U2, U3, U4, p, w_out)
