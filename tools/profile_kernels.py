@@ -3,7 +3,7 @@ attributed to the kernels numba compiled (and to the C library's functions, such
 symbols).
 
 Compiled code carries no symbols perf can read, so the kernels are compiled in this process into a fresh
-cache folder (about two minutes), their functions' addresses read from the compiled libraries, and each
+cache folder (a minute or two), their functions' addresses read from the compiled libraries, and each
 sample given to the function whose code starts nearest below it. The swarm and link settings are those of
 bench/links_scale.py.
 
@@ -67,36 +67,9 @@ def compiled_functions():
     return sorted(found)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=1000, help="UGVs in the swarm (default 1000)")
-    ap.add_argument("--setting", default="faulty", help="links: clean, faulty or ranged (default faulty)")
-    ap.add_argument("--seconds", type=float, default=8.0, help="wall seconds of samples (default 8)")
-    ap.add_argument("--top", type=int, default=15, help="rows of the table (default 15)")
-    args = ap.parse_args(argv)
-    if shutil.which("perf") is None:
-        print("profile_kernels: needs Linux perf on the PATH (Debian package linux-perf)", file=sys.stderr)
-        return 2
-    work = Path(tempfile.mkdtemp(prefix="airground-profile-"))
-    os.environ["AIRGROUND_CACHE_DIR"] = str(work / "cache")  # compiled here, so that the code has names
-
-    from links_scale import scenario
-
-    from airground.sim import engine
-
-    state = engine.init(scenario(args.n, args.setting))
-    print("compiling (a fresh cache, about two minutes) ...", file=sys.stderr)
-    engine.step(state, 2)
-    data = work / "perf.data"
-    perf = subprocess.Popen(["perf", "record", "-q", "-F", "499", "-p", str(os.getpid()), "-o", str(data), "--",
-                             "sleep", str(args.seconds)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    done = threading.Event()
-    threading.Thread(target=lambda: (perf.wait(), done.set()), daemon=True).start()
-    steps = 0
-    while not done.is_set() and state.status.label == "running":
-        engine.step(state, 1)
-        steps += 1
-    perf.wait()
+def samples(data: Path) -> collections.Counter:
+    """Samples per function of perf's recording data: perf's symbol where it has one, else the compiled
+    function whose code starts nearest below the sample's address."""
     functions = compiled_functions()
     starts = [a for a, _ in functions]
     script = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip,sym"], capture_output=True, text=True)
@@ -111,12 +84,62 @@ def main(argv=None) -> int:
             continue
         k = bisect.bisect_right(starts, int(fields[0], 16)) - 1
         counts[kernel_name(functions[k][1]) if k >= 0 else "(unknown)"] += 1
+    return counts
+
+
+def main(argv=None) -> int:
+    from links_scale import SETTINGS
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000, help="UGVs in the swarm, at least 2 (default 1000)")
+    ap.add_argument("--setting", default="faulty", choices=list(SETTINGS),
+                    help="the links, as in bench/links_scale.py (default faulty)")
+    ap.add_argument("--seconds", type=float, default=8.0, help="wall seconds of samples (default 8)")
+    ap.add_argument("--top", type=int, default=15, help="rows of the table (default 15)")
+    args = ap.parse_args(argv)
+    if args.n < 2 or not args.seconds > 0:
+        ap.error("--n must be at least 2 and --seconds above 0")
+    if shutil.which("perf") is None:
+        print("profile_kernels: needs Linux perf on the PATH (Debian package linux-perf)", file=sys.stderr)
+        return 2
+    work = Path(tempfile.mkdtemp(prefix="airground-profile-"))
+    try:
+        return profile(args, work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def profile(args, work: Path) -> int:
+    os.environ["AIRGROUND_CACHE_DIR"] = str(work / "cache")  # compiled here, so that the code has names
+    from links_scale import scenario
+
+    from airground.sim import engine
+
+    print("compiling into a fresh cache (a minute or two) ...", file=sys.stderr)
+    state = engine.init(scenario(args.n, args.setting))
+    engine.step(state, 2)
+    data = work / "perf.data"
+    perf = subprocess.Popen(["perf", "record", "-q", "-F", "499", "-p", str(os.getpid()), "-o", str(data), "--",
+                             "sleep", str(args.seconds)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    done = threading.Event()
+    threading.Thread(target=lambda: (perf.wait(), done.set()), daemon=True).start()
+    steps = 0
+    while not done.is_set() and state.status.label == "running":
+        engine.step(state, 1)
+        steps += 1
+    perf.wait()
+    counts = samples(data) if perf.returncode == 0 else collections.Counter()
     total = sum(counts.values())
+    if total == 0:
+        reason = perf.stderr.read().strip().splitlines()
+        print(f"profile_kernels: perf recorded no samples ({reason[-1] if reason else 'no message'}); "
+              "see /proc/sys/kernel/perf_event_paranoid", file=sys.stderr)
+        return 2
     print(f"swarm of {args.n}, {args.setting} links: {steps} control steps to t = {state.t:.2f} s, "
           f"{total} samples")
     for name, count in counts.most_common(args.top):
         print(f"{100.0 * count / total:6.1f} %  {name}")
-    shutil.rmtree(work, ignore_errors=True)
     return 0
 
 
