@@ -1,6 +1,8 @@
 """Exact even spacing (formation.spacing = "even"): every team size from 3 to 50, and against the paper's law."""
 
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -94,6 +96,19 @@ def test_random_teams_dock_within_the_measured_ratio(k):
     assert s["t_done_over_t_bound"] <= 4.0, s["t_done_over_t_bound"]
     neighbour, radius, heading = final_formation(r)
     assert neighbour <= 0.1 and radius <= 1e-3 and heading <= 0.5
+
+
+def test_the_random_teams_tool_gives_the_same_rows_on_any_workers_and_applies_its_overrides(tmp_path, capsys,
+                                                                                            monkeypatch):
+    """tools/even_speed.py, the measure of the even law's speed on random teams: the rows do not depend on how
+    many processes ran them, and --set's overrides reach every team's scenario."""
+    tool = repo_module("tools", "even_speed")
+    monkeypatch.syspath_prepend(str(Path(tool.__file__).parent))  # (its spawned workers import it)
+    tool.run(2, tmp_path / "one.csv", workers=1)
+    tool.run(2, tmp_path / "two.csv", workers=2)
+    assert (tmp_path / "one.csv").read_bytes() == (tmp_path / "two.csv").read_bytes()
+    assert "2/2 done" in capsys.readouterr().out
+    assert tool.team(1, (("tracking.k_psi", 5.0),)).tracking.k_psi == 5.0 != tool.team(1).tracking.k_psi
 
 
 def _team_at(starts, d_targ=2.0):

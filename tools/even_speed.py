@@ -3,67 +3,95 @@
 README comparing two laws.
 
     python tools/even_speed.py --teams 100 --out results/even-speed-new.csv
+    python tools/even_speed.py --teams 500 --set tracking.k_psi=5 --out /tmp/k_psi5.csv  # a variant
     PYTHONPATH=/path/to/old/src python tools/even_speed.py --teams 100 --out results/even-speed-old.csv
     python tools/even_speed.py --plot results/even-speed-old.csv results/even-speed-new.csv --figure docs/even-speed.png
 
-A run writes one row per team: n, seed, status, t_formation, t_uav_on_target and the formation errors;
-the ratio is computed when plotting, by this checkout's metrics.t_bound_of, so that an older source tree
-(without t_bound) can be measured the same way. The figure also marks, for every team, the time no law
-can finish before, over t_bound: the larger of t_bound and metrics.t_reach_of (the longest straight way to
-a slot of the best even polygon, at v_max); the plot prints how far above that the new law finished.
+A run writes one row per team: n, seed, status, t_formation, t_uav_on_target and the formation errors,
+the same whatever --workers (each team is a run of its own); the ratio is computed when plotting, by this
+checkout's metrics.t_bound_of, so that an older source tree (without t_bound) can be measured the same way.
+A run also prints how many teams ended done, how many above 1.5 t_bound, the median, the worst and the
+largest formation errors. The figure also marks, for every team, the time no law can finish before, over
+t_bound: the larger of t_bound and metrics.t_reach_of (the longest straight way to a slot of the best even
+polygon, at v_max); the plot prints how far above that the new law finished. --set overrides a scenario key
+of every team (an experiment; the ratios are then those of the overridden teams).
 """
 
 import argparse
 import csv
 import math
+import multiprocessing
+import os
+import statistics
 import sys
+import tomllib
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
-def team(k: int):
+def team(k: int, overrides=()):
+    """Team k of the random teams, its scenario keys overridden by overrides ((key, value) pairs)."""
     from helpers import random_scenario
 
     n = 3 + k % 48
-    return random_scenario(n, 5000 + k).replace(**{"log.ugv_rate_hz": 1.0, "log.uav_rate_hz": 1.0})
+    sc = random_scenario(n, 5000 + k).replace(**{"log.ugv_rate_hz": 1.0, "log.uav_rate_hz": 1.0})
+    return sc.replace(**dict(overrides)) if overrides else sc
 
 
-def run(teams: int, out: Path) -> None:
+def run_one(job) -> dict:
+    """The row of team k (job = (k, overrides))."""
     from airground import simulate
     from helpers import final_formation
 
+    k, overrides = job
+    sc = team(k, overrides)
+    r = simulate(sc)
+    neighbour, radius, heading = final_formation(r)
+    return {"k": k, "n": sc.n_ugv, "seed": sc.seed, "status": r.status.label,
+            "t_formation": "" if r.t_formation is None else r.t_formation,
+            "t_uav_on_target": "" if r.t_on_target is None else r.t_on_target,
+            "neighbour_pct": neighbour, "radius_m": radius, "heading_deg": heading, "collisions": r.collisions}
+
+
+def run(teams: int, out: Path, workers: int = 1, overrides=()) -> None:
+    jobs = [(k, overrides) for k in range(teams)]
     rows = []
-    for k in range(teams):
-        sc = team(k)
-        r = simulate(sc)
-        neighbour, radius, heading = final_formation(r)
-        rows.append({"k": k, "n": sc.n_ugv, "seed": sc.seed, "status": r.status.label,
-                     "t_formation": "" if r.t_formation is None else r.t_formation,
-                     "t_uav_on_target": "" if r.t_on_target is None else r.t_on_target,
-                     "neighbour_pct": neighbour, "radius_m": radius, "heading_deg": heading,
-                     "collisions": r.collisions})
-        print(f"{k + 1}/{teams}: n={sc.n_ugv} {r.status.label} t={r.t_formation}", file=sys.stderr)
+    # Spawned, not forked: a process that has run the parallel kernels must not fork (their thread pool).
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=spawn) if workers > 1 else nullcontext() as pool:
+        for row in (pool.map(run_one, jobs, chunksize=4) if pool else map(run_one, jobs)):
+            rows.append(row)
+            print(f"{len(rows)}/{teams}: n={row['n']} {row['status']} t={row['t_formation']}", file=sys.stderr)
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    rs = [r for _, r in ratios(out, overrides)]
+    finite = sorted(r for r in rs if math.isfinite(r)) or [math.nan]
+    print(f"{out}: {sum(map(math.isfinite, rs))}/{len(rs)} done, {sum(r > 1.5 for r in rs)} above 1.5 t_bound, "
+          f"median {statistics.median(finite):.4f}, worst {max(finite):.3f}, {sum(r['collisions'] for r in rows)} "
+          f"collisions; largest errors: neighbour {max(r['neighbour_pct'] for r in rows):.3f} %, distance to T "
+          f"{max(r['radius_m'] for r in rows) * 1000:.2f} mm, heading {max(r['heading_deg'] for r in rows):.3f} deg"
+          + (f" (overrides {dict(overrides)})" if overrides else ""))
 
 
-def _teams(path: Path):
+def _teams(path: Path, overrides=()):
     """(row, scenario, t_bound) of every team of a run's CSV (t_bound None when the UAV never came on target)."""
     from airground.metrics import t_bound_of
 
     for row in csv.DictReader(open(path)):
-        sc = team(int(row["k"]))
+        sc = team(int(row["k"]), overrides)
         yield row, sc, t_bound_of(sc, float(row["t_uav_on_target"]) if row["t_uav_on_target"] else None)
 
 
-def ratios(path: Path) -> list[tuple[int, float]]:
+def ratios(path: Path, overrides=()) -> list[tuple[int, float]]:
     """(n, t_formation / t_bound) of every team of a run's CSV, inf when it did not end done."""
     out = []
-    for row, _, bound in _teams(path):
+    for row, _, bound in _teams(path, overrides):
         done = row["status"] == "done" and row["t_formation"] and bound
         out.append((int(row["n"]), float(row["t_formation"]) / bound if done else math.inf))
     return out
@@ -132,11 +160,27 @@ def main() -> int:
     ap.add_argument("--plot", nargs=2, type=Path, metavar=("OLD", "NEW"))
     ap.add_argument("--figure", type=Path, default=Path("docs/even-speed.png"))
     ap.add_argument("--labels", nargs=2, metavar=("OLD", "NEW"), default=LABELS, help="legend of the two runs")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default 2)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key for every team, e.g. tracking.k_psi=5 (experiments)")
     args = ap.parse_args()
     if args.plot:
         plot(*args.plot, args.figure, args.labels)
     else:
-        run(args.teams, args.out)
+        overrides = []
+        for text in args.set:
+            key, _, value = text.partition("=")
+            try:
+                overrides.append((key.strip(), tomllib.loads(f"v = {value}")["v"]))
+            except tomllib.TOMLDecodeError:
+                ap.error(f"--set {text}: give KEY=VALUE with a TOML value, e.g. tracking.k_psi=5 or spacing=\"even\"")
+        from airground.scenario import ScenarioError
+
+        try:
+            team(0, overrides)
+        except ScenarioError as e:
+            ap.error(f"--set: {e}")
+        run(args.teams, args.out, args.workers, tuple(overrides))
     return 0
 
 
