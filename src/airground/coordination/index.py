@@ -479,9 +479,9 @@ def _clear_turn(meta, ref, pos, sent, valid, rows, d, clear, lo, length):
     return best
 
 
-@kernel(allocates=True)
 def empty_slots(n):
-    """Storage for the slots of n robots (build_slots)."""
+    """Storage for the slots of n robots (build_slots). Plain numpy, as empty_grid: only the set-up calls it,
+    and as a kernel it cost every first run its compile."""
     return np.full(n, -1, dtype=np.int64), np.arange(n, dtype=np.int64), np.zeros(n), np.zeros(5)
 
 
