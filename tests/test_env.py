@@ -107,6 +107,44 @@ def test_gym_make_takes_a_builtin_name_a_file_or_a_scenario(tmp_path):
         FormationEnv("paper-3", action="torque")
 
 
+_COUNT_COMPILES = """
+from numba.core import event
+n = []
+class Count(event.Listener):
+    def on_start(self, ev): pass
+    def on_end(self, ev): n.append(ev.data.get("dispatcher"))
+event.register("numba:compile", Count())
+import gymnasium as gym
+import airground.env
+env = gym.make(airground.env.ENV_ID, scenario="paper-5")
+env.reset(seed=3)
+env.step(env.action_space.sample())
+envs = gym.make_vec(airground.env.ENV_ID, num_envs=2, scenario="paper-5")
+envs.reset(seed=0)
+envs.step(envs.action_space.sample())
+print(len(n), n)
+"""
+
+
+@pytest.mark.slow
+def test_a_new_process_makes_its_environments_without_compiling_once_the_cache_holds_them():
+    """The kernels load from the cache, and so do the typed lists of teams (kernels.typed_list): numba's own
+    typed-list functions are compiled again in every process, about 2 s before the first reset (measured:
+    a warm first reset of paper-5 2.5 s with them, 0.4 s without)."""
+    import subprocess
+    import sys
+
+    env = gym.make(ENV_ID, scenario="paper-5")  # (in this process first: whatever is missing is compiled)
+    env.reset(seed=3)
+    env.step(env.action_space.sample())
+    envs = gym.make_vec(ENV_ID, num_envs=2, scenario="paper-5")
+    envs.reset(seed=0)
+    envs.step(envs.action_space.sample())
+    done = subprocess.run([sys.executable, "-c", _COUNT_COMPILES], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split()[0] == "0", done.stdout
+
+
 def test_the_same_seed_gives_the_same_episode_and_another_seed_another_on_lossy_links():
     sc = load_scenario("lossy-links").replace(duration=20.0)
 

@@ -7,7 +7,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import typed
 
 from ..brain.records import PHASE_NAMES
 from ..coordination.obstacles import clearances
@@ -147,8 +146,8 @@ class TeamRun:
         if self.state is None:
             self.state = fresh
             self.ex = new_extras(fresh)
-            self.teams = typed.List([team_of(fresh)])  # built once: a typed list costs milliseconds
-            self.extras = typed.List([self.ex])
+            self.teams = kernels.typed_list([team_of(fresh)])  # built once: a typed list costs milliseconds
+            self.extras = kernels.typed_list([self.ex])
         else:  # the same arrays, so the typed lists stay valid
             copy_state(self.state, fresh)
             self.state.scenario = fresh.scenario

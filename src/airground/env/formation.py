@@ -7,7 +7,6 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import typed
 
 from ..sim import engine
 from ..sim.result import Status
@@ -174,8 +173,8 @@ class FormationVectorEnv(VectorEnv):
         if self.teams is None:  # built once: typed lists cost milliseconds per team to build or change
             self.states = [engine.init(self.scenario, s) for s in seeds]
             self._ex = [new_extras(s) for s in self.states]
-            self.teams = typed.List([team_of(s) for s in self.states])
-            self.extras = typed.List(self._ex)
+            self.teams = kernels.typed_list([team_of(s) for s in self.states])
+            self.extras = kernels.typed_list(self._ex)
         for b, s in enumerate(seeds):
             self._restart(b, s)
         self._mode[:] = 2

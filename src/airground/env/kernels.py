@@ -17,6 +17,7 @@ from numba import prange, types
 from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.extending import intrinsic
+from numba.typed import List
 from numba.typed.typedobjectutils import _container_get_data
 
 from ..brain.inbox import heard
@@ -511,3 +512,25 @@ def step_batch(teams, extras, seeds, actions, p_arr, mode, obs, rew, term, trunc
     for q in prange(nb):
         b = np.int64(q)
         _step_one(teams, extras, b, seeds, actions, p_arr, mode, obs, rew, term, trunc, status, t)
+
+
+@kernel(allocates=True)
+def _list_of_one(item):
+    items = List()
+    items.append(item)
+    return items
+
+
+@kernel
+def _append(items, item):
+    items.append(item)
+
+
+def typed_list(items):
+    """numba.typed.List(items), built by kernels of this package's cache: numba compiles its own typed-list
+    functions again in every process (they are not cached; numba issue 5713), about 2.5 s for the first
+    environment of a process, every time."""
+    out = _list_of_one(items[0])
+    for item in items[1:]:
+        _append(out, item)
+    return out
