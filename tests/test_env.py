@@ -107,7 +107,9 @@ def test_gym_make_takes_a_builtin_name_a_file_or_a_scenario(tmp_path):
         FormationEnv("paper-3", action="torque")
 
 
-_COUNT_COMPILES = """
+# A fresh process that makes a Gymnasium environment and a vector one (on lossy-links, as the other batch
+# tests), resets and steps each, and prints how many functions numba compiled meanwhile.
+_MAKE_ENVS = """
 from numba.core import event
 n = []
 class Count(event.Listener):
@@ -134,14 +136,9 @@ def test_a_new_process_makes_its_environments_without_compiling_once_the_cache_h
     import subprocess
     import sys
 
-    env = gym.make(ENV_ID, scenario="paper-5")  # (in this process first: whatever is missing is compiled)
-    env.reset(seed=3)
-    env.step(env.action_space.sample())
-    envs = gym.make_vec(ENV_ID, num_envs=2, scenario="lossy-links")  # (the links of the other batch tests)
-    envs.reset(seed=0)
-    envs.step(envs.action_space.sample())
-    done = subprocess.run([sys.executable, "-c", _COUNT_COMPILES], capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    for _ in range(2):  # the first fills the cache with whatever is missing, the second counts
+        done = subprocess.run([sys.executable, "-c", _MAKE_ENVS], capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
     assert done.stdout.split()[0] == "0", done.stdout
 
 
