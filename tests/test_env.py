@@ -391,14 +391,19 @@ def test_a_team_held_still_stalls_and_ends_the_episode_also_without_terminate_on
             if term or trunc:
                 break
         assert term and not trunc and info["status"] == "stalled" and info["t"] < 100.0, info
-    vec = FormationVectorEnv(2, sc, control_steps=10, terminate_on_failure=False)
+    # (The batch on lossy-links, as the other batch tests: a batch of paper-3's clean links would be compiled
+    # for this test alone, 40 s of a cold suite.)
+    lossy = load_scenario("lossy-links").replace(duration=200.0)
+    vec = FormationVectorEnv(2, lossy, control_steps=10, terminate_on_failure=False)
     vec.reset(seed=0)
+    still = np.zeros((2, lossy.n_ugv, 2))
     for _ in range(1000):
-        _, _, term, trunc, info = vec.step(np.zeros((2, 3, 2)))
+        _, _, term, trunc, info = vec.step(still)
         if term.any() or trunc.any():
             break
     assert term.all() and not trunc.any() and (info["status"] == int(Status.STALLED)).all(), info
-    _, _, term, _, info = vec.step(np.zeros((2, 3, 2)))  # reset at this step: both teams run again
+    assert (info["t"] < 100.0).all(), info
+    _, _, term, _, info = vec.step(still)  # reset at this step: both teams run again
     assert not term.any() and (info["t"] == 0.0).all()
 
 
