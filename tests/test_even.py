@@ -84,6 +84,21 @@ def test_even_law_docks_soon_after_the_information_arrives(name):
     assert max(abs(d["actual"] - d["desired"]) for d in s["distance_to_target"]) <= 1e-3
 
 
+@pytest.mark.parametrize("name", ["paper-3", "paper-5"])
+def test_even_law_docks_at_a_control_rate_of_10_hz(name):
+    """sim.ugv_dt = 0.1 s, the slowest step a scenario may set (a real robot's rate): done, as exact as at
+    100 Hz, as soon. Before the slot's line law was held to 0.3 of the step's inverse (ugv.control
+    .LINE_STEP_FRACTION) it corrected three times its error per step, and the robots turned to and fro beside
+    their slots until the run stalled, 2.9 and 3.9 degrees off."""
+    sc = load_scenario(name).replace(**{"formation.spacing": "even", "sim.ugv_dt": 0.1, "log.ugv_rate_hz": 5.0,
+                                        "log.uav_rate_hz": 5.0})
+    s = summary(simulate(sc))
+    assert s["status"] == "done" and s["collisions"] == 0
+    assert s["t_done_over_t_bound"] <= DOCKED_RATIO[name], s["t_done_over_t_bound"]
+    assert s["max_neighbour_error_pct"] <= 0.1 and s["max_heading_error_deg"] <= 0.5
+    assert max(abs(d["actual"] - d["desired"]) for d in s["distance_to_target"]) <= 1e-3
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("k", range(0, 48, 6))
 def test_random_teams_dock_within_the_measured_ratio(k):

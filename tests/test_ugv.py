@@ -126,7 +126,7 @@ def _dock(offset, psi, psig):
     for step in range(2000):
         if np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4 and abs(math.remainder(th - psig, 2 * math.pi)) < 5e-4:
             break
-        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4, way, 1.0, 1.047)
+        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, psig, 2.0, 2.4e-4, way, 1.0, 1.047, 0.01)
         assert abs(u1) <= 1.0 + 1e-12 and abs(u2) <= 1.047 + 1e-12
         x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
     return step * 0.01
@@ -173,9 +173,9 @@ def test_on_the_line_it_turns_before_a_drive_that_would_take_it_off_the_line():
     0.005 rad off (0.2 mm of drift) it drives."""
     from airground.ugv.control import ON_LINE, dock_law
 
-    u1, u2, way = dock_law(0.04, 0.0004, 0.05, 0.0, 3.0, 1e-3, ON_LINE, 1.0, 1.047)
+    u1, u2, way = dock_law(0.04, 0.0004, 0.05, 0.0, 3.0, 1e-3, ON_LINE, 1.0, 1.047, 0.01)
     assert way == ON_LINE and u1 == 0.0 and u2 < 0.0
-    u1, u2, way = dock_law(0.04, 0.0004, 0.005, 0.0, 3.0, 1e-3, ON_LINE, 1.0, 1.047)
+    u1, u2, way = dock_law(0.04, 0.0004, 0.005, 0.0, 3.0, 1e-3, ON_LINE, 1.0, 1.047, 0.01)
     assert way == ON_LINE and u1 > 0.0
 
 
@@ -189,11 +189,11 @@ def test_dock_law_follows_a_slot_that_moves_sideways_by_millimetres():
     goal = np.array([0.0, 0.0])
     for step in range(200):
         goal[1] += 0.001 * 0.01
-        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, 0.0, 2.0, 2.4e-4, way, 1.0, 1.047)
+        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, 0.0, 2.0, 2.4e-4, way, 1.0, 1.047, 0.01)
         x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
     t = 0.0
     while not (np.hypot(goal[0] - x, goal[1] - y) < 2.4e-4 and abs(th) < 5e-4):
-        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, 0.0, 2.0, 2.4e-4, way, 1.0, 1.047)
+        u1, u2, way = dock_law(goal[0] - x, goal[1] - y, th, 0.0, 2.0, 2.4e-4, way, 1.0, 1.047, 0.01)
         x, y, th = unicycle_step(x, y, th, u1, u2, 0.01)
         t += 0.01
         assert t < 0.6
@@ -207,11 +207,11 @@ def test_dock_law_scales_both_inputs_together_within_the_limits():
 
     for dx, dy, psi, psig in [(0.0, 0.002, 0.0, 0.0), (0.5, 0.3, 0.0, math.pi), (0.3, -0.2, 1.0, 0.5),
                               (1e-4, 0.0, 0.5, 0.0)]:
-        free = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, POLAR, math.inf, math.inf)
-        held = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, POLAR, 0.3, 0.5)
+        free = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, POLAR, math.inf, math.inf, 0.01)
+        held = dock_law(dx, dy, psi, psig, 2.0, 2.4e-4, POLAR, 0.3, 0.5, 0.01)
         assert held[2] == free[2]
         assert abs(held[0]) <= 0.3 + 1e-12 and abs(held[1]) <= 0.5 + 1e-12
         assert max(abs(held[0]) / 0.3, abs(held[1]) / 0.5) == pytest.approx(1.0) or held == free
         assert held[0] * free[1] == pytest.approx(held[1] * free[0], abs=1e-15)
         assert held[0] * free[0] >= 0.0 and held[1] * free[1] >= 0.0
-    assert dock_law(0.01, 0.0, 0.0, 0.0, 2.0, 2.4e-4, POLAR, 1.0, 1.0) == (0.2, 0.0, ON_LINE)  # within: as it is
+    assert dock_law(0.01, 0.0, 0.0, 0.0, 2.0, 2.4e-4, POLAR, 1.0, 1.0, 0.01) == (0.2, 0.0, ON_LINE)  # within: as it is

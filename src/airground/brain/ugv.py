@@ -224,7 +224,7 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
             # pose ORIENT asks for; keep the reference robot on the robot for when tracking resumes.
             close = TURN_IN_PLACE * c.gap_tol * c.d_targ * 2.0 * math.pi / m_slots
             u1, u2, mem.dock_way = dock_law(sx - px, sy - py, psi, math.atan2(ty - sy, tx - sx), c.dock_gain, close,
-                                            mem.dock_way, c.v_max, c.w_max)
+                                            mem.dock_way, c.v_max, c.w_max, c.dt)
             mem.xr, mem.yr, mem.psir = px, py, psi
         else:
             mem.dock_way = POLAR  # (it docks afresh next time)

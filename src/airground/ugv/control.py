@@ -47,6 +47,11 @@ LINE_REACH = 0.03
 LINE_LOOKAHEAD = 0.01
 # Rate of the line's law, in multiples of the dock's rate k: the heading loop's rate, twice the pursuit's.
 LINE_GAIN = 10.0
+# ... but never more than this fraction of the control step's inverse: a discrete loop that corrects more
+# than that of its error per step overshoots, and at a whole step or more diverges (at ugv_dt = 0.1 s,
+# LINE_GAIN k would be 3 of it: the robots turned to and fro beside their slots until the run stalled). The
+# defaults, k = 3 /s and ugv_dt = 0.01 s, meet it exactly.
+LINE_STEP_FRACTION = 0.3
 
 
 @kernel
@@ -68,7 +73,7 @@ def _shuttle_way(ahead, side, lean, off, near, speed, w_max):
 
 
 @kernel
-def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
+def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max, dt):
     """Dock onto a pose: the point (dx, dy) away in the world frame, arriving with heading psig. way: the way
     it docked at the last step (POLAR at first); returns (u1, u2, way).
 
@@ -83,7 +88,8 @@ def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
     while the last robots arrive) swings the angle to it by a radian, and the robot turned about at w_max
     for seconds a millimetre from its slot (in a random team of 40: 330 degrees, 7 s). There it docks on the
     slot's line instead (docs/design.md, "The even law: docking onto the slot"), with a the slot's distance
-    ahead along psig and e its distance to the left of it, at the rate K = LINE_GAIN k:
+    ahead along psig and e its distance to the left of it, at the rate K = LINE_GAIN k, at most
+    LINE_STEP_FRACTION / dt (dt: the control step, s):
     - |e| < near / 2 (near once ON_LINE: the side error well within the spacing test): ON_LINE, it turns to
       psig at K and corrects the distance along its axis at K, driving only once within 0.5 rad of psig and
       where the drive, a heading err off the line, would not drift it out of near sideways;
@@ -102,6 +108,8 @@ def dock_law(dx, dy, psi, psig, k, near, way, v_max, w_max):
     rho = math.hypot(dx, dy)
     if rho < (LINE_REACH if way == POLAR else 2.0 * LINE_REACH):
         gain = LINE_GAIN * k
+        if gain * dt > LINE_STEP_FRACTION * (1.0 + 1e-9):  # (the defaults' 0.3, within rounding, stays as it is)
+            gain = LINE_STEP_FRACTION / dt
         speed = 0.5 * gain * LINE_LOOKAHEAD  # the shuttle's: the pursuit at half the heading loop's rate
         ahead = dx * math.cos(psig) + dy * math.sin(psig)
         side = -dx * math.sin(psig) + dy * math.cos(psig)
