@@ -47,9 +47,10 @@ LINE_REACH = 0.03
 LINE_LOOKAHEAD = 0.01
 # Rate of the line's law, in multiples of the dock's rate k: the heading loop's rate, twice the pursuit's.
 LINE_GAIN = 10.0
-# ... but never more than this fraction of the control step's inverse: a discrete loop that corrects more
-# than that of its error per step overshoots, and at a whole step or more diverges (at ugv_dt = 0.1 s,
-# LINE_GAIN k would be 3 of it: the robots turned to and fro beside their slots until the run stalled). The
+# ... but never more than this fraction of the control step's inverse: a discrete loop that corrects its
+# whole error or more in a step overshoots, and from twice it diverges; the line's law, a heading loop and a
+# pursuit together, was kept at 0.3, 0.45 being too near that limit (docs/design.md). At ugv_dt = 0.1 s
+# LINE_GAIN k would be 3 of it: the robots turned to and fro beside their slots until the run stalled. The
 # defaults, k = 3 /s and ugv_dt = 0.01 s, meet it exactly.
 LINE_STEP_FRACTION = 0.3
 
