@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import MAX_COORD, MAX_SEED, ScenarioError, load_scenario
+from .scenario import MAX_COORD, MAX_SEED, ScenarioError, cautions, load_scenario
 
 EXIT_BAD_INPUT = 2
 MAX_FLY_S = 600.0  # s: fly logs every 1 ms step, about 0.2 MB per simulated second
@@ -272,12 +272,19 @@ def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
                             f"{parent} has {_gb(free)} free; shorten it, log less often or choose another --out.")
 
 
+def _warn(sc) -> None:
+    """Print the scenario's cautions (scenario.cautions) on stderr, with --quiet too: they are about the run."""
+    for text in cautions(sc):
+        print(f"airground: warning: {text}", file=sys.stderr)
+
+
 def _cmd_run(args) -> int:
     from .report.progress import RunProgress
     from .sim.engine import simulate
     from .sim.io import DamagedRunError, ResultsWriter, drawable, save_files
 
     sc = load_scenario(args.scenario)
+    _warn(sc)
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise ScenarioError(f"--seed {args.seed} is not allowed; it must be an integer from 0 to 2^63 - 1.")
     out = Path(args.out) if args.out is not None else Path("results") / sc.name
@@ -499,6 +506,8 @@ def _node(args) -> int:
     from .deploy.net import DeployError, check_endpoint
 
     sc, seed = _deploy_scenario(args)
+    if args.role == "world":  # the world node runs the medium; a brain's node leaves the warning to it
+        _warn(sc)
     try:
         if args.role == "ugv":
             if args.name not in sc.ugv_names:
@@ -540,6 +549,7 @@ def _cmd_launch(args) -> int:
     from .sim.io import check_results_folder, load_result
 
     sc, seed = _deploy_scenario(args)
+    _warn(sc)
     out = Path(args.out) if args.out else Path("results") / sc.name
     check_results_folder(out, args.force)  # before any node starts: the results are written at the end
     import zenoh  # noqa: F401  (fail here, with the extra's name, rather than in every node)
@@ -685,6 +695,10 @@ def _cmd_sweep(args) -> int:
 
     sw = load_sweep(args.sweep)
     check_out_folder(out_folder(sw, args.out))  # refused before the compile notice, as before any run
+    warned = [t for t in sw.tasks if cautions(t.scenario)]
+    if warned:
+        print(f"airground: warning: {len(warned)} of the sweep's {len(sw.tasks)} runs, the first with "
+              f"{warned[0].params}: {cautions(warned[0].scenario)[0]}", file=sys.stderr)
     if not args.quiet and not cache_is_warm():  # the workers compile, out of sight of _compile_notice
         print(COMPILING, file=sys.stderr)
     try:

@@ -793,6 +793,25 @@ def load_scenario(name_or_path) -> Scenario:
     return scenario_from_dict(raw, source, default_name=stem)
 
 
+
+def cautions(sc: Scenario) -> list[str]:
+    """What a valid scenario sets that its user is unlikely to mean, one sentence each (the command line prints
+    them as warnings before a run). Today one: a network.ugv_timeout_s so short, for the control step, loss
+    and jitter, that lost messages make working UGVs count each other gone (network.silence)."""
+    from .network.silence import false_gone_rate, timeout_for
+
+    nw, dt, n = sc.network, sc.sim.ugv_dt, sc.n_ugv
+    links = n * (n - 1)
+    per_s = links * false_gone_rate(dt, nw.ugv_timeout_s, nw.ugv_delay_s, nw.jitter_s, nw.loss)
+    if per_s * sc.duration < 1.0:
+        return []
+    enough = timeout_for(dt, nw.ugv_delay_s, nw.jitter_s, nw.loss, links, sc.duration)
+    return [f"{sc.source}: network.ugv_timeout_s = {nw.ugv_timeout_s:g} s is {nw.ugv_timeout_s / dt:.3g} control "
+            f"steps of sim.ugv_dt = {dt:g} s, so with network.loss = {nw.loss:g} and network.jitter_s = "
+            f"{nw.jitter_s:g} s a working UGV will be counted gone about {per_s:.2g} times a second across the "
+            f"team (each time the formation waits for the team counts to agree again); {enough:g} s or more "
+            f"makes that less than once in the run's {sc.duration:g} s."]
+
 # ---------------------------------------------------------------------------------------------------
 # JSON Schema of scenario files, from the declarations above (as docs/scenario.md)
 
