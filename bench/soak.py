@@ -9,7 +9,8 @@ target (at least 0.8 m apart and 4.5 m from the target), drawn from the case's s
 A case passes when it ends `done` within its duration, no command exceeds the speed and turn-rate limits,
 no state is NaN and no two UGVs come closer than 2 body radii. Prints the success rate, the worst minimum
 separation and the failing seeds; writes OUT/soak.csv and OUT/failures/seed-<seed>.toml, a scenario file
-that reproduces each failure with `airground run`.
+that reproduces each failure with `airground run`. --set KEY=VALUE overrides a key of every case (an
+experiment, e.g. a control rate of 10 Hz: docs/trust.md); a case that does not allow it fails as `refused`.
 
 With --faults each case is harder (docs/design.md, "Failures"): 3 to 40 UGVs, links that lose up to 60 %
 of the messages, with jitter and, in a third of the cases, a range limit; two UGVs that fail at random
@@ -19,6 +20,7 @@ avoidance methods (region, region-nearest, orca, cbf). It passes on the same ter
 
 import argparse
 import csv
+import math
 import os
 import sys
 import time
@@ -89,14 +91,26 @@ def faults_case(seed: int):
     }, f"soak faults case {seed}")
 
 
-def scenario_of(seed: int, faults: bool):
-    return faults_case(seed) if faults else case(seed)
+def scenario_of(seed: int, faults: bool, overrides=()):
+    """The scenario of one case, its keys overridden by overrides ((key, value) pairs, --set); raises
+    ScenarioError when the case does not allow them."""
+    sc = faults_case(seed) if faults else case(seed)
+    return sc.replace(**dict(overrides)) if overrides else sc
 
 
-def run_case(seed: int, faults: bool = False) -> dict:
+REFUSED = "refused"  # the status of a case whose overrides it does not allow
+
+
+def run_case(seed: int, faults: bool = False, overrides=()) -> dict:
     from airground import simulate
+    from airground.scenario import ScenarioError
 
-    sc = scenario_of(seed, faults)
+    try:
+        sc = scenario_of(seed, faults, overrides)
+    except ScenarioError as e:  # a failure of the experiment, not of the laws: said, with nothing to run
+        print(f"seed {seed}: {e}", file=sys.stderr)
+        return {"seed": seed, "n_ugv": scenario_of(seed, faults).n_ugv, "status": REFUSED, "t_end": 0.0,
+                "min_separation": math.inf, "limits_held": True, "finite": True, "passed": False}
     r = simulate(sc)
     finite = bool(np.all(np.isfinite(r.ugv_pose)) and np.all(np.isfinite(r.uav_x)))
     within = bool(np.max(np.abs(r.ugv_u[:, :, 0])) <= sc.ugv.v_max + 1e-12
@@ -114,7 +128,15 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     ap.add_argument("--out", default=None, help="folder of the results (default results/soak, results/soak-faults)")
     ap.add_argument("--faults", action="store_true", help="faulty links, two failures, obstacles, every avoidance")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key of every case, e.g. sim.ugv_dt=0.1 (repeatable)")
     args = ap.parse_args(argv)
+    from airground.scenario import ScenarioError, override_of
+
+    try:
+        overrides = tuple(override_of(text) for text in args.set)
+    except ScenarioError as e:
+        ap.error(str(e))
     args.out = args.out or ("results/soak-faults" if args.faults else "results/soak")
     out = Path(args.out)
     (out / "failures").mkdir(parents=True, exist_ok=True)
@@ -122,11 +144,12 @@ def main(argv=None) -> int:
     rows = []
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        for k, row in enumerate(pool.map(run_case, seeds, [args.faults] * len(seeds), chunksize=20), 1):
+        for k, row in enumerate(pool.map(run_case, seeds, [args.faults] * len(seeds), [overrides] * len(seeds),
+                                         chunksize=20), 1):
             rows.append(row)
-            if not row["passed"]:
+            if not row["passed"] and row["status"] != REFUSED:
                 (out / "failures" / f"seed-{row['seed']}.toml").write_text(
-                    tomli_w.dumps(scenario_of(row["seed"], args.faults).to_dict()))
+                    tomli_w.dumps(scenario_of(row["seed"], args.faults, overrides).to_dict()))
             if k % 500 == 0 or k == len(seeds):
                 print(f"{k}/{len(seeds)} cases, {sum(not r['passed'] for r in rows)} failed, "
                       f"{time.perf_counter() - start:.0f} s", file=sys.stderr)

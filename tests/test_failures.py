@@ -1,6 +1,7 @@
 """Failures: a failed UGV stops and falls silent; the survivors notice and space for one fewer."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import pytest
 from airground import load_scenario, simulate
 from airground.brain.records import FAILED
 from airground.metrics import summary
+from airground.scenario import cautions
 from helpers import final_formation, repo_module
 
 
@@ -222,6 +224,23 @@ def test_soak_cases_with_faults_end_done():
     run_case = repo_module("bench", "soak").run_case
     rows = [run_case(seed, faults=True) for seed in [*range(12), 184, 987, 2343, 2689, 5930]]
     assert [r["seed"] for r in rows if not r["passed"]] == []
+
+
+def test_a_soak_case_at_10_hz_ends_done_with_the_timeout_its_warning_advises():
+    """Faults-soak seed 1 at a control rate of 10 Hz (`bench/soak.py --set`): 20 UGVs, 53 % loss, 0.13 s of
+    jitter. With the default 1 s timeout, ten messages at 10 Hz, working UGVs are counted gone several times
+    a second and the run times out, as scenario.cautions warns; with the timeout the warning advises it ends
+    done. An override the case does not allow (its obstacles need a safety margin above a step's travel)
+    fails it as refused, and runs nothing."""
+    soak = repo_module("bench", "soak")
+    ten_hz = (("sim.ugv_dt", 0.1), ("log.ugv_rate_hz", 10.0), ("log.uav_rate_hz", 10.0))
+    assert soak.run_case(1, True, ten_hz)["status"] == soak.REFUSED
+    ten_hz += (("avoidance.safety_margin", 0.15),)
+    (text,) = cautions(soak.scenario_of(1, True, ten_hz))
+    advised = float(re.search(r"; ([0-9.]+) s or more", text).group(1))  # as a user reads it
+    assert soak.run_case(1, True, ten_hz)["status"] == "timeout"
+    row = soak.run_case(1, True, ten_hz + (("network.ugv_timeout_s", advised),))
+    assert row["passed"], row
 
 
 @pytest.mark.slow

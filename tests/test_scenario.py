@@ -179,3 +179,14 @@ def test_cli_bad_scenario_is_one_sentence_and_exit_2(tmp_path):
     assert not (tmp_path / "o").exists()
     p = subprocess.run([sys.executable, "-m", "airground.cli", "run"], capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr
+
+
+def test_an_override_is_a_dotted_key_and_a_toml_value():
+    from airground.scenario import override_of
+
+    assert override_of("sim.ugv_dt=0.1") == ("sim.ugv_dt", 0.1)
+    assert override_of(' formation.spacing = "paper"') == ("formation.spacing", "paper")
+    assert override_of("network.outages=[[1, 2]]") == ("network.outages", [[1, 2]])
+    for bad in ("sim.ugv_dt", "=0.1", "formation.spacing=paper"):
+        with pytest.raises(ScenarioError, match=rf"^--set {re.escape(bad)} is not allowed; give KEY=VALUE"):
+            override_of(bad)

@@ -24,7 +24,6 @@ import multiprocessing
 import os
 import statistics
 import sys
-import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
 from pathlib import Path
@@ -167,19 +166,13 @@ def main() -> int:
     if args.plot:
         plot(*args.plot, args.figure, args.labels)
     else:
-        overrides = []
-        for text in args.set:
-            key, _, value = text.partition("=")
-            try:
-                overrides.append((key.strip(), tomllib.loads(f"v = {value}")["v"]))
-            except tomllib.TOMLDecodeError:
-                ap.error(f"--set {text}: give KEY=VALUE with a TOML value, e.g. tracking.k_psi=5 or spacing=\"even\"")
-        from airground.scenario import ScenarioError
+        from airground.scenario import ScenarioError, override_of
 
         try:
+            overrides = [override_of(text) for text in args.set]
             team(0, overrides)
         except ScenarioError as e:
-            ap.error(f"--set: {e}")
+            ap.error(str(e))
         run(args.teams, args.out, args.workers, tuple(overrides))
     return 0
 

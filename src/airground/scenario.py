@@ -406,6 +406,19 @@ class Scenario:
         return scenario_from_dict(d, self.source)
 
 
+def override_of(text: str) -> tuple[str, Any]:
+    """A KEY=VALUE of an experiment tool's --set (a dotted scenario key, a TOML value), for Scenario.replace;
+    raises ScenarioError naming what is allowed."""
+    key, eq, value = text.partition("=")
+    try:
+        if not (eq and key.strip()):
+            raise tomllib.TOMLDecodeError("no KEY=")
+        return key.strip(), tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ScenarioError(f"--set {text} is not allowed; give KEY=VALUE with a TOML value, e.g. "
+                            "sim.ugv_dt=0.1 or formation.spacing=\"even\".") from None
+
+
 def delay_steps(delay_s: float, dt: float) -> int:
     """Control steps between sending and delivery: the first step at or after send time + delay."""
     return int(math.ceil(delay_s / dt - 1e-9))
