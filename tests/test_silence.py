@@ -92,3 +92,19 @@ def test_the_command_line_prints_the_warning_before_the_run(tmp_path, capsys):
     main(["run", str(path), "--out", str(tmp_path / "out"), "--no-figures", "--quiet"])
     err = capsys.readouterr().err
     assert err.startswith(f"airground: warning: {path}: network.ugv_timeout_s = 1 s")
+
+
+def test_a_sweep_warns_once_for_its_runs_with_the_first_one(tmp_path, capsys, monkeypatch):
+    import airground.sweep
+
+    def stop(*args, **kwargs):  # the warning comes before any run: none is needed here
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(airground.sweep, "run_sweep", stop)
+    path = tmp_path / "lossy.toml"
+    path.write_text('base = "paper-3"\nseeds = 1\n[set]\n"sim.ugv_dt" = 0.1\n"log.uav_rate_hz" = 10.0\n'
+                    '"log.ugv_rate_hz" = 10.0\n"network.loss" = 0.8\n[axes]\n"network.ugv_timeout_s" = [1.0, 5.0]\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 130
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("airground: warning: 1 of the sweep's 2 runs, the first with "
+                           "{'network.ugv_timeout_s': 1.0}: ") and "network.loss = 0.8" in line
