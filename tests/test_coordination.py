@@ -247,6 +247,25 @@ def test_brake_stops_only_motion_into_the_safety_distance():
     assert gather(0, 0.0, 0.0, 1.6, np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3]]), no_grid(3), near[:1])[0] == 2
 
 
+@pytest.mark.parametrize("dt", [0.01, 0.1])
+def test_brake_stops_a_ugv_converging_side_by_side_with_another(dt):
+    """Faults-soak seed 2084 at 10 Hz: two UGVs 0.463 m apart drive side by side, each heading 86 degrees off
+    the line to the other. A step alone ends farther from where the other stands (0.1 m sideways, 7 mm
+    inwards), but the two steps together bring them 14 mm closer: they touched at 0.399 m. Heading towards
+    the other within the safety distance is braked; along the tangent, or away, is not."""
+    d_safe, d = 0.55, 0.463
+    sensed = np.array([[0.0, 0.0], [d, 0.0]])
+    near = np.empty((4, 6))
+    m, _ = gather(0, 0.0, 0.0, 1.6, sensed, no_grid(2), near)
+    off = math.radians(86.0)
+    assert math.hypot(d - dt * math.cos(off), dt * math.sin(off)) > d or dt < 0.1  # the old rule's blind spot
+    assert brake(0.0, 0.0, off, 1.0, dt, near, m, d_safe) == 0.0
+    assert brake(0.0, 0.0, -off, 1.0, dt, near, m, d_safe) == 0.0
+    assert brake(0.0, 0.0, math.pi / 2, 1.0, dt, near, m, d_safe) == 1.0
+    assert brake(0.0, 0.0, math.radians(94.0), 1.0, dt, near, m, d_safe) == 1.0
+    assert brake(0.0, 0.0, off, -1.0, dt, near, m, d_safe) == -1.0  # backing away from it
+
+
 def _grid(pos, valid, h):
     grid = empty_grid(len(pos))
     build_grid(pos, valid, h, *grid)

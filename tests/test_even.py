@@ -89,9 +89,10 @@ def test_even_law_docks_at_a_control_rate_of_10_hz(name):
     """sim.ugv_dt = 0.1 s, the slowest step a scenario may set (a real robot's rate): done, as exact as at
     100 Hz, as soon. Before the slot's line law was held to 0.3 of the step's inverse (ugv.control
     .LINE_STEP_FRACTION) it corrected three times its error per step, and the robots turned to and fro beside
-    their slots until the run stalled, 2.9 and 3.9 degrees off."""
+    their slots until the run stalled, 2.9 and 3.9 degrees off. The safety margin must exceed the step's
+    travel, 0.1 m at 10 Hz (scenario)."""
     sc = load_scenario(name).replace(**{"formation.spacing": "even", "sim.ugv_dt": 0.1, "log.ugv_rate_hz": 5.0,
-                                        "log.uav_rate_hz": 5.0})
+                                        "log.uav_rate_hz": 5.0, "avoidance.safety_margin": 0.15})
     s = summary(simulate(sc))
     assert s["status"] == "done" and s["collisions"] == 0
     assert s["t_done_over_t_bound"] <= DOCKED_RATIO[name], s["t_done_over_t_bound"]

@@ -226,12 +226,12 @@ def test_soak_cases_with_faults_end_done():
     assert [r["seed"] for r in rows if not r["passed"]] == []
 
 
-def test_a_soak_case_at_10_hz_ends_done_with_the_timeout_its_warning_advises():
-    """Faults-soak seed 1 at a control rate of 10 Hz (`bench/soak.py --set`): 20 UGVs, 53 % loss, 0.13 s of
-    jitter. With the default 1 s timeout, ten messages at 10 Hz, working UGVs are counted gone several times
-    a second and the run times out, as scenario.cautions warns; with the timeout the warning advises it ends
-    done. An override the case does not allow (its obstacles need a safety margin above a step's travel)
-    fails it as refused, and runs nothing."""
+def test_soak_cases_at_10_hz_end_done():
+    """Faults-soak cases at a control rate of 10 Hz (`bench/soak.py --set`). Seed 1: 20 UGVs, 53 % loss, 0.13 s
+    of jitter. With the default 1 s timeout, ten messages at 10 Hz, working UGVs are counted gone several
+    times a second and the run times out, as scenario.cautions warns; with the timeout the warning advises
+    it ends done. An override the case does not allow (at 10 Hz the safety margin must exceed a step's
+    travel, 0.1 m) fails it as refused, and runs nothing. Seed 2084: see below."""
     soak = repo_module("bench", "soak")
     ten_hz = (("sim.ugv_dt", 0.1), ("log.ugv_rate_hz", 10.0), ("log.uav_rate_hz", 10.0))
     assert soak.run_case(1, True, ten_hz)["status"] == soak.REFUSED
@@ -241,6 +241,10 @@ def test_a_soak_case_at_10_hz_ends_done_with_the_timeout_its_warning_advises():
     assert soak.run_case(1, True, ten_hz)["status"] == "timeout"
     row = soak.run_case(1, True, ten_hz + (("network.ugv_timeout_s", advised),))
     assert row["passed"], row
+    # Seed 2084 at 10 Hz: two UGVs converging side by side touched (0.399 m) before the safety brake took the
+    # heading towards the other for an approach (test_coordination.py).
+    row = soak.run_case(2084, True, ten_hz + (("network.ugv_timeout_s", 3.2),))
+    assert row["passed"] and row["min_separation"] > 0.45, row
 
 
 @pytest.mark.slow

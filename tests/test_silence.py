@@ -38,6 +38,7 @@ def test_the_engine_counts_working_ugvs_gone_at_the_rate_the_model_predicts(dt, 
     # Five UGVs that never reach the target (it is 60 m away), so that every one sends all along.
     sc = load_scenario("paper-5").replace(**{
         "sim.ugv_dt": dt, "log.ugv_rate_hz": 1.0, "log.uav_rate_hz": 1.0, "duration": 150.0,
+        "avoidance.safety_margin": 0.15,
         "network.loss": loss, "network.jitter_s": jitter, "network.ugv_timeout_s": timeout,
         "target.position": [60.0, 0.0]})
     onsets, receiver_steps = _onsets(sc, seeds=(0, 1))
@@ -63,6 +64,7 @@ def test_the_rate_follows_the_window_of_messages():
 def _lossy_at_10_hz(timeout=1.0):
     return random_scenario(20, 1).replace(**{
         "sim.ugv_dt": 0.1, "log.ugv_rate_hz": 1.0, "log.uav_rate_hz": 1.0, "duration": 120.0,
+        "avoidance.safety_margin": 0.15,
         "network.loss": 0.55, "network.jitter_s": 0.13, "network.ugv_timeout_s": timeout})
 
 
@@ -103,7 +105,8 @@ def test_a_sweep_warns_once_for_its_runs_with_the_first_one(tmp_path, capsys, mo
     monkeypatch.setattr(airground.sweep, "run_sweep", stop)
     path = tmp_path / "lossy.toml"
     path.write_text('base = "paper-3"\nseeds = 1\n[set]\n"sim.ugv_dt" = 0.1\n"log.uav_rate_hz" = 10.0\n'
-                    '"log.ugv_rate_hz" = 10.0\n"network.loss" = 0.8\n[axes]\n"network.ugv_timeout_s" = [1.0, 5.0]\n')
+                    '"log.ugv_rate_hz" = 10.0\n"avoidance.safety_margin" = 0.15\n'
+                    '"network.loss" = 0.8\n[axes]\n"network.ugv_timeout_s" = [1.0, 5.0]\n')
     assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 130
     (line,) = capsys.readouterr().err.splitlines()
     assert line.startswith("airground: warning: 1 of the sweep's 2 runs, the first with "

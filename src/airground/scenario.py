@@ -116,8 +116,9 @@ class Avoidance:
                             "obstacles: it turns along one it would reach within this time", ge=0, le=1e3)
     half_angle_deg: float = key(45.0, "half-angle of the sector, degrees", gt=0, le=180)
     max_turns: int = key(3, "region: rotations of -90 degrees tried before stopping", ge=0, le=3)
-    safety_margin: float = key(0.1, "a UGV never drives closer than 2 radius + this to another, nor closer "
-                               "than radius + this to an obstacle, m", ge=0, le=MAX_COORD)
+    safety_margin: float = key(0.1, "no UGV steps closer than 2 radius + this to where another stood as the step "
+                               "began, nor closer than radius + this to an obstacle, m; more than ugv.v_max "
+                               "sim.ugv_dt", ge=0, le=MAX_COORD)
     time_horizon_s: float = key(2.0, "orca: time horizon tau of the velocity obstacles, s", gt=0, le=1e3)
     cbf_gamma: float = key(1.0, "cbf: decay rate gamma of the barriers, dh/dt >= -gamma h, 1/s", gt=0)
 
@@ -662,9 +663,10 @@ def _check_obstacles(sc: Scenario):
     src = sc.source
     r, margin = sc.ugv.radius, sc.avoidance.safety_margin
     step = sc.ugv.v_max * sc.sim.ugv_dt
-    if sc.obstacles and margin <= step:
-        _fail(src, "avoidance.safety_margin", margin, "with obstacles it must exceed one step of travel, "
-              f"ugv.v_max sim.ugv_dt = {step:g} m, so that the brake stops a UGV before it touches one")
+    if margin <= step:  # (docs/design.md, "Collision avoidance")
+        _fail(src, "avoidance.safety_margin", margin, f"it must exceed one step of travel, ugv.v_max sim.ugv_dt = "
+              f"{step:g} m, so that the safety brakes stop a UGV before it touches another (each brakes on where "
+              "the others stood as the step began, and both may take one step more) or an obstacle")
     poses = np.array(sc.ugv.poses)[:, :2]
     band = r + margin
     d_targ = sc.formation.d_targ

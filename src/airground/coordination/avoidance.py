@@ -9,7 +9,7 @@ from ..geometry import rotate
 from ..jit import kernel
 from ..strategies import CBF, NONE, ORCA, REGION, REGION_NEAREST
 from .halfplanes import halfplane_row, linear_program2, linear_program3
-from .index import fell_silent, in_region, surely_farther
+from .index import TANGENT_COS, fell_silent, in_region, surely_farther
 from .obstacles import approaches, max_pieces, near_pieces, steer_around
 
 VELOCITY_NEIGHBOURS = 64  # ORCA and the barrier functions constrain the velocity for this many nearest
@@ -322,17 +322,25 @@ def _steered(px, py, psi, ovx, ovy, vx, vy, radius, near, m, sent, valid, obstac
 
 @kernel(uncounted=True)
 def brake(px, py, psi, u1, dt, near, m, d_safe):
-    """Safety layer under every strategy: u1 = 0 if driving on for one step would bring the UGV closer than
-    d_safe to another sensed UGV, and closer to it than it is. Turning in place never moves the centre, so
-    it is always allowed. near, m: as for avoid."""
-    nx = px + u1 * dt * math.cos(psi)
-    ny = py + u1 * dt * math.sin(psi)
+    """Safety layer under every strategy: u1 = 0 if driving on for one step would end closer than d_safe to
+    another sensed UGV while heading towards it (a positive component along the line to it, beyond rounding:
+    index.TANGENT_COS). Turning in place never moves the centre, so it is always allowed. near, m: as for
+    avoid.
+
+    Heading towards it, not ending closer to where it stands: of two UGVs driving side by side and slowly
+    converging, each step taken alone moves sideways more than inwards and ends farther from where the other
+    stands, yet both steps together bring them closer (at a control step of 0.1 s that rule let two such UGVs
+    touch). When neither heads towards the other the distance of their straight steps never shrinks
+    (docs/avoidance.md)."""
+    step = u1 * dt
+    nx = px + step * math.cos(psi)
+    ny = py + step * math.sin(psi)
     for k in range(m):
         qx = px + near[k, 0]
         qy = py + near[k, 1]
         if surely_farther(qx - nx, qy - ny, d_safe):
             continue
-        d_next = math.hypot(qx - nx, qy - ny)
-        if d_next < d_safe and d_next < near[k, 2]:
+        towards = step * (near[k, 0] * math.cos(psi) + near[k, 1] * math.sin(psi))
+        if math.hypot(qx - nx, qy - ny) < d_safe and towards > TANGENT_COS * abs(step) * near[k, 2]:
             return 0.0
     return u1
