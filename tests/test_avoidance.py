@@ -408,6 +408,21 @@ def test_safety_margin_must_exceed_a_step_with_obstacles(tmp_path):
     assert p.stderr.strip().count("\n") == 0 and "avoidance.safety_margin" in p.stderr
 
 
+@pytest.mark.parametrize("margin, allowed", [(0.1, False), (0.15, True)])
+def test_safety_margin_must_exceed_a_step_without_obstacles_too(margin, allowed):
+    """Two UGVs closing in on each other may each take one step past where the other stood as the step began
+    (the brake acts on that): at 10 Hz and 1 m/s, 0.1 m, the default margin's whole width."""
+    sc = load_scenario("paper-3")
+    assert not sc.obstacles and sc.ugv.v_max * 0.1 == pytest.approx(0.1)
+    keys = {"sim.ugv_dt": 0.1, "log.ugv_rate_hz": 10.0, "log.uav_rate_hz": 10.0, "avoidance.safety_margin": margin}
+    if allowed:
+        assert sc.replace(**keys).avoidance.safety_margin == margin
+    else:
+        with pytest.raises(ScenarioError, match=r"avoidance.safety_margin = 0.1 is not allowed; it must exceed one "
+                                                r"step of travel, ugv.v_max sim.ugv_dt = 0.1 m, so that"):
+            sc.replace(**keys)
+
+
 def test_the_comparison_table_of_docs_avoidance_md_is_current():
     """docs/avoidance.md's comparison is what tools/compare_avoidance.py makes now (every method on the same
     scenarios, deterministic), so that a change of a law that moves its numbers shows here."""
