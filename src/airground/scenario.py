@@ -662,11 +662,6 @@ def _obstacle_value(o: Obstacle):
 def _check_obstacles(sc: Scenario):
     src = sc.source
     r, margin = sc.ugv.radius, sc.avoidance.safety_margin
-    step = sc.ugv.v_max * sc.sim.ugv_dt
-    if margin <= step:  # (docs/design.md, "Collision avoidance")
-        _fail(src, "avoidance.safety_margin", margin, f"it must exceed one step of travel, ugv.v_max sim.ugv_dt = "
-              f"{step:g} m, so that the safety brakes stop a UGV before it touches another (each brakes on where "
-              "the others stood as the step began, and both may take one step more) or an obstacle")
     poses = np.array(sc.ugv.poses)[:, :2]
     band = r + margin
     d_targ = sc.formation.d_targ
@@ -741,6 +736,12 @@ def _check_consistency(sc: Scenario):
         _fail(src, "formation.d_targ", sc.formation.d_targ,
               f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "
               f"body radii ({2 * sc.ugv.radius:g} m)")
+    step = sc.ugv.v_max * sc.sim.ugv_dt
+    if sc.avoidance.safety_margin <= step:  # (docs/design.md, "Collision avoidance")
+        _fail(src, "avoidance.safety_margin", sc.avoidance.safety_margin, f"it must exceed one step of travel, "
+              f"ugv.v_max sim.ugv_dt = {step:g} m, so that the safety brakes stop a UGV before it touches another "
+              "(each brakes on where the others stood as the step began, and both may take one step more) or an "
+              "obstacle")
     _check_obstacles(sc)
 
 
@@ -806,7 +807,6 @@ def load_scenario(name_or_path) -> Scenario:
                             "scenario file (.toml).")
     raw, source, _, stem = read_toml(name_or_path, BUILTIN_PACKAGE, "scenario")
     return scenario_from_dict(raw, source, default_name=stem)
-
 
 
 def cautions(sc: Scenario) -> list[str]:

@@ -331,7 +331,7 @@ def brake(px, py, psi, u1, dt, near, m, d_safe):
     converging, each step taken alone moves sideways more than inwards and ends farther from where the other
     stands, yet both steps together bring them closer (at a control step of 0.1 s that rule let two such UGVs
     touch). When neither heads towards the other the distance of their straight steps never shrinks
-    (docs/avoidance.md)."""
+    (docs/design.md, "Collision avoidance")."""
     step = u1 * dt
     nx = px + step * math.cos(psi)
     ny = py + step * math.sin(psi)
