@@ -2,6 +2,8 @@
 model predicts is the rate the engine shows, a scenario where it is high is warned about, and the timeout the
 warning advises lets the formation finish."""
 
+import html
+import json
 import math
 
 import numpy as np
@@ -94,6 +96,11 @@ def test_the_command_line_prints_the_warning_before_the_run(tmp_path, capsys):
     main(["run", str(path), "--out", str(tmp_path / "out"), "--no-figures", "--quiet"])
     err = capsys.readouterr().err
     assert err.startswith(f"airground: warning: {path}: network.ugv_timeout_s = 1 s")
+    # summary.json keeps the warning (without the file's name, which another checkout may not share)
+    (kept,) = json.loads((tmp_path / "out" / "summary.json").read_text())["cautions"]
+    assert err.splitlines()[0] == f"airground: warning: {path}: {kept}"
+    main(["report", str(tmp_path / "out")])
+    assert f"Warning: {html.escape(kept)}" in (tmp_path / "out" / "index.html").read_text()
 
 
 def test_a_sweep_warns_once_for_its_runs_with_the_first_one(tmp_path, capsys, monkeypatch):

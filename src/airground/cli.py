@@ -275,7 +275,7 @@ def _check_budget(sc, out: Path, max_memory: float | None, **views) -> None:
 def _warn(sc) -> None:
     """Print the scenario's cautions (scenario.cautions) on stderr, with --quiet too: they are about the run."""
     for text in cautions(sc):
-        print(f"airground: warning: {text}", file=sys.stderr)
+        print(f"airground: warning: {sc.source}: {text}", file=sys.stderr)
 
 
 def _cmd_run(args) -> int:
@@ -698,7 +698,7 @@ def _cmd_sweep(args) -> int:
     warned = [t for t in sw.tasks if cautions(t.scenario)]
     if warned:
         print(f"airground: warning: {len(warned)} of the sweep's {len(sw.tasks)} runs, the first with "
-              f"{warned[0].params}: {cautions(warned[0].scenario)[0]}", file=sys.stderr)
+              f"{warned[0].params}: {warned[0].scenario.source}: {cautions(warned[0].scenario)[0]}", file=sys.stderr)
     if not args.quiet and not cache_is_warm():  # the workers compile, out of sight of _compile_notice
         print(COMPILING, file=sys.stderr)
     try:

@@ -7,6 +7,7 @@ import numpy as np
 
 from .brain.records import FAILED
 from .geometry import chord, wrap
+from .scenario import cautions
 from .sim.result import SimResult
 from .uav.path import target_at
 
@@ -286,6 +287,7 @@ def summary(result: SimResult) -> dict:
                      for f in sc.failures],
         "survivors": names,
         "tracking": track,
+        "cautions": cautions(sc),
     }
 
 

@@ -810,8 +810,8 @@ def load_scenario(name_or_path) -> Scenario:
 
 
 def cautions(sc: Scenario) -> list[str]:
-    """What a valid scenario sets that its user is unlikely to mean, one sentence each (the command line prints
-    them as warnings before a run). Today one: a network.ugv_timeout_s so short, for the control step, loss
+    """What a valid scenario sets that its user is unlikely to mean, one sentence each, without the file's name
+    (the command line prints them, after it, as warnings before a run; summary.json keeps them). Today one: a network.ugv_timeout_s so short, for the control step, loss
     and jitter, that lost messages make working UGVs count each other gone (network.silence)."""
     from .network.silence import false_gone_rate, timeout_for
 
@@ -821,7 +821,7 @@ def cautions(sc: Scenario) -> list[str]:
     if per_s * sc.duration < 1.0:
         return []
     enough = timeout_for(dt, nw.ugv_delay_s, nw.jitter_s, nw.loss, links, sc.duration)
-    return [f"{sc.source}: network.ugv_timeout_s = {nw.ugv_timeout_s:g} s is {nw.ugv_timeout_s / dt:.3g} control "
+    return [f"network.ugv_timeout_s = {nw.ugv_timeout_s:g} s is {nw.ugv_timeout_s / dt:.3g} control "
             f"steps of sim.ugv_dt = {dt:g} s, so with network.loss = {nw.loss:g} and network.jitter_s = "
             f"{nw.jitter_s:g} s a working UGV will be counted gone about {per_s:.2g} times a second across the "
             f"team (each time the formation waits for the team counts to agree again); {enough:g} s or more "

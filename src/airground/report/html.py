@@ -148,6 +148,7 @@ def write_report(run_dir) -> Path:
     if result is not full:
         notes.append(f"The run {escape(full.status.label)} at t = {full.t_end:g} s; the figures show it up to t = "
                      f"{result.t_end:g} s, its last finite state.")
+    notes += [f"Warning: {escape(text)}" for text in s["cautions"]]
     if wrong:
         notes.append("summary.json disagrees with the logs (the tables here are the logs'): "
                      + escape("; ".join(wrong)) + ".")
