@@ -811,8 +811,9 @@ def load_scenario(name_or_path) -> Scenario:
 
 def cautions(sc: Scenario) -> list[str]:
     """What a valid scenario sets that its user is unlikely to mean, one sentence each, without the file's name
-    (the command line prints them, after it, as warnings before a run; summary.json keeps them). Today one: a network.ugv_timeout_s so short, for the control step, loss
-    and jitter, that lost messages make working UGVs count each other gone (network.silence)."""
+    (the command line prints them, after it, as warnings before a run; summary.json keeps them). Today one: a
+    network.ugv_timeout_s so short, for the control step, loss and jitter, that lost messages make working UGVs
+    count each other gone (network.silence)."""
     from .network.silence import false_gone_rate, timeout_for
 
     nw, dt, n = sc.network, sc.sim.ugv_dt, sc.n_ugv
