@@ -118,3 +118,24 @@ def test_a_sweep_warns_once_for_its_runs_with_the_first_one(tmp_path, capsys, mo
     (line,) = capsys.readouterr().err.splitlines()
     assert line.startswith("airground: warning: 1 of the sweep's 2 runs, the first with "
                            "{'network.ugv_timeout_s': 1.0}: ") and "network.loss = 0.8" in line
+
+
+@pytest.mark.parametrize("command", [["launch"], ["node", "world"]])
+def test_a_deployed_run_warns_before_anything_starts(tmp_path, command):
+    """airground launch and the world node print the warning first (before the results folder is checked and
+    any node starts); the world node in a process of its own, as it ends with os._exit."""
+    import subprocess
+    import sys
+
+    import tomli_w
+
+    path = tmp_path / "lossy.toml"
+    path.write_text(tomli_w.dumps(_lossy_at_10_hz().to_dict()))
+    taken = tmp_path / "taken"
+    taken.write_text("a file of the user's\n")  # not a results folder: refused, so nothing runs
+    proc = subprocess.run([sys.executable, "-m", "airground.cli", *command, str(path), "--out", str(taken)],
+                          capture_output=True, text=True, timeout=120)
+    first, *rest = proc.stderr.splitlines()
+    assert first.startswith(f"airground: warning: {path}: network.ugv_timeout_s = 1 s")
+    assert proc.returncode != 0 and rest and str(taken) in rest[-1]
+    assert taken.read_text() == "a file of the user's\n"
