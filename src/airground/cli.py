@@ -695,10 +695,11 @@ def _cmd_sweep(args) -> int:
 
     sw = load_sweep(args.sweep)
     check_out_folder(out_folder(sw, args.out))  # refused before the compile notice, as before any run
-    warned = [t for t in sw.tasks if cautions(t.scenario)]
+    warned = [(t, said[0]) for t in sw.tasks if (said := cautions(t.scenario))]
     if warned:
+        first, text = warned[0]
         print(f"airground: warning: {len(warned)} of the sweep's {len(sw.tasks)} runs, the first with "
-              f"{warned[0].params}: {warned[0].scenario.source}: {cautions(warned[0].scenario)[0]}", file=sys.stderr)
+              f"{first.params}: {first.scenario.source}: {text}", file=sys.stderr)
     if not args.quiet and not cache_is_warm():  # the workers compile, out of sight of _compile_notice
         print(COMPILING, file=sys.stderr)
     try:

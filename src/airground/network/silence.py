@@ -31,8 +31,6 @@ def _late(age_s: float, delay: float, jitter: float) -> float:
 def false_gone_rate(dt: float, timeout: float, delay: float, jitter: float, loss: float) -> float:
     """Expected number of times per second that one receiver starts to count one working sender in range as
     gone (module docstring): control step dt, timeout, link delay and jitter in seconds, loss a probability."""
-    if loss == 0.0 and jitter == 0.0:
-        return 0.0  # a timeout longer than the delivery (scenario's check) then always hears the sender
     n_ages = int(math.floor(timeout / dt + _EPS)) + 1
     q = 1.0
     for a in range(n_ages):
