@@ -9,6 +9,7 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from airground import ScenarioError, load_scenario
@@ -152,6 +153,32 @@ def test_a_degenerate_start_rectangle_is_widened_to_2_m():
     base = load_scenario("paper-3").replace(**{"ugv.poses": [[5.0, -3.0, 0.0], [5.0, 3.0, 0.0]]})
     poses = place_ugvs(base, 4, seed=1, radius=0.2)
     assert all(4.0 <= x <= 6.0 and -3.0 <= y <= 3.0 for x, y, _ in poses)
+
+
+def test_n_ugv_places_only_where_a_scenario_may_start_a_ugv():
+    """Not on the target (paper-3, 20 UGVs, seed 28 drew one 0.2 m from it, and the whole sweep was refused)
+    and not in or beside an obstacle (every seed of the obstacles scenario was refused); where nothing is
+    refused the poses are those drawn without the target and the obstacles."""
+    from airground.sweep import sweep_from_dict
+
+    base = load_scenario("paper-3")
+    drawn = place_ugvs(base, 20, seed=28, radius=0.2)
+    assert min(math.dist(p[:2], base.target.position[:2]) for p in drawn) < 0.2  # the draw this is about
+    placed = place_ugvs(base, 20, seed=28, radius=0.2, target=base.target.position)
+    assert min(math.dist(p[:2], base.target.position[:2]) for p in placed) >= 0.2
+    assert place_ugvs(base, 8, seed=3, radius=0.2, target=(50.0, 50.0)) == place_ugvs(base, 8, seed=3, radius=0.2)
+    [task] = sweep_from_dict({"name": "t", "base": "paper-3", "seeds": [28], "axes": {"n_ugv": [20]}}, "<t>").tasks
+    assert task.scenario.ugv.poses == placed
+
+    obstacles = load_scenario("obstacles")
+    sw = sweep_from_dict({"name": "t", "base": "obstacles", "seeds": 20, "axes": {"n_ugv": [4, 12]}}, "<t>")
+    assert len(sw.tasks) == 40
+    for t in sw.tasks:
+        xy = np.array(t.scenario.ugv.poses)[:, :2]
+        assert all(o.distance(xy).min() >= obstacles.ugv.radius for o in obstacles.obstacles)
+    # the draws that fell in an obstacle are the ones refused: some team of these would have started in one
+    assert any(min(o.distance(np.array(place_ugvs(obstacles, 12, s, 0.2))[:, :2]).min() for o in obstacles.obstacles)
+               < 0.2 for s in range(20))
 
 
 # --- engines, determinism, resume, failures -------------------------------------------------------

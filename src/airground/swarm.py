@@ -9,17 +9,21 @@ from .geometry import chord
 from .scenario import Scenario, scenario_from_dict
 
 
-def random_poses(rng: np.random.Generator, n: int, lo, hi, gap: float, keep_out=None,
+def random_poses(rng: np.random.Generator, n: int, lo, hi, gap: float, keep_out=None, allowed=None,
                  tries_per_ugv: int = 100) -> np.ndarray:
     """Start poses (n, 3) [x, y, psi]: positions uniform in the rectangle lo..hi (x, y), at least gap
-    apart and, with keep_out = (centre, radius), outside that disc (rejection sampling); then headings
-    uniform in [-pi, pi). Raises ValueError if they do not fit in tries_per_ugv n draws."""
+    apart, with keep_out = (centre, radius) outside that disc and with allowed (a function of a position
+    (x, y) -> bool) only where it is true (rejection sampling: a refused draw is spent like a refused
+    gap); then headings uniform in [-pi, pi). Raises ValueError if they do not fit in tries_per_ugv n
+    draws."""
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     placed = np.empty((0, 2))
     for _ in range(tries_per_ugv * n):
         p = rng.uniform(lo, hi)
         if keep_out is not None and np.hypot(*(p - np.asarray(keep_out[0]))) < keep_out[1]:
+            continue
+        if allowed is not None and not allowed(p):
             continue
         if np.all(np.hypot(*(placed - p).T) >= gap):
             placed = np.vstack([placed, p])

@@ -263,23 +263,31 @@ def _changed(sc: Scenario, changes: dict, where: str) -> Scenario:
         raise SweepError(str(e)) from None
 
 
-def place_ugvs(base: Scenario, n: int, seed: int, radius: float) -> tuple:
+def place_ugvs(base: Scenario, n: int, seed: int, radius: float, target=None, obstacles=()) -> tuple:
     """Start poses ((x, y, psi), ...) of n UGVs, uniform in the base scenario's start rectangle.
 
     The rectangle is the bounding box of the base's start positions, widened about its centre to at
-    least MIN_START_SIDE per side. Positions are at least max(4 radius, MIN_START_GAP) apart (rejection
-    sampling, 100 n draws at most), headings uniform in [-pi, pi). The generator is seeded from
-    (seed, n), so the poses are reproducible.
+    least MIN_START_SIDE per side. Positions are at least max(4 radius, MIN_START_GAP) apart and where a
+    scenario may start a UGV: at least radius from the target (x, y) and outside every obstacle by at
+    least radius (rejection sampling, 100 n draws at most); headings uniform in [-pi, pi). The generator
+    is seeded from (seed, n), so the poses are reproducible; where no position is refused for the target
+    or an obstacle, they are those drawn without them.
     """
     xy = np.array([p[:2] for p in base.ugv.poses])
     centre = (xy.min(axis=0) + xy.max(axis=0)) / 2
     half = np.maximum((xy.max(axis=0) - xy.min(axis=0)) / 2, MIN_START_SIDE / 2)
     lo, hi = centre - half, centre + half
     gap = max(4 * radius, MIN_START_GAP)
+
+    def allowed(p) -> bool:
+        return ((target is None or math.dist(p, target[:2]) >= radius)
+                and all(o.distance(p)[0] >= radius for o in obstacles))
+
     try:
-        poses = random_poses(np.random.default_rng((seed, n)), n, lo, hi, gap)
+        poses = random_poses(np.random.default_rng((seed, n)), n, lo, hi, gap, allowed=allowed)
     except ValueError as e:
-        raise ValueError(f"{e} (seed {seed})") from None
+        clear = " and clear of the target and the obstacles" if obstacles else " and clear of the target"
+        raise ValueError(f"{e}{clear if target is not None or obstacles else ''} (seed {seed})") from None
     return tuple(tuple(float(v) for v in p) for p in poses)
 
 
@@ -293,7 +301,7 @@ def _tasks(source, base, axes, seeds):
             run_sc = sc
             if N_UGV in params:
                 try:
-                    poses = place_ugvs(base, params[N_UGV], seed, sc.ugv.radius)
+                    poses = place_ugvs(base, params[N_UGV], seed, sc.ugv.radius, sc.target.position, sc.obstacles)
                 except ValueError as e:
                     raise SweepError(f"{where}: {e}.") from None
                 # The published numbers in [paper] belong to the base's own UGVs.
