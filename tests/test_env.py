@@ -78,6 +78,28 @@ def test_a_failed_ugv_is_a_terminated_agent_and_the_others_go_on():
     assert done == {"R2": True} and "R2" not in env.agents and len(env.agents) == 5
 
 
+def test_a_gymnasium_episode_terminated_by_a_failure_takes_no_step_before_reset():
+    """The engine runs on after R2 fails (the others respace), but for FormationEnv that failure ended the
+    episode: a step after it is refused as after DONE or the timeout, and reset() starts a new one."""
+    sc = load_scenario("failure").replace(failures=[{"ugv": "R2", "at": 0.5}])
+    env = FormationEnv(sc)
+    env.reset(seed=1)
+    brains = np.full((sc.n_ugv, 2), np.nan)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(brains)
+    assert terminated and info["status"] == "running" and info["t"] == pytest.approx(0.51)
+    with pytest.raises(RuntimeError, match="the episode has ended: call reset"):
+        env.step(brains)
+    env.reset(seed=1)
+    assert env.step(brains)[2:4] == (False, False)  # a new episode steps again
+    on = FormationEnv(sc, terminate_on_failure=False)
+    on.reset(seed=1)
+    for _ in range(60):  # past the failure, without ending
+        assert on.step(brains)[2:4] == (False, False)
+    assert on.run.t == pytest.approx(0.6)
+
+
 @pytest.mark.parametrize("action", ["command", "velocity"])
 def test_the_gymnasium_env_passes_check_env(action):
     with warnings.catch_warnings():
@@ -368,6 +390,24 @@ def test_the_velocity_action_is_the_brains_host_velocity_and_its_avoidance_holds
         *_, term, _, info = env.step(np.array([[0.8, 0.0], [0.8, 0.0], [0.0, 0.0]]))
         assert info["status"] != "collision"
     assert env.unwrapped.engine_state.world.pose[:2, 0].tolist() != [-1.0, 1.0]  # they moved
+
+
+def test_an_infinite_velocity_component_is_the_speed_limit_along_its_limit_direction():
+    """[inf, 0] drives as [1e300, 0] does (at v_max straight ahead), [-inf, inf] as [-1e300, 1e300]; before,
+    an infinite size made the saturation's scale 0 and inf x 0 = NaN, and the UGV's brain drove instead."""
+    sc = load_scenario("paper-3")
+
+    def poses(row):
+        env = FormationEnv(sc, action="velocity")
+        env.reset(seed=0)
+        for _ in range(150):
+            env.step(np.array([row, [np.nan, np.nan], [np.nan, np.nan]]))
+        return env.engine_state.world.pose.copy()
+
+    for infinite, finite in (([np.inf, 0.0], [1e300, 0.0]), ([-np.inf, np.inf], [-1e300, 1e300]),
+                             ([0.0, -np.inf], [0.0, -1e300])):
+        assert np.array_equal(poses(infinite), poses(finite)), infinite
+    assert not np.array_equal(poses([np.inf, 0.0]), poses([np.nan, np.nan]))  # not the brain's own way
 
 
 def test_collisions_end_the_episode_with_a_penalty_and_done_with_a_bonus():

@@ -63,21 +63,26 @@ class FormationEnv(RunViews, gym.Env):
         self.observation_space, self.action_space = _spaces(self.scenario, action, self.run.obs_dim)
         self._np_random, _ = gym.utils.seeding.np_random(self.scenario.seed)
         self._renderer = None
+        self._ended = False  # terminated by a failure while the engine runs on: no step before reset()
 
     def reset(self, *, seed=None, options=None):
         seed = None if seed is None else check_seed(seed)  # (reset's options are accepted and unused, as the API
         super().reset(seed=seed)                           # checks expect)
         self.run.reset(seed, self.np_random)
+        self._ended = False
         return self.run.obs.copy(), self._info()
 
     def step(self, action):
         self._started()
+        if self._ended:
+            raise RuntimeError("the episode has ended: call reset()")
         run = self.run
         alive = ~run.term
         run.step(as_actions(action, (run.n, 2), "the action (one row (u1, u2) or (vx, vy) per UGV)"))
         status = run.status_code
         terminated = status in _ENDED or (self.terminate_on_failure and bool((run.term & alive).any()))
         truncated = status == int(Status.TIMEOUT)
+        self._ended = terminated or truncated
         return run.obs.copy(), float(run.rew[alive].sum()), terminated, truncated, self._info()
 
     def _info(self):

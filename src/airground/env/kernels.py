@@ -31,6 +31,8 @@ from ..network.links import receive_links, received_slot
 from ..sim.engine import COLLISION, DIVERGED, DONE_, RUNNING, TIMEOUT, Medium, run_steps
 from ..uav.path import target_at
 
+UNBOUNDED = 1e300  # m/s, an infinite component of a desired velocity: far above any speed limit, finite
+
 # One run of the engine, flat: its records of one (st, cs, cu, cl, cw as arrays of one) and its namedtuples.
 Team = namedtuple("Team", "st mem cs uav cu medium cl world cw logs obstacles")
 # What the environment keeps beside a run: the potentials of the progress rewards (N, 2) [circle, slot], the
@@ -396,13 +398,19 @@ def observe(teams, extras, p_arr, seed, t_before, first, obs, rew, term, trunc, 
 def host_velocities(pose, mem, v):
     """Command the desired velocities v (N, 2), each in its robot's frame now, to the brains (brain.ugv: the
     host velocity, held in the world frame until the next call, which a brain in COORD follows in place of its
-    spacing law); a NaN row leaves that robot's brain its own velocity."""
+    spacing law); a NaN row leaves that robot's brain its own velocity. A row with an infinite component
+    asks for the speed limit along its limit direction (its infinite components' signs, the finite ones 0),
+    as a large finite row does; its size times 0 was NaN in the brain's saturation, which let the brain drive."""
     for i in range(pose.shape[0]):
-        if math.isnan(v[i, 0]) or math.isnan(v[i, 1]):
+        vx, vy = v[i, 0], v[i, 1]
+        if math.isnan(vx) or math.isnan(vy):
             mem[i].host_vx = math.nan
             mem[i].host_vy = math.nan
         else:
-            mem[i].host_vx, mem[i].host_vy = rotate(v[i, 0], v[i, 1], pose[i, 2])
+            if math.isinf(vx) or math.isinf(vy):
+                vx = math.copysign(UNBOUNDED, vx) if math.isinf(vx) else 0.0
+                vy = math.copysign(UNBOUNDED, vy) if math.isinf(vy) else 0.0
+            mem[i].host_vx, mem[i].host_vy = rotate(vx, vy, pose[i, 2])
 
 
 @kernel
