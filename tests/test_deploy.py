@@ -464,6 +464,35 @@ def test_a_launcher_killed_mid_run_ends_the_run_and_every_node(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_world_killed_mid_run_ends_the_launch_with_exit_1_and_every_node(tmp_path):
+    """SIGKILL of the world node: no results, one sentence that says so and how the world ended, and exit 1
+    (another end), not the world's -9 passed on as 247; every other node ends with it."""
+    port = free_port()
+    out = tmp_path / "deployed"
+    proc = subprocess.Popen([*CLI, "launch", "paper-3", "--out", str(out), "--no-figures", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    nodes = pids(launched_line(proc.stderr))
+    progress = Progress(port)
+    try:
+        progress.wait_for(0.5, timeout=300, proc=proc)
+        os.kill(nodes["world"], signal.SIGKILL)
+        _, stderr = proc.communicate(timeout=60)
+        running = sorted(n for n, p in nodes.items() if alive(p))
+    finally:
+        progress.close()
+        if proc.poll() is None:
+            proc.kill()
+        for p in nodes.values():
+            try:
+                os.kill(p, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert proc.returncode == 1 and not running, (stderr, running)
+    assert stderr.strip().splitlines()[-1].startswith("airground: the world wrote no results, killed by SIGKILL")
+    assert not out.exists()
+
+
+@pytest.mark.slow
 def test_a_host_ends_the_run_by_the_interrupt_message_as_by_ctrl_c(tmp_path):
     """The message on airground/world/interrupt, without any signal: the world ends the run as on Ctrl-C, the
     nodes with it, and the folder holds a valid interrupted run (airground launch sends it with SIGINT)."""
@@ -548,6 +577,16 @@ def test_bad_input_is_one_sentence_and_exit_2(tmp_path):
         r = subprocess.run([*CLI, "node", "ugv", "R1", "paper-3", "--timeout", timeout], capture_output=True, text=True,
                            timeout=60)
         assert r.returncode == 2 and "--timeout" in one_sentence(r.stderr), r.stderr
+    # A port something listens on: the launcher took it for its world, and the team joined what was there.
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        r = subprocess.run([*CLI, "launch", "paper-3", "--out", str(tmp_path / "x"), "--port", str(port)],
+                           capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and one_sentence(r.stderr) == (
+        f"airground: something already listens on tcp/127.0.0.1:{port}; choose another --port or leave it out for "
+        f"a free one."), r.stderr
     assert not (tmp_path / "x").exists() and not (tmp_path / "x.logs").exists()
 
 
@@ -611,12 +650,17 @@ def test_launch_refuses_a_results_folder_before_any_node_starts(tmp_path):
     r = subprocess.run([*CLI, "node", "world", "paper-3", "--out", str(mine)], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "notes.txt" in one_sentence(r.stderr), r.stderr
-    # --force over a run, by a launch that fails (the team cannot join in 1 ms): the old run stays whole
+    # --force over a run, by a launch that fails (the team cannot join in 1 ms): the old run stays whole, the
+    # logs of an earlier launch are replaced (one of a node this team has not was left beside the new ones),
+    # and the nodes still coming up are stopped at once, without a word about them.
     before = {p.name: p.read_bytes() for p in done.iterdir()}
+    (tmp_path / "done.logs").mkdir()
+    (tmp_path / "done.logs" / "R9.log").write_text("an earlier launch's R9\n")
     r = subprocess.run([*CLI, "launch", "paper-3", "--out", str(done), "--force", "--wait", "0.001"],
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr
+    assert r.returncode != 0 and "Traceback" not in r.stderr and "did not end within" not in r.stderr, r.stderr
     assert {p.name: p.read_bytes() for p in done.iterdir()} == before
+    assert "R9.log" not in os.listdir(tmp_path / "done.logs") and (tmp_path / "done.logs" / "world.log").exists()
 
 
 @pytest.mark.slow

@@ -556,7 +556,7 @@ def _node(args) -> int:
 
 
 def _cmd_launch(args) -> int:
-    from .deploy.launch import Launch, check_logs_folder
+    from .deploy.launch import Launch, check_logs_folder, check_port
     from .deploy.net import DeployError
     from .jit import cache_is_warm
     from .sim.io import check_results_folder, load_result
@@ -567,6 +567,12 @@ def _cmd_launch(args) -> int:
     check_results_folder(out, args.force)  # before any node starts: the results are written at the end
     check_logs_folder(out, args.force)
     import zenoh  # noqa: F401  (fail here, with the extra's name, rather than in every node)
+
+    try:
+        check_port(args.port)
+    except DeployError as e:
+        print(f"airground: {e}", file=sys.stderr)
+        return e.code
 
     if not cache_is_warm():
         print(COMPILING, file=sys.stderr)
@@ -588,9 +594,10 @@ def _cmd_launch(args) -> int:
         launch.stop()
         rc = 130
     if _identity(out / "summary.json") in (None, old):  # none, or still the old run's
-        print(f"airground: the world wrote no results ({launch.logs / 'world.log'}: "
+        how = f", killed by {signal.Signals(-rc).name}" if rc is not None and rc < 0 else ""
+        print(f"airground: the world wrote no results{how} ({launch.logs / 'world.log'}: "
               f"{_last(launch.logs / 'world.log')}).", file=sys.stderr)
-        return 1 if rc in (0, None) else rc
+        return 1 if rc is None or rc <= 0 else rc  # a world killed by a signal (rc < 0) is another end: 1
     return _print_run(load_result(out), out, args)
 
 

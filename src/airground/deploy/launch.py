@@ -34,6 +34,14 @@ def _listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+def check_port(port: int | None) -> None:
+    """Refuse a --port that something already listens on: the nodes would join whatever listens there (another
+    team's world), since the launcher knows its world is up by the port answering."""
+    if port is not None and _listening(port):
+        raise DeployError(f"something already listens on tcp/127.0.0.1:{port}; choose another --port or leave it "
+                          f"out for a free one.", 2)
+
+
 def _last_line(path: Path) -> str:
     try:
         lines = [x for x in path.read_text(errors="replace").splitlines() if x.strip()]
@@ -79,8 +87,10 @@ class Launch:
         self.port = port or free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.keys = wire.Keys(prefix)
-        self.logs = logs_folder(out)  # (checked first: check_logs_folder)
+        self.logs = logs_folder(out)  # (checked first: check_logs_folder: nodes' logs only, and with force)
         self.logs.mkdir(parents=True, exist_ok=True)
+        for old in self.logs.glob("*.log"):  # an earlier launch's, of nodes this one may not have
+            old.unlink()
         arg = str(Path(scenario_arg).resolve()) if Path(scenario_arg).is_file() else scenario_arg
         common = [arg, "--clock", clock, "--prefix", prefix] + ([] if seed is None else ["--seed", str(seed)])
         base = [sys.executable, "-m", "airground", "node"]
@@ -109,6 +119,7 @@ class Launch:
         print(text, file=self.err, flush=True)
 
     def start(self) -> None:
+        check_port(self.port)  # again: the port may have been taken since the command line's check
         self._spawn("world")
         deadline = time.monotonic() + 60.0
         while not _listening(self.port):
@@ -198,15 +209,17 @@ class Launch:
             if world.poll() is None:
                 world.kill()
                 world.wait()
-        self._reap()
+        self._reap(at_once=not self.started)
 
-    def _reap(self) -> None:
-        """The nodes end within STOP_GRACE_S of the world; stragglers are terminated, then killed."""
+    def _reap(self, at_once: bool = False) -> None:
+        """The nodes end within STOP_GRACE_S of the world; stragglers are terminated, then killed. at_once (a
+        launch stopped before its run started, whose nodes are still coming up and would wait for the world
+        until their --timeout): they are terminated at once, without a word."""
         deadline = time.monotonic() + STOP_GRACE_S
-        for sig in (None, signal.SIGTERM, signal.SIGKILL):
+        for sig in ((signal.SIGTERM,) if at_once else (None, signal.SIGTERM)) + (signal.SIGKILL,):
             for name, proc in self.procs.items():
                 if proc.poll() is None and sig is not None:
-                    if sig == signal.SIGTERM:
+                    if sig == signal.SIGTERM and not at_once:
                         self.say(f"{name} did not end within {STOP_GRACE_S:g} s of the world; terminating it.")
                     proc.send_signal(sig)
             while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
