@@ -181,6 +181,23 @@ def test_n_ugv_places_only_where_a_scenario_may_start_a_ugv():
                < 0.2 for s in range(20))
 
 
+def test_n_ugv_checks_each_run_with_its_own_team_not_the_bases():
+    """d_targ = 0.3 m holds 3 UGVs (neighbours 0.52 m apart, above two radii) but not paper-5's five: a sweep of
+    that circle over n_ugv = [2, 3] was refused for the base's team, which none of its runs has, in an axis as
+    in [set]. A team the circle does not hold is still refused, naming the combination."""
+    from airground.sweep import sweep_from_dict
+
+    for where in ("axes", "set"):
+        d = {"name": "t", "base": "paper-5", "seeds": 2, "axes": {"n_ugv": [2, 3]}}
+        d[where] = {**d.get(where, {}), "formation.d_targ": [0.3] if where == "axes" else 0.3}
+        tasks = sweep_from_dict(d, "<t>").tasks
+        assert [(t.params["n_ugv"], t.scenario.n_ugv, t.scenario.formation.d_targ) for t in tasks] == [
+            (2, 2, 0.3), (2, 2, 0.3), (3, 3, 0.3), (3, 3, 0.3)]
+    with pytest.raises(SweepError, match=r"n_ugv = 5: .*with 5 UGVs the neighbour distance 0.353 m"):
+        sweep_from_dict({"name": "t", "base": "paper-5", "seeds": 1, "set": {"formation.d_targ": 0.3},
+                         "axes": {"n_ugv": [3, 5]}}, "<t>")
+
+
 # --- engines, determinism, resume, failures -------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -342,13 +359,13 @@ def test_sweep_axes_carry_units(tmp_path):
     assert "t_formation\nformation reached (s)" in ylabels and "min_separation\nclosest two UGVs (m)" in ylabels
     assert all(y.endswith(")") for y in ylabels), ylabels
     title = fig.get_suptitle()
-    assert "collisions = 0" in title and "uav_saturated_time = 0.0 s" in title, title
+    assert "collisions = 0," in title and title.endswith("uav_saturated_time = 0 s"), title
     assert column_label("formation.d_targ") == "formation.d_targ (m)"
 
 
 def test_every_metric_column_has_a_label_with_its_unit():
     from airground.scenario import LISTS, SECTIONS, key_unit
-    from airground.sweep import COLUMNS, Task
+    from airground.sweep import COLUMNS, Task, column_label
 
     sc = load_scenario("escort").replace(duration=40.0)  # a moving target: the tracking columns too
     row = run_one(Task({}, 0, sc, "k"))
@@ -360,8 +377,12 @@ def test_every_metric_column_has_a_label_with_its_unit():
                 for f in dataclasses.fields(cls) if f.type in (float, int, float | None, int | None)
                 and not f.metadata["choices"] and not key_unit(f"{name}.{f.name}")}
     assert unitless == {"coordination.eps", "avoidance.max_turns", "tracking.ref_fraction", "parking.neigh_tol",
-                        "parking.gap_tol", "network.loss", "log.ugv_rate_hz", "log.uav_rate_hz"}
+                        "parking.gap_tol", "network.loss"}
     assert key_unit("network.uav_delay_s") == "s" and key_unit("duration") == "s" and key_unit("nope.x") == ""
+    # A unit before a parenthesis, and a list's entries in several units (the last of them was taken for all).
+    assert key_unit("network.outages") == "s" and key_unit("log.ugv_rate_hz") == "Hz"
+    assert key_unit("ugv.poses") == "m, m, rad" and key_unit("target.waypoints") == "s, m, m"
+    assert column_label("ugv.poses") == "ugv.poses (m, m, rad)"
 
 
 @pytest.mark.slow

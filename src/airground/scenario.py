@@ -256,8 +256,8 @@ class Sim:
 
 @dataclass(frozen=True)
 class Log:
-    ugv_rate_hz: float = key(20.0, "rows per second per UGV in ugv.csv", ge=1e-6)
-    uav_rate_hz: float = key(50.0, "rows per second in uav.csv", ge=1e-6)
+    ugv_rate_hz: float = key(20.0, "rows per second per UGV in ugv.csv, Hz", ge=1e-6)
+    uav_rate_hz: float = key(50.0, "rows per second in uav.csv, Hz", ge=1e-6)
 
 
 @dataclass(frozen=True)
@@ -393,6 +393,15 @@ class Scenario:
         it holds and keeps the others:
         replace(network={"loss": 0.1}) is replace(**{"network.loss": 0.1}), not a [network] of defaults but
         loss (which silently dropped a scenario's jitter and range)."""
+        return scenario_from_dict(self._changed_dict(changes), self.source)
+
+    def drafted(self, **changes) -> "Scenario":
+        """replace(**changes) with every key and section validated but not the whole checked against itself
+        (the team against the formation, the start poses against the obstacles and the target): a step of a
+        scenario built in two, as a sweep's axes before the team it places (sweep._tasks). Not for running."""
+        return _unchecked(self._changed_dict(changes), self.source)
+
+    def _changed_dict(self, changes: dict) -> dict:
         changes = dict(_flattened(changes))
         d = self.to_dict()
         for dotted, value in changes.items():
@@ -408,7 +417,7 @@ class Scenario:
                 node.pop(parts[-1], None)
             else:
                 node[parts[-1]] = value
-        return scenario_from_dict(d, self.source)
+        return d
 
 
 def _flattened(changes: dict):
@@ -594,6 +603,13 @@ def name_and_description(d: dict, source: str, default_name: str) -> tuple[str, 
 
 def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "scenario") -> Scenario:
     """Validate a plain dictionary (as read from TOML) into a Scenario; raises ScenarioError."""
+    sc = _unchecked(d, source, default_name)
+    _check_consistency(sc)
+    return sc
+
+
+def _unchecked(d: dict, source: str, default_name: str = "scenario") -> Scenario:
+    """scenario_from_dict without the checks of the whole against itself (_check_consistency)."""
     if not isinstance(d, dict):
         raise ScenarioError(f"{source}: a scenario must be a table of keys, got {type(d).__name__}.")
     for k in d:
@@ -615,10 +631,8 @@ def scenario_from_dict(d: dict, source: str = "<dict>", default_name: str = "sce
             _fail(source, name_, raw, "it must be a list of tables")
         sections[name_] = tuple(_section(source, f"{name_}[{i}]", cls, e) for i, e in enumerate(raw))
     obstacles = _obstacles(source, d.get("obstacles", []))
-    sc = Scenario(name=name, description=description, seed=seed, duration=duration, source=source,
-                  obstacles=obstacles, **sections)
-    _check_consistency(sc)
-    return sc
+    return Scenario(name=name, description=description, seed=seed, duration=duration, source=source,
+                    obstacles=obstacles, **sections)
 
 
 def _crosses(p1, p2, p3, p4) -> bool:
@@ -790,8 +804,9 @@ _TOP_LEVEL_UNITS = {"duration": "s"}
 
 
 def key_unit(dotted: str) -> str:
-    """The unit of a scenario key, "network.uav_delay_s" -> "s", read from its meaning ("..., s"); "" when
-    it has none (a count, a fraction, a name) or is not a scenario key."""
+    """The unit of a scenario key, "network.uav_delay_s" -> "s", read from its meaning ("..., s", or "..., s
+    (<= 1e6), ..."); the units of a list's entries when they differ ("ugv.poses" -> "m, m, rad", from "(m, m,
+    rad; ..."); "" when it has none (a count, a fraction, a name) or is not a scenario key."""
     if dotted in _TOP_LEVEL_UNITS:
         return _TOP_LEVEL_UNITS[dotted]
     section, _, name = dotted.partition(".")
@@ -799,8 +814,13 @@ def key_unit(dotted: str) -> str:
     f = {f.name: f for f in fields(cls)}.get(name) if cls else None
     if f is None:
         return ""
-    last = f.metadata["doc"].split(";")[0].rsplit(", ", 1)[-1].strip()
-    return last if last in UNITS else ""
+    doc = f.metadata["doc"]
+    for group in re.findall(r"\(([^();]*)[;)]", doc):
+        parts = group.split(", ")
+        if len(parts) > 1 and all(p in UNITS for p in parts):
+            return group
+    after = [p.split(" (")[0].strip() for p in doc.split(";")[0].split(", ")[1:]]
+    return next((u for u in reversed(after) if u in UNITS), "")
 
 
 def builtin_names() -> list[str]:

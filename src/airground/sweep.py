@@ -98,7 +98,9 @@ def column_label(column: str) -> str:
 def _unit_after(column: str) -> str:
     """" s" after a value of column, or "" (no unit, a count)."""
     unit = COLUMNS[column][1] if column in COLUMNS else key_unit(column)
-    return "" if unit in ("", "count", "UGVs") else (unit if unit == "%" else f" {unit}")
+    if unit in ("", "count", "UGVs") or ", " in unit:  # (a list's entries in several units: the label has them)
+        return ""
+    return unit if unit == "%" else f" {unit}"
 
 
 class SweepError(ScenarioError):
@@ -166,9 +168,9 @@ def sweep_from_dict(d: dict, source: str = "<dict>", folder: Path | None = None,
     if "seed" in changes:
         raise SweepError(f"{source}: [set] cannot set seed; every combination runs once per seed of the top-level "
                          "key seeds (a count n for seeds 0 to n-1, or a list of seeds).")
-    if changes:
-        base = _changed(base, changes, f"{source} [set]")
     axes = {k: _axis_values(source, k, v) for k, v in _flat_table(source, "axes", d.get("axes", {})).items()}
+    if changes:  # (with n_ugv, the base's own team runs nowhere: each run's whole is checked with its team)
+        base = _changed(base, changes, f"{source} [set]", whole=N_UGV not in axes)
     if "seed" in axes:
         raise SweepError(f"{source}: [axes] cannot sweep seed; list the seeds in the top-level key seeds.")
     for a in axes:
@@ -255,10 +257,12 @@ def _same(v):
     return v
 
 
-def _changed(sc: Scenario, changes: dict, where: str) -> Scenario:
-    """sc with dotted keys changed and validated; a ScenarioError names `where`."""
+def _changed(sc: Scenario, changes: dict, where: str, whole: bool = True) -> Scenario:
+    """sc with dotted keys changed and validated (each key only, not the whole against itself, unless whole:
+    Scenario.drafted); a ScenarioError names `where`."""
     try:
-        return dataclasses.replace(sc, source=where).replace(**changes)
+        sc = dataclasses.replace(sc, source=where)
+        return sc.replace(**changes) if whole else sc.drafted(**changes)
     except ScenarioError as e:
         raise SweepError(str(e)) from None
 
@@ -296,7 +300,10 @@ def _tasks(source, base, axes, seeds):
     for combo in itertools.product(*axes.values()):
         params = dict(zip(axes, combo))
         where = f"{source} [axes] " + ", ".join(f"{k} = {v!r}" for k, v in params.items())
-        sc = _changed(base, {k: v for k, v in params.items() if k != N_UGV}, where)
+        changes = {k: v for k, v in params.items() if k != N_UGV}
+        # With a team of its own the whole is checked with that team (the formation against its size), not the
+        # base's: the placement takes the run's radius, target and obstacles from a draft.
+        sc = _changed(base, changes, where, whole=N_UGV not in params)
         for seed in seeds:
             run_sc = sc
             if N_UGV in params:
@@ -305,7 +312,7 @@ def _tasks(source, base, axes, seeds):
                 except ValueError as e:
                     raise SweepError(f"{where}: {e}.") from None
                 # The published numbers in [paper] belong to the base's own UGVs.
-                run_sc = _changed(sc, {"ugv.poses": [list(p) for p in poses], "paper": None}, where)
+                run_sc = _changed(base, {**changes, "ugv.poses": [list(p) for p in poses], "paper": None}, where)
             yield Task(params=params, seed=seed, scenario=run_sc, key=_task_key(params, seed, run_sc))
 
 
@@ -327,10 +334,11 @@ def run_one(task: Task) -> dict:
     """Run one task and return its row; an exception becomes status "error" with a message, never raised."""
     from .metrics import summary
     from .sim.engine import simulate
+    from .sim.io import json_safe
 
     start = time.perf_counter()
     try:
-        s = summary(simulate(task.scenario, seed=task.seed))
+        s = json_safe(summary(simulate(task.scenario, seed=task.seed)))  # as summary.json: NaN (diverged) is null
         metrics = {k: _plain(v) for k, v in s.items()
                    if k not in ("scenario", "seed", "tracking") and not isinstance(v, (list, dict, tuple))}
         # A moving target's tracking errors, one column each: tracking_final_<error>, tracking_max_<error>.
@@ -690,13 +698,15 @@ def plot_sweep(rows: list[dict], sw: Sweep, path: Path, dpi: int = 90):
         else:
             metrics.append(c)
     panels = (["done"] if len(statuses) > 1 or not metrics else []) + metrics
-    fig = Figure(figsize=(5.5 * len(axes), 2.3 * len(panels) + 0.8), layout="constrained")
+    width = 5.5 * len(axes)
+    same = _lines(["the same in every run:"] + [f"{c} = {f'{v:.4g}' if isinstance(v, float) else _cell(v)}"
+                                                 f"{_unit_after(c)}," for c, v in constant.items()],
+                  int(width * 13))  # characters of the 10-point title per inch: it ran off both edges on one line
+    fig = Figure(figsize=(width, 2.3 * len(panels) + 0.8 + 0.17 * max(len(same) - 1, 0)), layout="constrained")
     grid = fig.subplots(len(panels), len(axes), squeeze=False, sharex="col")
-    title = f"sweep {sw.name}: {len(rows)} runs of {sw.base.name}, {len(sw.seeds)} seeds each point"
-    if constant:
-        title += "\nthe same in every run: " + ", ".join(f"{c} = {_cell(v)}{_unit_after(c)}"
-                                                         for c, v in constant.items())
-    fig.suptitle(title, fontsize=10)
+    title = (f"sweep {sw.name}: {len(rows)} runs of {sw.base.name}, {len(sw.seeds)} "
+             f"{'seed' if len(sw.seeds) == 1 else 'seeds'} each point")
+    fig.suptitle("\n".join([title, *same] if constant else [title]), fontsize=10)
     for j, a in enumerate(axes):
         _plot_axis(grid[:, j], rows, a, [b for b in axes if b != a and b != "seed"], panels)
     from .sim.io import atomic_path
@@ -716,8 +726,16 @@ def _plot_axis(column, rows, a, others, panels):
         by_group.setdefault(tuple(_same(r[b]) for b in others), tuple(r[b] for b in others))
     values = list(by_value.values())
     numeric = all(map(is_number, values))
-    xs = [float(v) for v in values] if numeric else list(range(len(values)))
-    gap = min(np.diff(sorted(xs)), default=1.0) or 1.0
+    xs = [float(v) for v in values] if numeric else []
+    # Values over three decades or more, all positive, on a log axis; values no axis's ticks can take (beyond
+    # 1e100 in size: [0.5, 1e308] overflowed matplotlib's) by position, as text values are.
+    if numeric and max(map(abs, xs)) > 1e100:
+        numeric = False
+    log = numeric and min(xs) > 0 and max(xs) / min(xs) >= 1e3
+    if not numeric:
+        xs = list(range(len(values)))
+    where = np.log10(xs) if log else np.array(xs, dtype=float)
+    gap = min(np.diff(np.sort(where)), default=1.0) or 1.0
     groups = list(by_group.items())
     if len(groups) > 8:
         others, groups = [], [((), ())]
@@ -725,18 +743,18 @@ def _plot_axis(column, rows, a, others, panels):
     for k, (same, g) in enumerate(groups):
         label = ", ".join(f"{b} = {_cell(v)}{_unit_after(b)}" for b, v in zip(others, g)) or "all runs"
         color = cmap(0.9 * k / max(len(groups) - 1, 1))
-        dx = (k - (len(groups) - 1) / 2) * 0.4 * gap / len(groups)
+        dx = (k - (len(groups) - 1) / 2) * 0.4 * gap / len(groups)  # (in decades on a log axis)
         sel = [[r for r in rows if _same(r[a]) == v and tuple(_same(r[b]) for b in others) == same]
                for v in by_value]
         for ax, m in zip(column, panels):
             if m == "done":
                 ys = [np.mean([r["status"] == "done" for r in s]) if s else math.nan for s in sel]
-                ax.plot([x + dx for x in xs], ys, "o-", color=color, ms=3, lw=1, label=label)
+                ax.plot(_shifted(xs, dx, log), ys, "o-", color=color, ms=3, lw=1, label=label)
                 continue
             stats = [np.percentile(v, [0, 25, 50, 75, 100]) if v else [math.nan] * 5
                      for v in ([r[m] for r in s if r.get(m) is not None] for s in sel)]
             lo, q1, med, q3, hi = np.array(stats, dtype=float).T
-            x = np.array(xs) + dx
+            x = _shifted(xs, dx, log)
             ax.errorbar(x, med, yerr=[med - lo, hi - med], fmt="none", ecolor=color, elinewidth=0.6, alpha=0.6)
             ax.errorbar(x, med, yerr=[med - q1, q3 - med], fmt="o-", color=color, ms=3, lw=1,
                         elinewidth=2.0, capsize=0, label=label)
@@ -748,5 +766,25 @@ def _plot_axis(column, rows, a, others, panels):
     column[0].legend(fontsize=6, ncol=2, loc="best")
     bottom = column[-1]
     bottom.set_xlabel(column_label(a))
+    if log:
+        bottom.set_xscale("log")
     if not numeric:
         bottom.set_xticks(xs, [_cell(v) for v in values])
+
+
+def _lines(items: list[str], width: int) -> list[str]:
+    """items joined by spaces into lines of at most width characters (an item longer than that alone), the
+    last item's trailing comma dropped."""
+    lines: list[str] = []
+    for item in items:
+        if lines and len(lines[-1]) + 1 + len(item) <= width:
+            lines[-1] += " " + item
+        else:
+            lines.append(item)
+    lines[-1] = lines[-1].removesuffix(",")
+    return lines
+
+
+def _shifted(xs, dx: float, log: bool) -> np.ndarray:
+    """Positions xs moved by dx beside one another: in decades on a log axis."""
+    return np.asarray(xs, dtype=float) * 10.0 ** dx if log else np.asarray(xs, dtype=float) + dx
