@@ -7,6 +7,7 @@ import json
 import math
 import re
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -361,6 +362,37 @@ def test_sweep_axes_carry_units(tmp_path):
     title = fig.get_suptitle()
     assert "collisions = 0," in title and title.endswith("uav_saturated_time = 0 s"), title
     assert column_label("formation.d_targ") == "formation.d_targ (m)"
+
+
+def test_axis_values_over_decades_are_on_a_log_axis_and_beyond_any_axis_by_position(tmp_path):
+    """[0.001, 0.1, 3] s on a log axis; [0.5, 1e308] (matplotlib's linear ticks overflowed, with a warning)
+    placed by position, labelled with the values; no warning either way."""
+    from airground.sweep import plot_sweep
+
+    for values, scale, ticks in (([0.001, 0.1, 3.0], "log", None), ([0.5, 1e308], "linear", ["0.5", "1e+308"])):
+        sw = load_sweep(write(tmp_path, f'base = "paper-3"\nseeds = 2\n[axes]\n"coordination.k_lin" = {values}\n'))
+        rows = [{"coordination.k_lin": v, "seed": k, "status": "done", "t_formation": 10.0 + k + i}
+                for i, v in enumerate(values) for k in (0, 1)]
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            fig = plot_sweep(rows, sw, tmp_path / "sweep.png")
+        [bottom] = [ax for ax in fig.axes if ax.get_xlabel()]
+        assert bottom.get_xscale() == scale
+        if ticks:
+            assert [t.get_text() for t in bottom.get_xticklabels()] == ticks
+
+
+def test_a_diverged_runs_missing_metrics_are_none_in_its_row():
+    """As null in summary.json, so that runs.csv has empty cells and the partial file stays JSON (it had nan
+    and NaN)."""
+    from airground.sweep import Task
+
+    sc = load_scenario("paper-3").replace(**{"coordination.k_lin": 1e308, "duration": 3.0})  # a UGV diverges
+    row = run_one(Task({}, 0, sc, "k"))
+    assert row["status"] == "diverged"
+    assert row["max_neighbour_error_pct"] is None and row["max_heading_error_deg"] is None, row
+    assert all(not (isinstance(v, float) and math.isnan(v)) for v in row.values()), row
+    json.dumps(row, allow_nan=False)
 
 
 def test_every_metric_column_has_a_label_with_its_unit():
