@@ -128,6 +128,11 @@ def test_task_keys_change_with_the_base_and_not_otherwise(tmp_path):
     c = load_sweep(write(tmp_path, SMALL.replace("duration = 80.0", "duration = 81.0"), "c.toml"))
     assert [t.key for t in a.tasks] == [t.key for t in b.tasks]
     assert not {t.key for t in a.tasks} & {t.key for t in c.tasks}
+    # Values equal as numbers are one value (docs/sweep.md): 0 for 0.0 keeps the saved runs.
+    axis = '\n"network.uav_delay_s" = {}\n"target.position" = [[{}, 0.5]]'
+    floats = load_sweep(write(tmp_path, SMALL + axis.format("[0.0, 0.5, 1.0]", "1.0"), "f.toml"))
+    ints = load_sweep(write(tmp_path, SMALL + axis.format("[0, 0.5, 1]", "1"), "i.toml"))
+    assert [t.key for t in floats.tasks] == [t.key for t in ints.tasks] and len(floats.tasks) == 12
 
 
 # --- n_ugv placement -----------------------------------------------------------------------------

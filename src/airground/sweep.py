@@ -257,6 +257,18 @@ def _same(v):
     return v
 
 
+def _as_number_equals(v):
+    """v with every whole float as an int (0.0 -> 0), in lists and tables too: one spelling of values equal as
+    numbers (a sweep file that wrote [0, 0.5] for [0.0, 0.5] ran its saved runs again)."""
+    if isinstance(v, dict):
+        return {k: _as_number_equals(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_as_number_equals(x) for x in v]
+    if isinstance(v, float) and v.is_integer() and abs(v) < 2.0 ** 53:
+        return int(v)
+    return v
+
+
 def _changed(sc: Scenario, changes: dict, where: str, whole: bool = True) -> Scenario:
     """sc with dotted keys changed and validated (each key only, not the whole against itself, unless whole:
     Scenario.drafted); a ScenarioError names `where`."""
@@ -317,8 +329,9 @@ def _tasks(source, base, axes, seeds):
 
 
 def _task_key(params, seed, sc) -> str:
-    """Hash of the axis values, the seed and the whole scenario of the run (base and [set] included)."""
-    text = json.dumps([params, seed, sc.to_dict()], sort_keys=True)
+    """Hash of the axis values (numbers equal as numbers the same: 0 and 0.0), the seed and the whole scenario
+    of the run (base and [set] included)."""
+    text = json.dumps([_as_number_equals(params), seed, sc.to_dict()], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
