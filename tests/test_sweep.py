@@ -155,6 +155,26 @@ def test_n_ugv_places_reproducibly_inside_the_start_rectangle():
     assert base.paper.neighbour_pairs and all(t.scenario.paper == type(base.paper)() for t in sw.tasks)
 
 
+def test_a_team_no_placement_could_hold_is_refused_before_any_draw():
+    """n_ugv = 10000 in paper-3's 20 x 16 m took 37 s and 170 MB to be refused (100 n draws, each against every
+    UGV placed); Oler's bound says at most 406 UGVs 1 m apart fit there, and the refusal comes before a draw.
+    A team that fits is placed in cells of the gap: every pair at least the gap apart."""
+    from airground.swarm import most_apart, random_poses
+
+    assert most_apart(20.0, 16.0, 1.0) == 406
+    # A placement the bound must allow: 19 rows of 21 points 1 m apart, the rows 0.866 m apart (15.6 m in all).
+    assert 18 * math.sqrt(3) / 2 <= 16.0 and most_apart(20.0, 16.0, 1.0) >= 21 * 19
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    with pytest.raises(ValueError, match=r"cannot place 10000 UGVs 1 m apart .* \(at most 406 fit there\)"):
+        random_poses(rng, 10000, [-10, -8], [10, 8], 1.0)
+    assert rng.bit_generator.state == state
+    poses = random_poses(np.random.default_rng(1), 3000, [-50, -40], [50, 40], 1.0)
+    from scipy.spatial import cKDTree
+
+    assert len(poses) == 3000 and not len(cKDTree(poses[:, :2]).query_pairs(1.0 - 1e-12))
+
+
 def test_a_degenerate_start_rectangle_is_widened_to_2_m():
     base = load_scenario("paper-3").replace(**{"ugv.poses": [[5.0, -3.0, 0.0], [5.0, 3.0, 0.0]]})
     poses = place_ugvs(base, 4, seed=1, radius=0.2)

@@ -15,24 +15,41 @@ def random_poses(rng: np.random.Generator, n: int, lo, hi, gap: float, keep_out=
     apart, with keep_out = (centre, radius) outside that disc and with allowed (a function of a position
     (x, y) -> bool) only where it is true (rejection sampling: a refused draw is spent like a refused
     gap); then headings uniform in [-pi, pi). Raises ValueError if they do not fit in tries_per_ugv n
-    draws."""
+    draws, at once when no placement could hold them (most_apart)."""
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
-    placed = np.empty((0, 2))
+    cannot = (f"cannot place {n} UGVs {gap:g} m apart in the start rectangle x in [{lo[0]:g}, {hi[0]:g}], y in "
+              f"[{lo[1]:g}, {hi[1]:g}] m")
+    if gap > 0 and n > most_apart(*(hi - lo), gap):
+        raise ValueError(f"{cannot} (at most {most_apart(*(hi - lo), gap)} fit there)")
+    placed = np.empty((n, 2))
+    count = 0
+    cells: dict[tuple[int, int], list[int]] = {}  # the placed, by square cells of side gap
     for _ in range(tries_per_ugv * n):
         p = rng.uniform(lo, hi)
         if keep_out is not None and np.hypot(*(p - np.asarray(keep_out[0]))) < keep_out[1]:
             continue
         if allowed is not None and not allowed(p):
             continue
-        if np.all(np.hypot(*(placed - p).T) >= gap):
-            placed = np.vstack([placed, p])
-            if len(placed) == n:
-                break
+        cell = (math.floor((p[0] - lo[0]) / gap), math.floor((p[1] - lo[1]) / gap)) if gap > 0 else (0, 0)
+        # Every placed position closer than gap lies within two cells (one would do, but for rounding).
+        near = [j for dx in range(-2, 3) for dy in range(-2, 3) for j in cells.get((cell[0] + dx, cell[1] + dy), ())]
+        if gap > 0 and not np.all(np.hypot(*(placed[near] - p).T) >= gap):
+            continue
+        placed[count] = p
+        cells.setdefault(cell, []).append(count)
+        count += 1
+        if count == n:
+            break
     else:
-        raise ValueError(f"cannot place {n} UGVs {gap:g} m apart in the start rectangle x in "
-                         f"[{lo[0]:g}, {hi[0]:g}], y in [{lo[1]:g}, {hi[1]:g}] m")
+        raise ValueError(cannot)
     return np.column_stack([placed, rng.uniform(-math.pi, math.pi, size=n)])
+
+
+def most_apart(width: float, height: float, gap: float) -> int:
+    """An upper bound on how many points at least gap apart a width x height rectangle holds (Oler's
+    inequality for a convex region of area A and perimeter P: 2 A / (sqrt(3) gap^2) + P / (2 gap) + 1)."""
+    return math.floor(2 * width * height / (math.sqrt(3) * gap ** 2) + (width + height) / gap + 1)
 
 
 def swarm_scenario(n: int, seed: int = 0, d_neigh: float = 1.5, band: tuple[float, float] = (5.0, 15.0),
