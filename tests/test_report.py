@@ -263,6 +263,26 @@ def test_rrd_holds_every_robot_the_run_times_and_final_poses(run, tmp_path):
         np.testing.assert_allclose(position, [*r.final_poses[i, :2], 0.0], rtol=0, atol=1e-6)
 
 
+def test_rrd_of_the_same_run_holds_the_same_data(run, tmp_path):
+    """The one file of a run that is not the same bytes twice: Rerun stamps every row with a unique id and the
+    recording with its start time and its own id. Everything else, entity by entity and column by column, is."""
+    chunk_mod = pytest.importorskip("rerun.chunk")
+
+    def data(path):
+        out = []
+        for c in chunk_mod.RrdReader(path).stream().to_chunks():
+            b = c.to_record_batch()
+            out.append((c.entity_path, [(n, b.column(n)) for n in b.schema.names
+                                        if n not in ("rerun.controls.RowId", "RecordingInfo:start_time")]))
+        return out
+
+    a, b = (data(write_rerun(run["result"], tmp_path / f"{k}.rrd")) for k in "ab")
+    assert [e for e, _ in a] == [e for e, _ in b] and len(a) > 20
+    for (entity, x), (_, y) in zip(a, b):
+        assert [n for n, _ in x] == [n for n, _ in y], entity
+        assert all(u.equals(v) for (_, u), (_, v) in zip(x, y)), entity
+
+
 def test_rrd_draws_the_obstacles_and_a_moving_targets_path(tmp_path):
     chunk_mod = pytest.importorskip("rerun.chunk")
     from airground import load_scenario, simulate
