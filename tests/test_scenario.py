@@ -153,6 +153,25 @@ def test_a_ugv_that_starts_on_the_target_is_refused(tmp_path):
     assert load_scenario(write(tmp_path, beside)).ugv.poses[0][0] == 1.25
 
 
+def test_a_neighbour_distance_no_formation_on_the_circle_meets():
+    """Three UGVs on a 2 m circle are 3.464 m apart when evenly spaced, and no other distance holds between each
+    and both its neighbours. The even law, which spaces them so whatever d_neigh says, refuses d_neigh = 3.0
+    (it ran "done" with a 15.5 % neighbour error against it); the paper's law, whose eq 2 takes it, is warned.
+    The paper's rounded 3.46 m (within 1 %) is taken as it is."""
+    from airground.scenario import cautions
+
+    p3 = load_scenario("paper-3")
+    even = p3.replace(**{"formation.spacing": "even"})
+    with pytest.raises(ScenarioError, match=r"formation.d_neigh = 3.0 is not allowed; the even law spaces 3 UGVs on "
+                                            r"the circle of formation.d_targ = 2 m 3.464 m apart .* within 1 % of "
+                                            r"3.464 m\.$"):
+        even.replace(**{"formation.d_neigh": 3.0})
+    assert even.replace(**{"formation.d_neigh": 3.46}).d_neigh == 3.46 and cautions(even) == []
+    (warning,) = cautions(p3.replace(**{"formation.d_neigh": 3.0}))
+    assert warning.startswith("formation.d_neigh = 3 m is not the 3.464 m between neighbours of 3 UGVs")
+    assert cautions(p3.replace(**{"formation.d_neigh": 3.46})) == []
+
+
 def test_a_table_for_a_section_changes_its_keys_and_keeps_the_others():
     # replace(network={"loss": 0.1}) gave a [network] of defaults but loss: lossy-links lost its jitter,
     # outage and range without a word (a sweep axis network = [{loss = 0.1}] too).

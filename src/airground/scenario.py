@@ -93,7 +93,8 @@ class Formation:
     d_targ: float = key(2.0, "radius of the circle around the target, m", gt=0, le=MAX_COORD)
     d_relax: float = key(3.0, "inside this distance to the target the second neighbour is ignored (eq 2), m",
                          gt=0, le=MAX_COORD)
-    d_neigh: float | None = key(None, "desired neighbour distance, m; default 2 d_targ sin(pi/n)", gt=0,
+    d_neigh: float | None = key(None, "desired neighbour distance, m; default 2 d_targ sin(pi/n), the even polygon's "
+                                "side, which the even law keeps (it takes d_neigh only within 1 % of it)", gt=0,
                                 le=MAX_COORD)
     spacing: str = key("even", "spacing law: " + SPACING.doc(), choices=SPACING.names)
 
@@ -783,8 +784,13 @@ def _check_consistency(sc: Scenario):
             _fail(src, f"paper.neighbour_pairs[{i}]", label, "it must name two UGVs, e.g. \"R1-R2\"")
     if sc.failures and len(seen) >= sc.n_ugv:
         _fail(src, "failures", [f.ugv for f in sc.failures], "at least one UGV must survive")
+    side, d_set = chord(sc.formation.d_targ, sc.n_ugv), sc.formation.d_neigh
+    if d_set is not None and sc.formation.spacing == "even" and abs(d_set - side) > NEIGH_SIDE_TOL * side:
+        _fail(src, "formation.d_neigh", d_set, f"the even law spaces {sc.n_ugv} UGVs on the circle of "
+              f"formation.d_targ = {sc.formation.d_targ:g} m {side:.4g} m apart (the even polygon's side), and "
+              f"the formation is measured against d_neigh; leave it out or set it within 1 % of {side:.4g} m")
     if sc.d_neigh <= 2 * sc.ugv.radius:
-        _fail(src, "formation.d_targ", sc.formation.d_targ,
+        _fail(src, "formation.d_targ" if d_set is None else "formation.d_neigh", sc.formation.d_targ,
               f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "
               f"body radii ({2 * sc.ugv.radius:g} m)")
     step = sc.ugv.v_max * sc.sim.ugv_dt
@@ -796,6 +802,8 @@ def _check_consistency(sc: Scenario):
     _check_obstacles(sc)
 
 
+
+NEIGH_SIDE_TOL = 0.01  # a formation.d_neigh set this close (relative) to the even polygon's side is taken as it
 
 # Units a key's meaning ends with (", m"), as docs/scenario.md shows them.
 UNITS = ("m", "s", "m/s", "m/s^2", "rad", "rad/s", "deg", "degrees", "Hz", "%", "1/s", "1/s^2", "1/s^3", "m s",
@@ -871,23 +879,31 @@ def load_scenario(name_or_path) -> Scenario:
 
 def cautions(sc: Scenario) -> list[str]:
     """What a valid scenario sets that its user is unlikely to mean, one sentence each, without the file's name
-    (the command line prints them, after it, as warnings before a run; summary.json keeps them). Today one: a
+    (the command line prints them, after it, as warnings before a run; summary.json keeps them): a formation.d_neigh
+    that no formation on the circle meets (the paper's law; the even law refuses it), and a
     network.ugv_timeout_s so short, for the control step, loss and jitter, that lost messages make working UGVs
     count each other gone (network.silence). (Failures and outages scheduled after the run's end are told
     after it, as events not reached: the command line's _not_reached.)"""
     from .network.silence import false_gone_rate, timeout_for
 
+    out = []
+    side, d_set = chord(sc.formation.d_targ, sc.n_ugv), sc.formation.d_neigh
+    if d_set is not None and abs(d_set - side) > NEIGH_SIDE_TOL * side:  # (the even law refuses it)
+        out.append(f"formation.d_neigh = {d_set:g} m is not the {side:.4g} m between neighbours of {sc.n_ugv} UGVs "
+                   f"evenly on the circle of formation.d_targ = {sc.formation.d_targ:g} m, and no formation has every "
+                   f"UGV on that circle with both its nearest neighbours d_neigh away: the paper's law settles "
+                   f"between the two, and the neighbour errors are measured against d_neigh.")
     nw, dt, n = sc.network, sc.sim.ugv_dt, sc.n_ugv
     links = n * (n - 1)
     per_s = links * false_gone_rate(dt, nw.ugv_timeout_s, nw.ugv_delay_s, nw.jitter_s, nw.loss)
-    if per_s * sc.duration < 1.0:
-        return []
-    enough = timeout_for(dt, nw.ugv_delay_s, nw.jitter_s, nw.loss, links, sc.duration)
-    return [f"network.ugv_timeout_s = {nw.ugv_timeout_s:g} s is {nw.ugv_timeout_s / dt:.3g} control "
-            f"steps of sim.ugv_dt = {dt:g} s, so with network.loss = {nw.loss:g} and network.jitter_s = "
-            f"{nw.jitter_s:g} s a working UGV will be counted gone about {per_s:.2g} times a second across the "
-            f"team (each time the formation waits for the team counts to agree again); {enough:g} s or more "
-            f"makes that less than once in the run's {sc.duration:g} s."]
+    if per_s * sc.duration >= 1.0:
+        enough = timeout_for(dt, nw.ugv_delay_s, nw.jitter_s, nw.loss, links, sc.duration)
+        out.append(f"network.ugv_timeout_s = {nw.ugv_timeout_s:g} s is {nw.ugv_timeout_s / dt:.3g} control "
+                   f"steps of sim.ugv_dt = {dt:g} s, so with network.loss = {nw.loss:g} and network.jitter_s = "
+                   f"{nw.jitter_s:g} s a working UGV will be counted gone about {per_s:.2g} times a second across "
+                   f"the team (each time the formation waits for the team counts to agree again); {enough:g} s or "
+                   f"more makes that less than once in the run's {sc.duration:g} s.")
+    return out
 
 # ---------------------------------------------------------------------------------------------------
 # JSON Schema of scenario files, from the declarations above (as docs/scenario.md)
