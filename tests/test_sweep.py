@@ -5,6 +5,7 @@ import dataclasses
 import io
 import json
 import math
+import os
 import re
 import sys
 import warnings
@@ -338,6 +339,35 @@ def test_progress_bar_of_runs_on_a_terminal_and_a_line_when_resuming(tmp_path, m
     monkeypatch.setattr(sys, "stderr", pipe)
     run_sweep(path, out_dir=tmp_path / "out", workers=1, plot=False)
     assert pipe.getvalue() == "sweep small: 4 of 4 runs already done\n"
+
+
+def test_a_sweep_refused_before_it_runs_leaves_no_folder(tmp_path, monkeypatch, capsys):
+    """--workers with --scheduler (the command line made the folder before run_sweep refused them), and a Dask
+    scheduler that does not answer (the folder made for the sweep, then left empty)."""
+    import contextlib
+
+    from airground import sweep as sweep_mod
+    from airground.cli import main
+
+    path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"]) == 2
+    assert "applies to local processes only" in capsys.readouterr().err and not out.exists()
+
+    @contextlib.contextmanager
+    def unanswered(*_):
+        raise SweepError("cannot connect to the Dask scheduler at tcp://127.0.0.1:1 (timed out).")
+        yield
+
+    monkeypatch.setattr(sweep_mod, "_engine", unanswered)
+    with pytest.raises(SweepError, match="cannot connect"):
+        run_sweep(path, out_dir=out, progress=False)
+    assert sorted(os.listdir(tmp_path)) == ["small.toml"]
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    with pytest.raises(SweepError, match="cannot connect"):
+        run_sweep(path, out_dir=kept, progress=False)
+    assert kept.is_dir()  # a folder of the user's (here empty) stays
 
 
 def test_bad_engine_options_are_one_sentence(tmp_path):

@@ -517,7 +517,7 @@ def out_folder(sw, out_dir=None) -> Path:
 
 
 def check_out_folder(out: Path) -> None:
-    """Check the output folder before anything runs, and make it; raises SweepError. Refused: the current folder
+    """Check the output folder before anything runs; raises SweepError. Refused: the current folder
     (or one that holds it), a file, a path under a file, a place this user cannot write, and a folder that holds
     anything airground did not write (sim.io.foreign_entries, and of a sweep's own names only what _is_ours
     knows as a sweep's): a sweep never replaces a user's file."""
@@ -548,10 +548,26 @@ def check_out_folder(out: Path) -> None:
             if not os.access(path, os.W_OK | (os.X_OK if path == real else os.R_OK)):
                 raise SweepError(f"{out} cannot be written: {path} is not writable by this user; choose another "
                                  "--out.")
+
+
+@contextmanager
+def _made(out: Path):
+    """The output folder, made if it is not there; made here and left empty by a sweep refused on the way (a
+    Dask scheduler that does not answer), it is taken away again."""
+    made = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise SweepError(f"{out} cannot be made ({e.strerror or e}); choose another --out.") from None
+    try:
+        yield out
+    except SweepError:
+        if made:
+            try:
+                out.rmdir()  # only if empty
+            except OSError:
+                pass
+        raise
 
 
 def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, plot=True) -> Path:
@@ -582,7 +598,7 @@ def run_sweep(sweep, out_dir=None, scheduler=None, workers=None, progress=True, 
     check_out_folder(out)
     from .sim.io import ResultsFolderError, results_lock
 
-    with ExitStack() as held:
+    with _made(out), ExitStack() as held:
         try:  # one writer per folder, as for a run: a second sweep (or a run) into it is refused
             held.enter_context(results_lock(out))
         except ResultsFolderError as e:
