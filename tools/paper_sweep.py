@@ -47,16 +47,6 @@ def run_one(args) -> dict:
             "wall_s": time.perf_counter() - start}
 
 
-def _value(text: str):
-    try:
-        return int(text)
-    except ValueError:
-        try:
-            return float(text)
-        except ValueError:
-            return text
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-size", type=int, default=10, help="teams per size")
@@ -66,10 +56,16 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a scenario key for every team, e.g. parking.neigh_tol=0.1 (experiments)")
+                    help="override a scenario key for every team, a TOML value as in bench/soak.py, e.g. "
+                         "parking.neigh_tol=0.1 or 'parking.fallback=\"restore-second-neighbour\"' (experiments)")
     ap.add_argument("--runs", action="store_true", help="also print one line per run")
     args = ap.parse_args(argv)
-    overrides = tuple((k, _value(v)) for k, v in (s.split("=", 1) for s in args.set))
+    from airground.scenario import ScenarioError, override_of
+
+    try:
+        overrides = tuple(override_of(text) for text in args.set)
+    except ScenarioError as e:
+        ap.error(str(e))
     jobs = [(n, 1000 * n + k + args.first_seed, args.spacing, args.duration, overrides)
             for n in args.sizes for k in range(args.per_size)]
     start = time.perf_counter()
