@@ -183,7 +183,7 @@ class Launch:
             sub.undeclare()
             self.session = None
             session.close()
-        self._reap()
+        self._reap(at_once=not self.started)  # a world that ended before the run (its nodes not yet joined)
         return world.returncode
 
     def stop(self) -> None:
@@ -213,8 +213,8 @@ class Launch:
 
     def _reap(self, at_once: bool = False) -> None:
         """The nodes end within STOP_GRACE_S of the world; stragglers are terminated, then killed. at_once (a
-        launch stopped before its run started, whose nodes are still coming up and would wait for the world
-        until their --timeout): they are terminated at once, without a word."""
+        launch that stopped, or whose world ended, before its run started: the nodes are still coming up and
+        would wait for the world until their --timeout): they are terminated at once, without a word."""
         deadline = time.monotonic() + STOP_GRACE_S
         for sig in ((signal.SIGTERM,) if at_once else (None, signal.SIGTERM)) + (signal.SIGKILL,):
             for name, proc in self.procs.items():
