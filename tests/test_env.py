@@ -392,6 +392,33 @@ def test_the_velocity_action_is_the_brains_host_velocity_and_its_avoidance_holds
     assert env.unwrapped.engine_state.world.pose[:2, 0].tolist() != [-1.0, 1.0]  # they moved
 
 
+def test_a_host_velocity_that_brings_a_ugv_to_its_slot_sideways_parks_and_the_brain_turns_it():
+    """Under the even law a UGV parks only facing the target, which its dock law brings about; a host's velocity
+    has no dock, so R1 brought to its slot along the circle stood there 0.015 rad off, in COORD, and the run
+    stalled. It parks on its place alone, and ORIENT turns it to face the target: done."""
+    sc = load_scenario("paper-3").replace(**{"formation.spacing": "even", "duration": 60.0})
+    target, d_targ = np.array(sc.target.position), sc.formation.d_targ
+    env = FormationEnv(sc, action="velocity")
+    env.reset()
+    pose = env.engine_state.world.pose
+    for _ in range(6000):
+        r = pose[0, :2] - target
+        d, a = np.hypot(*r), math.atan2(r[1], r[0])
+        out = r / d
+        # R1's slot: a third of a turn from R2's or R3's bearing, the nearer (they follow their brains)
+        slots = [math.atan2(*(pose[j, 1::-1] - target[::-1])) + s * 2 * math.pi / 3 for j in (1, 2) for s in (1, -1)]
+        err = min((math.remainder(g - a, 2 * math.pi) for g in slots), key=abs)
+        v = -0.75 * (d - d_targ) * out + 0.75 * d_targ * err * np.array([-out[1], out[0]])  # along the circle
+        c, s = math.cos(pose[0, 2]), math.sin(pose[0, 2])
+        act = np.array([[c * v[0] + s * v[1], -s * v[0] + c * v[1]], [np.nan, np.nan], [np.nan, np.nan]])
+        *_, terminated, truncated, info = env.step(act)
+        if terminated or truncated:
+            break
+    assert info["status"] == "done" and info["t"] < 30.0, info
+    to_target = math.atan2(*(target - pose[0, :2])[::-1])
+    assert abs(math.remainder(to_target - pose[0, 2], 2 * math.pi)) < sc.parking.heading_tol
+
+
 def test_an_infinite_velocity_component_is_the_speed_limit_along_its_limit_direction():
     """[inf, 0] drives as [1e300, 0] does (at v_max straight ahead), [-inf, inf] as [-1e300, 1e300]; before,
     an infinite size made the saturation's scale 0 and inf x 0 = NaN, and the UGV's brain drove instead."""

@@ -10,7 +10,8 @@ parameters (brain.records.UGV_PARAMS). Returns the commands (u1, u2), within the
 It needs no simulator: the in-process engine calls it for every UGV, a learning environment or a node on a
 real robot calls it for one. A host may command the desired velocity in COORD in place of the spacing law
 (mem.host_vx, host_vy, NaN for none: a learned policy's, airground.env's action="velocity"); avoidance, the
-brakes, tracking and the phases stay the brain's. The engine may index one inbox for all UGVs that received
+brakes, tracking and the phases stay the brain's. The even law's dock is the brain's own, not a host's: a UGV
+on a host's velocity parks on its place alone (not only once it faces the target), and ORIENT turns it. The engine may index one inbox for all UGVs that received
 the same messages (receive) and call ugv_decide for each; ugv_step is exactly hear_uav, receive and
 ugv_decide.
 """
@@ -195,9 +196,10 @@ def ugv_decide(t, mem, inbox, team, parked, sensed, c):
         # Park when every objective of this UGV holds within tolerance (and the target is at rest: the UAV's
         # reference velocity is zero); a parked UGV whose neighbours drift out of tolerance coordinates again
         # (parking is not a trap for the others).
-        if c.spacing == EVEN and not c.moving:
+        if c.spacing == EVEN and not c.moving and not host:
             # Even spacing parks only once it faces the target too (the dock law brings both at once), so
-            # that ORIENT has nothing left to turn.
+            # that ORIENT has nothing left to turn. A host's velocity, which has no dock, parks on its place
+            # alone, and ORIENT turns it.
             spaced = spaced and abs(wrap(math.atan2(ty - py, tx - px) - psi)) < 0.5 * tol_scale * c.heading_tol
         ok = mem.park_flag and on_circle and spaced
         if c.moving:
