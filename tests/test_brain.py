@@ -26,6 +26,7 @@ from airground.brain.records import (
     WireError,
     decode,
     encode,
+    new_memories,
     new_record,
 )
 from airground.brain.ugv import known_target
@@ -55,7 +56,7 @@ class Team:
         self.pose = np.array(poses, dtype=float)
         self.n = len(self.pose)
         self.c = c
-        self.mem = engine.new_memories(self.pose)
+        self.mem = new_memories(self.pose)
         self.inbox = new_inbox(self.n)
 
     def tell(self, t, phases=None, teams=None, silent=()):
@@ -88,7 +89,7 @@ def test_a_ugv_without_a_virtual_leader_stands_still():
 
 
 def test_the_newest_broadcast_is_held_and_the_park_flag_latches():
-    mem = engine.new_memories(np.zeros((1, 3)))[0]
+    mem = new_memories(np.zeros((1, 3)))[0]
     hear_uav(1.0, mem, np.array([_broadcast(0.5, 0, 4.0, 5.0)], dtype=BROADCAST))
     assert (mem["vl_x"], mem["vl_y"], mem["vl_t"], mem["has_vl"], mem["park_flag"]) == (4.0, 5.0, 0.5, True, False)
     hear_uav(2.0, mem, np.array([_broadcast(1.5, 1, 1.0, 2.0)], dtype=BROADCAST))
@@ -103,7 +104,7 @@ def test_the_even_law_places_the_target_where_the_broadcast_reports_it_and_the_p
     """A broadcast sent while the UAV still flies: the virtual leader is the UAV's ground projection, the
     target (tx, ty) where its flight ends. The even law spaces around the target at once; the paper's law,
     the reproduction, around the leader."""
-    mem = engine.new_memories(np.zeros((1, 3)))[0]
+    mem = new_memories(np.zeros((1, 3)))[0]
     hear_uav(1.0, mem, np.array([new_record(BROADCAST, t=0.5, x=-9.0, y=-7.0, tx=1.5, ty=-2.0)], dtype=BROADCAST))
     assert (mem["vl_x"], mem["vl_y"], mem["target_x"], mem["target_y"]) == (-9.0, -7.0, 1.5, -2.0)
     assert known_target(mem, 1.0, C) == (1.5, -2.0)
@@ -118,12 +119,12 @@ def test_the_even_law_places_the_target_where_the_broadcast_reports_it_and_the_p
 def test_every_broadcast_reports_where_the_target_is_at_its_send_time(name):
     """The UAV brain's broadcast: its ground projection, and the target it found, where it is when sent (a
     fixed target where the scenario puts it; a moving one on its way-points, linear between them)."""
+    from airground.brain.records import new_uav_memory
     from airground.brain.uav import uav_mission
-    from airground.deploy.uav_node import new_memory
     from airground.sim.build import flight_plan, uav_params
 
     sc = load_scenario(name)
-    p, path, mem = uav_params(sc), flight_plan(sc), new_memory()
+    p, path, mem = uav_params(sc), flight_plan(sc), new_uav_memory()
     x = np.zeros(12)
     x[:3] = sc.uav.position
     out = np.zeros(1, BROADCAST)
@@ -337,6 +338,32 @@ def test_records_are_built_in_one_place_with_every_field():
     assert UGV_MEMORY.names[:2] == ("id", "phase")
     with pytest.raises(ValueError, match="allowed: paper, even"):
         SPACING.code("uneven")
+
+
+def test_memories_start_with_none_yet_and_a_host_call_out_of_its_arrays_is_refused():
+    """A memory made by new_record started with a host velocity of zero, not NaN, and held its robot still;
+    mem.id outside the inbox, or sensed.m above sensed.near's rows, read outside the arrays (a segmentation
+    fault), and an x of 3 states flew the UAV from garbage."""
+    from airground.brain import uav_step
+    from airground.brain.records import UAV_MEMORY, new_uav_memory
+    from airground.sim.build import flight_plan, uav_params
+
+    made = new_record(UGV_MEMORY, id=1)
+    assert made["id"] == 1 and np.isnan(made["host_vx"]) and np.isnan(made["host_vy"]) and made["xr"] == 0.0
+    assert np.isnan(new_record(UAV_MEMORY)["t_on_target"]) and np.isnan(new_uav_memory()[0]["t_on_target"])
+    team = Team(_on_circle(3) * [3, 3, 1])
+    team.tell(0.0)
+    team.mem[0]["id"] = 3
+    with pytest.raises(IndexError, match=r"^ugv_step: mem.id is not a row of the inbox"):
+        team.step(0, 0.0)
+    team.mem[0]["id"] = 0
+    near = np.empty((3, 6))
+    wrong = Sensed(*team.pose[0], 0.0, 0.0, near, 4, no_obstacles())
+    with pytest.raises(ValueError, match=r"^ugv_step: sensed.m must be from 0 to the number of rows"):
+        ugv_step(0.0, team.mem[0], np.zeros(0, BROADCAST), team.inbox, wrong, C)
+    out = np.zeros(1, BROADCAST)
+    with pytest.raises(ValueError, match=r"^uav_step: x must hold the UAV's 12 states"):
+        uav_step(0.0, new_uav_memory()[0], np.zeros(3), flight_plan(SC), uav_params(SC), out)
 
 
 def test_messages_round_trip_through_their_wire_form():

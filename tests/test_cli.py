@@ -5,6 +5,7 @@ import ast
 import io
 import json
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -584,3 +585,43 @@ print(json.dumps([compiled, needed]))
 
     assert "run_steps" in compiled and compiled.count("_decide_range") <= 1
     assert needed == {"_decide_range": 1, **{name: 0 for name in DECIDE_PATH_KERNELS}}
+
+
+def test_every_docs_section_a_docstring_points_to_exists():
+    """A docstring names a page and a section of docs/ ('docs/design.md, "Inbox"'): both must be there (three
+    named sections that design.md does not have: "UGV brain", "UAV brain", "Medium")."""
+    root = Path(__file__).resolve().parents[1]
+    titles = {md.name: {re.sub(r"^#+\s*", "", line).strip() for line in md.read_text().splitlines()
+                        if line.startswith("#")}
+              for md in (root / "docs").glob("*.md")}
+    missing = []
+    for py in sorted((root / "src" / "airground").rglob("*.py")):
+        text = re.sub(r"\s+", " ", py.read_text())
+        for page, title in re.findall(r'docs/([\w-]+\.md), "([^"]+)"', text):
+            if title not in titles.get(page, ()):
+                missing.append(f"{py.relative_to(root)}: docs/{page}, {title!r}")
+    assert not missing, missing
+
+
+def test_the_readmes_python_examples_print_what_their_comments_say(capsys):
+    """README's Python blocks, run in order in one namespace: a print whose line ends in a comment prints that
+    (numbers to the comment's decimals). The host example's comment said done 108.98; it printed 132.76."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    checked = 0
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)
+        printed = capsys.readouterr().out.splitlines()
+        said = [line.split("#", 1)[1].split() for line in block.splitlines()
+                if line.startswith("print(") and "#" in line]
+        for words, line in zip(said, printed[-len(said):] if said else []):
+            got = line.split()
+            assert len(got) == len(words), (words, line)
+            for want, value in zip(words, got):
+                if re.fullmatch(r"-?\d+\.\d+", want):
+                    assert round(float(value), len(want.split(".")[1])) == float(want), (words, line)
+                else:
+                    assert value == want, (words, line)
+            checked += 1
+    assert checked >= 1

@@ -151,9 +151,9 @@ def test_every_message_is_the_brain_header_then_its_record_and_others_are_refuse
     x = np.arange(12.0)
     state = wire.pack_uav_state(run, 0.002, 2, 0.002, x)
     assert np.array_equal(wire.decode(state, run)[2]["x"], x)
-    from airground.deploy.uav_node import new_memory
+    from airground.brain.records import new_uav_memory
 
-    mem = new_memory()[0]
+    mem = new_uav_memory()[0]
     mem["w"] = (1, 2, 3, 4)
     reply = wire.decode(wire.pack_uav_command(run, 0.002, 2, mem, 1), run)[2]
     assert reply["w"].tolist() == [1, 2, 3, 4] and np.isnan(reply["t_on_target"]) and int(reply["clipped"]) == 1
@@ -231,8 +231,9 @@ def test_lockstep_world_undoes_the_uav_steps_of_a_step_that_ends_in_a_collision(
     """The world exchanges the UAV's steps while the UGVs decide; when the UGVs' part of the step is a
     collision, the engine never ran those UAV steps, so the world undoes them: its UAV log is then the engine's
     of a run stopped at that step."""
+    from airground.brain.records import new_uav_memory
     from airground.brain.uav import uav_control, uav_mission
-    from airground.deploy import uav_node, wire
+    from airground.deploy import wire
     from airground.deploy import world as world_module
     from airground.sim import engine
     from airground.sim.build import flight_plan, uav_params
@@ -240,7 +241,7 @@ def test_lockstep_world_undoes_the_uav_steps_of_a_step_that_ends_in_a_collision(
     sc = load_scenario("paper-3").replace(duration=1.0)
     monkeypatch.setattr(world_module, "Node", _QuietNode)
     w = world_module.World(sc, sc.seed, "lockstep", 1.0, wire.Keys(), "tcp/127.0.0.1:0", 1.0, log=lambda s: None)
-    mem, path, p, out = uav_node.new_memory(), flight_plan(sc), uav_params(sc), np.zeros(1, BROADCAST)
+    mem, path, p, out = new_uav_memory(), flight_plan(sc), uav_params(sc), np.zeros(1, BROADCAST)
 
     def uav_answers(n, t_mission):
         x = w.state.uav.x.copy()

@@ -9,11 +9,10 @@ import numpy as np
 
 from airground.brain import Sensed, uav_control, uav_mission, ugv_fail, ugv_step
 from airground.brain.inbox import new_inbox
-from airground.brain.records import BROADCAST, DONE, UAV_MEMORY
+from airground.brain.records import BROADCAST, DONE, UAV_MEMORY, new_memories
 from airground.coordination.index import gather, no_grid
 from airground.network.links import UAV_SENDER, in_outage, link_delay, lost
 from airground.sim.build import events_until, flight_plan, link_params, pack_obstacles, uav_params, ugv_params
-from airground.sim.engine import new_memories
 from airground.uav.dynamics import rk4_step
 from airground.ugv.kinematics import unicycle_step
 

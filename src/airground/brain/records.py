@@ -125,12 +125,45 @@ class WireError(ValueError):
     """A message that cannot be applied: damaged, of another wire version or of another run."""
 
 
+# Memory fields that start as NaN, "none yet", where every other field starts at zero.
+_NONE_YET = {UGV_MEMORY: ("host_vx", "host_vy"), UAV_MEMORY: ("t_on_target",)}
+
+
 def new_record(dtype: np.dtype, **fields) -> np.void:
-    """A record of dtype with the given fields set (the others zero)."""
+    """A record of dtype with the given fields set, the others at their start: zero, and NaN for a memory's "none
+    yet" (a UGV's host velocity, the UAV's time on target; a zero host velocity held the robot still)."""
     r = np.zeros(1, dtype)[0]
+    for k in _NONE_YET.get(dtype, ()):
+        r[k] = np.nan
     for k, v in fields.items():
         r[k] = v
     return r
+
+
+def new_memories(poses) -> np.ndarray:
+    """The memories (UGV_MEMORY, N) of UGVs at rest at poses (N, 3) [x, y, psi]: reference robots start on the
+    robots, in COORD, with no virtual leader yet and no host velocity (the memory every host starts from: the
+    engine's, a deployed node's, a user's own)."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
+    mem = np.zeros(poses.shape[0], UGV_MEMORY)
+    mem["id"] = np.arange(poses.shape[0])
+    mem["phase"] = COORD
+    for i, names in enumerate((("xr", "xg"), ("yr", "yg"), ("psir", "psig"))):
+        for f in names:
+            mem[f] = poses[:, i]
+    for f in _NONE_YET[UGV_MEMORY]:
+        mem[f] = np.nan
+    return mem
+
+
+def new_uav_memory() -> np.ndarray:
+    """The UAV's memory (UAV_MEMORY, an array of one) before its flight: zeros, not yet on target (NaN)."""
+    mem = np.zeros(1, UAV_MEMORY)
+    for f in _NONE_YET[UAV_MEMORY]:
+        mem[0][f] = np.nan
+    return mem
 
 
 def encode(kind: int, sender: int, run: int, message) -> bytes:

@@ -1,4 +1,5 @@
-"""The brain of the UAV: its mission side and its controller (docs/design.md, "UAV brain").
+"""The brain of the UAV: its mission side and its controller (docs/design.md, "The brain, the medium, the
+plant, the host").
 
     uav_mission(t, mem, x, path, p, out) -> sent        on target?, and the broadcast when it is due
     uav_control(t, mem, x, path, p) -> clipped          reference path (min-jerk) and cascaded controller
@@ -57,6 +58,9 @@ def uav_control(t, mem, x, path, p):
 
 @kernel
 def uav_step(t, mem, x, path, p, out):
-    """uav_mission then uav_control at the same time t: returns (sent, clipped)."""
+    """uav_mission then uav_control at the same time t: returns (sent, clipped). ValueError for an x that is not
+    the UAV's 12 states."""
+    if x.shape[0] != 12:
+        raise ValueError("uav_step: x must hold the UAV's 12 states (position, velocity, attitude, body rates)")
     sent = uav_mission(t, mem, x, path, p, out)
     return sent, uav_control(t, mem, x, path, p)

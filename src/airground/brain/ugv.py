@@ -1,4 +1,5 @@
-"""The brain of one UGV: everything it decides at one control step (docs/design.md, "UGV brain").
+"""The brain of one UGV: everything it decides at one control step (docs/design.md, "The brain, the medium,
+the plant, the host").
 
     ugv_step(t, mem, uav, inbox, sensed, c) -> (u1, u2)
 
@@ -11,9 +12,10 @@ It needs no simulator: the in-process engine calls it for every UGV, a learning 
 real robot calls it for one. A host may command the desired velocity in COORD in place of the spacing law
 (mem.host_vx, host_vy, NaN for none: a learned policy's, airground.env's action="velocity"); avoidance, the
 brakes, tracking and the phases stay the brain's. The even law's dock is the brain's own, not a host's: a UGV
-on a host's velocity parks on its place alone (not only once it faces the target), and ORIENT turns it. The engine may index one inbox for all UGVs that received
-the same messages (receive) and call ugv_decide for each; ugv_step is exactly hear_uav, receive and
-ugv_decide.
+on a host's velocity parks on its place alone (not only once it faces the target), and ORIENT turns it. The
+engine may index one inbox for all UGVs that received the same messages (receive) and call ugv_decide for
+each; ugv_step is exactly hear_uav, receive and ugv_decide. A host builds the memory with
+brain.records.new_memories and the parameters with sim.build.ugv_params (from a Scenario).
 """
 
 import math
@@ -129,7 +131,13 @@ def ugv_fail(mem):
 
 @kernel
 def ugv_step(t, mem, uav, inbox, sensed, c):
-    """One control step of one UGV: receive, coordinate, avoid, phases, commands (module docstring)."""
+    """One control step of one UGV: receive, coordinate, avoid, phases, commands (module docstring). A host's
+    call is checked where a wrong one would read outside its arrays (the engine, which builds them, calls the
+    parts): IndexError for mem.id outside the inbox's rows, ValueError for sensed.m above sensed.near's."""
+    if mem.id < 0 or mem.id >= inbox.pos.shape[0]:
+        raise IndexError("ugv_step: mem.id is not a row of the inbox (brain.inbox.new_inbox(n) has rows 0 .. n-1)")
+    if sensed.m < 0 or sensed.m > sensed.near.shape[0]:
+        raise ValueError("ugv_step: sensed.m must be from 0 to the number of rows of sensed.near")
     if mem.phase == FAILED:
         return 0.0, 0.0
     hear_uav(t, mem, uav)

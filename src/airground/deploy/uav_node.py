@@ -9,11 +9,10 @@ With --clock wall it answers the newest state that came in (older ones are skipp
 it answers every one, in order.
 """
 
-import math
 
 import numpy as np
 
-from ..brain.records import BROADCAST, KIND_BROADCAST, UAV_MEMORY
+from ..brain.records import BROADCAST, KIND_BROADCAST, new_uav_memory
 from ..brain.uav import uav_control, uav_mission
 from ..network.links import UAV_SENDER
 from ..sim.build import flight_plan, uav_params
@@ -21,15 +20,9 @@ from . import wire
 from .net import Node, Stopped, install_stop_signals
 
 
-def new_memory() -> np.ndarray:
-    mem = np.zeros(1, UAV_MEMORY)
-    mem[0]["t_on_target"] = math.nan
-    return mem
-
-
 def warm_up(sc) -> None:
     """Load (or compile) the UAV brain's kernels for the argument types the node calls them with."""
-    mem = new_memory()
+    mem = new_uav_memory()
     x = np.zeros(12)
     x[:3] = sc.uav.position
     p = uav_params(sc)
@@ -60,7 +53,7 @@ def _loop(node: Node, sc, lockstep: bool, log) -> int:
     keys = node.keys
     p = uav_params(sc)
     path = flight_plan(sc)
-    mem = new_memory()
+    mem = new_uav_memory()
     m = mem[0]
     out = np.zeros(1, BROADCAST)
     counts = {"steps": 0, "skipped": 0, "broadcasts": 0}

@@ -16,11 +16,10 @@ import time
 import numpy as np
 
 from ..brain.inbox import new_inbox
-from ..brain.records import KIND_STATUS, STATUS, new_record
+from ..brain.records import KIND_STATUS, STATUS, new_memories, new_record
 from ..brain.ugv import Sensed, ugv_fail, ugv_step
 from ..network.links import UAV_SENDER
 from ..sim.build import link_params, pack_obstacles, ring_steps, ugv_params
-from ..sim.engine import new_memories
 from . import wire
 from .medium import Receiver
 from .net import Node, Stopped, install_stop_signals

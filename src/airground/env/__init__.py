@@ -39,7 +39,8 @@ avoidance turns it clear of the others and the obstacles, a virtual reference ro
 (ugv.control.reference_inputs), the robot tracks that robot with eq 5 (tracking_law), and the brakes hold; the
 brain still decides when to park, and in PARK, ORIENT and DONE its own parking and orienting drive it; a
 velocity faster than v_max is driven at v_max in its direction (one with infinite components along their
-signs). In both modes a NaN action, or an agent left out of a PettingZoo action dict, lets that robot's brain drive this step.
+signs). In both modes a NaN action, or an agent left out of a PettingZoo action dict, lets that robot's brain
+drive this step.
 
 Rewards, per agent and step (the Gymnasium team's reward is their sum; weights: rewards={name: weight},
 defaults in core.REWARDS), all measured against the true target (not what a robot believes):

@@ -1,5 +1,5 @@
 """The medium: how the UAV's periodic broadcast and the UGVs' status messages travel (docs/design.md,
-"Medium").
+"Communication").
 
 Every message may be lost (probability loss per message and link), delayed by the link's delay plus a
 uniform jitter, and is dropped when the UGVs are farther apart than ugv_range when it is sent; broadcasts

@@ -23,7 +23,13 @@ from numba import get_num_threads, get_thread_id, prange
 from numba.extending import overload
 
 from ..brain.inbox import Inbox
-from ..brain.records import BROADCAST, COORD, DONE, PHASE_NAMES, UAV_MEMORY, UGV_MEMORY
+from ..brain.records import (
+    BROADCAST,
+    DONE,
+    PHASE_NAMES,
+    new_memories,
+    new_uav_memory,
+)
 from ..brain.uav import uav_control, uav_mission
 from ..brain.ugv import Sensed, hear_uav, ugv_decide, ugv_fail, ugv_receive
 from ..coordination.index import (
@@ -572,9 +578,7 @@ class State:
         path = flight_plan(sc)
         x = np.zeros(12)
         x[:3] = sc.uav.position
-        uav_mem = np.zeros(1, UAV_MEMORY)
-        uav_mem[0]["t_on_target"] = math.nan
-        self.uav = Uav(x, uav_mem, path, np.empty((5, 12)))
+        self.uav = Uav(x, new_uav_memory(), path, np.empty((5, 12)))
         fail_t = np.full(n, np.inf)
         for f in sc.failures:
             fail_t[sc.ugv_names.index(f.ugv)] = f.at
@@ -628,22 +632,6 @@ class State:
         self.parts.append(self.logs.ugv[:nu], self.logs.phase[:nu], self.logs.uav[:na])
         s["n_ugv_log"] = 0
         s["n_uav_log"] = 0
-
-
-def new_memories(poses) -> np.ndarray:
-    """The memories (brain.records.UGV_MEMORY, N) of UGVs at rest at poses (N, 3): reference robots start on
-    the robots, in COORD, with no virtual leader yet and no host velocity."""
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
-    mem = np.zeros(poses.shape[0], UGV_MEMORY)
-    mem["id"] = np.arange(poses.shape[0])
-    mem["phase"] = COORD
-    for i, names in enumerate((("xr", "xg"), ("yr", "yg"), ("psir", "psig"))):
-        for f in names:
-            mem[f] = poses[:, i]
-    mem["host_vx"] = mem["host_vy"] = math.nan
-    return mem
 
 
 def _log_every(rate_hz: float, dt: float) -> int:
