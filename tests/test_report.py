@@ -462,3 +462,30 @@ def test_the_surround_time_in_chunks_of_rows_is_the_time_at_once(monkeypatch):
         monkeypatch.undo()
         times.append((whole, result.t_end))
     assert times[0][0] < times[0][1] and times[1][0] == times[1][1]  # the short run ends before any is near
+
+
+def test_a_moving_target_is_drawn_where_it_is_and_a_failed_ugv_is_marked(tmp_path):
+    """moving-target's last snapshot and trajectories drew the target and its circle where it started, (0, 0),
+    while the team stood round (0, 6); failure's figures drew the failed R2 as any other UGV, with no event at
+    20 s, and the report gave the six's d_neigh, 2.5 m, above tables measured against the five's."""
+    from airground.metrics import target_position
+    from airground.report.figures import milestones, plot_formation_snapshots
+
+    def target_marks(fig):
+        return [tuple(np.round(line.get_xydata()[0], 9)) for ax in fig.axes for line in ax.get_lines()
+                if (line.get_label() or "").startswith("target T")]
+
+    mt = simulate(load_scenario("moving-target"))
+    end = tuple(np.round(target_position(mt, mt.t_end), 9))
+    assert end != (0.0, 0.0) and target_marks(plot_trajectories_xy(mt)) == [end]
+    assert target_marks(plot_formation_snapshots(mt))[-1] == end
+
+    fail = simulate(load_scenario("failure"))
+    assert ("R2 fails", 20.0) in milestones(fail)
+    [cross] = [line for ax in plot_trajectories_xy(fail).axes for line in ax.get_lines()
+               if line.get_label() == "failed UGV"]
+    assert np.array_equal(cross.get_xydata()[0], fail.final_poses[1, :2])
+    save_result(fail, tmp_path / "fail")
+    write_report(tmp_path / "fail")
+    page = (tmp_path / "fail" / "index.html").read_text()
+    assert "d_neigh (m)</td><td>2.939</td>" in page and "failures</td><td>R2 at 20 s</td>" in page

@@ -60,7 +60,7 @@ class _Scene:
         self.canvas = FigureCanvasAgg(self.fig)
         ax = self.fig.add_axes((0.085, 0.07, 0.605, 0.86))
         self.ax = ax
-        draw_target(ax, sc)
+        draw_target(ax, sc, mark=not sc.target.moves)  # (a moving one is drawn in each frame)
         draw_obstacles(ax, sc)
         pts = np.vstack([result.ugv_pose[:, :, :2].reshape(-1, 2), result.uav_x[:, :2], obstacle_points(sc)])
         half = set_square_limits(ax, pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0)

@@ -11,7 +11,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-from ..brain.records import COORD, ORIENT, PARK, PHASE_NAMES
+from ..brain.records import COORD, FAILED, ORIENT, PARK, PHASE_NAMES
 from ..metrics import angular_neighbours, row_chunks, survivor_d_neigh, survivors, target_position, tracking
 from ..sim.io import atomic_path
 from ..sim.result import SimResult
@@ -84,7 +84,8 @@ def neighbour_pairs(result: SimResult) -> list[tuple[int, int]]:
 
 
 def milestones(result: SimResult) -> list[tuple[str, float]]:
-    """Team events (label, time in s): park flag arrives, first PARK, first ORIENT, all DONE; those that happened."""
+    """Team events (label, time in s), in time order: park flag arrives, first PARK, first ORIENT, a UGV fails, all
+    DONE; those that happened."""
     out = []
     b = result.broadcasts
     flagged = b[b[:, 4] > 0] if len(b) else b
@@ -94,9 +95,12 @@ def milestones(result: SimResult) -> list[tuple[str, float]]:
         hit = np.any(result.ugv_phase == code, axis=1)
         if hit.any():
             out.append((label, float(result.ugv_t[np.argmax(hit)])))
+    for f in result.scenario.failures:
+        if f.at < result.t_end:
+            out.append((f"{f.ugv} fails", float(f.at)))
     if result.t_formation is not None:
         out.append(("all DONE", float(result.t_formation)))
-    return out
+    return sorted(out, key=lambda e: e[1])
 
 
 # ---- plots ----------------------------------------------------------------------------------------------
@@ -170,7 +174,7 @@ def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
     ax.plot(x[m, 0], x[m, 1], x[m, 2], color=UAV_COLOR, lw=1.8, label="UAV")
     ax.scatter(*x[0, :3], color=UAV_COLOR, marker="o", facecolor="white", s=30)
     ax.scatter(*x[-1, :3], color=UAV_COLOR, marker="s", s=30)
-    draw_target(ax, result.scenario)
+    _draw_target_at(ax, result, result.t_end)
     draw_obstacles(ax, result.scenario)
     # The box of everything drawn (a collection does not move the limits by itself): the samples drawn, not
     # every row of a long run's logs.
@@ -193,13 +197,27 @@ def plot_trajectories_3d(result: SimResult, ax=None) -> Figure:
     return fig
 
 
+def _mark_failed(ax, result: SimResult, k: int):
+    """A black cross on each UGV failed by log row k, where it stands."""
+    failed = np.flatnonzero(result.ugv_phase[k] == FAILED)
+    if len(failed):
+        xy = result.ugv_pose[k, failed, :2]
+        ax.plot(xy[:, 0], xy[:, 1], color="black", marker="x", ms=11, mew=2.2, ls="none", zorder=4,
+                label="failed UGV")
+
+
+def _draw_target_at(ax, result: SimResult, t: float, when: str | None = None):
+    """The target and its circle where the target is at time t (a moving one; a fixed one where it stands)."""
+    draw_target(ax, result.scenario, at=target_position(result, t), when=when or f"at t = {t:.1f} s")
+
+
 def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
     """UAV and UGV paths on the X-Y plane (m), with start and end markers."""
     fig, ax = _figure_axes(ax, (8.5, 7.5))
     n = result.n_ugv
     pose = result.ugv_pose
     colors = ugv_colors(n)
-    draw_target(ax, result.scenario)
+    _draw_target_at(ax, result, result.t_end)
     draw_obstacles(ax, result.scenario)
     m = thinned(len(result.uav_t))
     x = result.uav_x
@@ -220,6 +238,7 @@ def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
             ax.plot(pose[idx, i, 0], pose[idx, i, 1], color=c, lw=1.5, label=name)
             ax.plot(pose[0, i, 0], pose[0, i, 1], color=c, marker="o", mfc="white", ms=7, ls="none")
             ax.plot(pose[-1, i, 0], pose[-1, i, 1], color=c, marker="s", ms=6, ls="none")
+    _mark_failed(ax, result, len(result.ugv_t) - 1)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
@@ -240,7 +259,7 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     n = result.n_ugv
     pose = result.ugv_pose
     colors = ugv_colors(n)
-    draw_target(ax, result.scenario)
+    _draw_target_at(ax, result, t, "at the panel's time")
     draw_obstacles(ax, result.scenario, label=False)
     if many(n):
         ax.add_collection(LineCollection(_ugv_paths(result, k), colors=colors, linewidths=0.7, alpha=0.35))
@@ -250,6 +269,7 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
         for i, (name, c) in enumerate(zip(result.scenario.ugv_names, colors)):
             ax.plot(pose[idx, i, 0], pose[idx, i, 1], color=c, lw=1.0, alpha=0.45)
             ax.plot(pose[k, i, 0], pose[k, i, 1], color=c, marker="o", ms=7, ls="none", label=name)
+    _mark_failed(ax, result, k)
     mk = index_at(result.uav_t, t)
     uav = result.uav_x[thinned(mk + 1), :2]
     ax.plot(uav[:, 0], uav[:, 1], color=UAV_COLOR, lw=0.8, alpha=0.45)
@@ -257,11 +277,12 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     # Zoom: the first panel shows the whole run, the others the robots now, the circle and the UAV.
     pts = [pose[thinned(len(result.ugv_t)), :, :2].reshape(-1, 2), result.uav_x[thinned(len(result.uav_t)), :2],
            obstacle_points(result.scenario)] if full_extent else [
-        pose[k, :, :2], uav[-1:], np.asarray(result.scenario.target.position)[None]]
+        pose[k, :, :2], uav[-1:], target_position(result, t)[None]]
     pts = np.vstack(pts)
     r = result.scenario.formation.d_targ
-    lo = np.minimum(pts.min(axis=0), np.asarray(result.scenario.target.position) - r) - 0.8
-    hi = np.maximum(pts.max(axis=0), np.asarray(result.scenario.target.position) + r) + 0.8
+    target = target_position(result, t)
+    lo = np.minimum(pts.min(axis=0), target - r) - 0.8
+    hi = np.maximum(pts.max(axis=0), target + r) + 0.8
     # Square limits, so that every panel keeps the same size at equal aspect.
     half = set_square_limits(ax, lo, hi)
     # Arrows of 14 % of the panel, shorter in a big team: at most about the spacing on the circle, so that
@@ -282,7 +303,12 @@ def plot_formation_snapshots(result: SimResult, axes=None) -> Figure:
     for k, (ax, (label, t)) in enumerate(zip(axes, snapshot_times(result))):
         _snapshot(ax, result, t, full_extent=k == 0)
         ax.set_title(f"({'abcd'[k]}) {label}, t = {t:.1f} s")
-    handles, _ = axes[0].get_legend_handles_labels()
+    # The first panel's entries, and what only later panels show (a failed UGV).
+    shown = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            shown.setdefault(lab, h)
+    handles = list(shown.values())
     if many(n):
         handles.append(Line2D([], [], color="0.3", marker="o", ls="none", label=f"{n} UGVs (colour bar)"))
         ugv_colorbar(fig, list(axes), n, shrink=0.6)

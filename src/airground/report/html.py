@@ -52,7 +52,9 @@ def _name(s: str) -> str:
 def _parameters(sc, s: dict) -> str:
     rows = [("scenario", sc.name), ("UGVs", str(sc.n_ugv)), ("seed", str(s["seed"])),
             ("target T (m)", f"({sc.target.position[0]:g}, {sc.target.position[1]:g})"),
-            ("d_targ (m)", f"{sc.formation.d_targ:g}"), ("d_neigh (m)", f"{sc.d_neigh:.3f}"),
+            ("d_targ (m)", f"{sc.formation.d_targ:g}"),
+            # the survivors' after failures (summary.json's, which every table below is measured against)
+            ("d_neigh (m)", f"{sc.d_neigh if s['d_neigh'] is None else s['d_neigh']:.3f}"),
             ("d_relax (m)", f"{sc.formation.d_relax:g}"), ("spacing law", sc.formation.spacing),
             ("k_lin (1/s)", f"{sc.coordination.k_lin:g}"), ("collision avoidance", sc.avoidance.method),
             ("UGV v_max (m/s), w_max (rad/s)", f"{sc.ugv.v_max:g}, {sc.ugv.w_max:.4g}"),
@@ -61,6 +63,9 @@ def _parameters(sc, s: dict) -> str:
             ("UAV broadcast rate (Hz), delay (s)", f"{sc.network.uav_rate_hz:g}, {sc.network.uav_delay_s:g}"),
             ("UGV-UGV delay (s)", f"{sc.network.ugv_delay_s:g}"),
             ("steps UAV, UGV (s)", f"{sc.sim.uav_dt:g}, {sc.sim.ugv_dt:g}")]
+    if s.get("failures"):
+        rows.append(("failures", ", ".join(f"{f['ugv']} at {f['at']:g} s" + ("" if f["failed"] else " (not reached)")
+                                           for f in s["failures"])))
     return _table(["parameter", "value"], [[_name(k), f"<td>{escape(v)}</td>"] for k, v in rows])
 
 

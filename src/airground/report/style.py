@@ -70,28 +70,41 @@ def circle_xy(center, radius: float, n: int = 200) -> np.ndarray:
     return np.column_stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)])
 
 
-def draw_target(ax, scenario, label: bool = True):
-    """Draw the target and the d_targ circle on a 2D or 3D Axes (at z = 0); a moving target at its start, with
-    its path dotted."""
+def draw_target(ax, scenario, label: bool = True, at=None, when: str = "", mark: bool = True):
+    """Draw the target and the d_targ circle on a 2D or 3D Axes (at z = 0). A moving target: its path dotted,
+    its start as a faint marker, and the target and circle at `at` (x, y), where it is at the time the figure
+    shows (`when`, e.g. "at t = 90.5 s"), or at its start when no `at` is given; not mark: the path alone (an
+    animation draws the target and its circle where they are in each frame)."""
     t = scenario.target.position
+    now = t if at is None or not scenario.target.moves else at
     if scenario.target.moves:
         wp = scenario.target.path(scenario.duration)
         wp = wp[wp[:, 0] <= scenario.duration + 1.0]
         path_label = "target path" if label else None
+        start_label = "target's start" if label and at is not None else None
+        style = dict(color=TARGET_COLOR, ls=":", lw=2.0, label=path_label)
         if ax.name == "3d":
-            ax.plot(wp[:, 1], wp[:, 2], 0.0, color=TARGET_COLOR, ls=":", lw=1.2, label=path_label)
+            ax.plot(wp[:, 1], wp[:, 2], 0.0, **style)
+            if at is not None:
+                ax.scatter([t[0]], [t[1]], [0.0], color=TARGET_COLOR, marker="x", s=25, alpha=0.6,
+                           label=start_label)
         else:
-            ax.plot(wp[:, 1], wp[:, 2], color=TARGET_COLOR, ls=":", lw=1.2, label=path_label, zorder=1)
-    c = circle_xy(t, scenario.formation.d_targ)
+            ax.plot(wp[:, 1], wp[:, 2], zorder=2.5, **style)  # above the UAV's path, which follows it
+            if at is not None:
+                ax.plot([t[0]], [t[1]], color=TARGET_COLOR, marker="x", ms=6, mew=1.2, alpha=0.6, ls="none",
+                        label=start_label, zorder=2.5)
+    if not mark:
+        return
+    c = circle_xy(now, scenario.formation.d_targ)
     circle_label = f"d_targ circle ({scenario.formation.d_targ:g} m)" if label else None
-    target_label = "target T" if label else None
+    target_label = (f"target T {when}".strip() if scenario.target.moves else "target T") if label else None
     if ax.name == "3d":
         ax.plot(c[:, 0], c[:, 1], 0.0, color=TARGET_COLOR, ls="--", lw=1.0, label=circle_label)
-        ax.scatter([t[0]], [t[1]], [0.0], color=TARGET_COLOR, marker="x", s=60, label=target_label)
+        ax.scatter([now[0]], [now[1]], [0.0], color=TARGET_COLOR, marker="x", s=60, label=target_label)
     else:
         ax.plot(c[:, 0], c[:, 1], color=TARGET_COLOR, ls="--", lw=1.0, label=circle_label, zorder=1)
-        ax.plot([t[0]], [t[1]], color=TARGET_COLOR, marker="x", ms=9, mew=2, ls="none", label=target_label,
-                zorder=1)
+        ax.plot([now[0]], [now[1]], color=TARGET_COLOR, marker="x", ms=9, mew=2, ls="none", label=target_label,
+                zorder=2.6 if scenario.target.moves else 1)
 
 
 def obstacle_outline(obstacle) -> np.ndarray:
