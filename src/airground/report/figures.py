@@ -213,7 +213,7 @@ def _draw_target_at(ax, result: SimResult, t: float, when: str | None = None):
 
 def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
     """UAV and UGV paths on the X-Y plane (m), with start and end markers."""
-    fig, ax = _figure_axes(ax, (8.5, 7.5))
+    fig, ax = _figure_axes(ax, (10.5, 7.5))  # (the legend beside the plot)
     n = result.n_ugv
     pose = result.ugv_pose
     colors = ugv_colors(n)
@@ -248,7 +248,9 @@ def plot_trajectories_xy(result: SimResult, ax=None) -> Figure:
         handles = handles + [_team_legend_handle(n)] + _start_end_legend_handles()
         fig.legend(handles=handles, loc="outside lower center", fontsize="small", ncol=3)
     else:
-        ax.legend(handles=handles + _start_end_legend_handles(), loc="best", fontsize="small")
+        # Beside the plot: inside, "best" still hid a start marker or a stretch of path (obstacles' R3).
+        ax.legend(handles=handles + _start_end_legend_handles(), loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0, fontsize="small")
     ax.set_title(_title(result, "trajectories on the X-Y plane"))
     return fig
 
@@ -507,7 +509,8 @@ def plot_tracking(result: SimResult, axes=None) -> Figure:
         ax.plot(t, np.maximum(track[:, col], FLOOR_M), color=color, lw=1.3, label=label)
     ax.set_ylabel("error (m)")
     _log_axis_with_floor(ax, float(track[:, [3, 4, 6]].min()), FLOOR_M, "1 µm")
-    ax.legend(loc="best", fontsize="small")
+    # Beside the panel: inside, it hid the UAV's error as it caught a moving target.
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize="small")
     ax = axes[1]
     ax.plot(t, np.maximum(track[:, 5], FLOOR_PCT), color="0.3", lw=1.3)
     ax.set_ylabel("largest neighbour error (%)")
