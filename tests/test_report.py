@@ -489,3 +489,13 @@ def test_a_moving_target_is_drawn_where_it_is_and_a_failed_ugv_is_marked(tmp_pat
     write_report(tmp_path / "fail")
     page = (tmp_path / "fail" / "index.html").read_text()
     assert "d_neigh (m)</td><td>2.939</td>" in page and "failures</td><td>R2 at 20 s</td>" in page
+
+
+def test_the_phase_strip_shows_the_phase_the_run_ends_on(run):
+    """The team reaches DONE at the last logged row, so the strip drew DONE with no width and ended in PARK."""
+    from airground.report.figures import plot_distances
+
+    r = run["result"]
+    strip = plot_distances(r).axes[2]
+    right_edges = [path.vertices[:, 0].max() for bars in strip.collections for path in bars.get_paths()]
+    assert strip.get_xlim()[1] > r.t_end and max(right_edges) > r.t_end

@@ -396,10 +396,12 @@ def _series(t: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.stack([np.broadcast_to(t, values.T.shape), values.T], axis=-1)
 
 
-def _phase_counts(ax, result: SimResult, idx):
-    """A big team's phases: how many UGVs are in each phase over time, stacked (dark is further along)."""
-    t = result.ugv_t[idx]
+def _phase_counts(ax, result: SimResult, idx, end: float):
+    """A big team's phases: how many UGVs are in each phase over time, stacked (dark is further along), the last
+    row's held to end (s)."""
+    t = np.append(result.ugv_t[idx], end)
     ph = result.ugv_phase[idx]
+    ph = np.vstack([ph, ph[-1:]])
     counts = [np.count_nonzero(ph == code, axis=1) for code in range(len(PHASE_NAMES))]
     ax.stackplot(t, counts, colors=PHASE_COLORS, step="post", edgecolor="0.5", lw=0.3)
     ax.set_ylim(0, result.n_ugv)
@@ -457,16 +459,19 @@ def plot_distances(result: SimResult, axes=None) -> Figure:
         ax.grid(True, alpha=0.3)
     _mark_events(axes[:2], milestones(result), t[0], t[-1])
     ax = axes[2]
+    # The phases run a little past the last row, so that the last one shows (the run ends on DONE, which the
+    # whole team reaches at its last row and was drawn with no width).
+    end = t[-1] + 0.015 * max(t[-1] - t[0], 1e-9)
     if big:
-        _phase_counts(ax, result, idx)
+        _phase_counts(ax, result, idx, end)
         ugv_colorbar(fig, list(axes[:2]), n, shrink=0.8)
     else:
         tt = result.ugv_t
         dt = np.diff(tt, append=tt[-1] + (tt[-1] - tt[-2] if len(tt) > 1 else 0.0))
         for i in range(n):
             for a, b, code in _phase_runs(result.ugv_phase[:, i]):
-                ax.broken_barh([(tt[a], tt[b - 1] + dt[b - 1] - tt[a])], (i - 0.4, 0.8), color=PHASE_COLORS[code],
-                               lw=0)
+                right = end if b == len(tt) else tt[b - 1] + dt[b - 1]
+                ax.broken_barh([(tt[a], right - tt[a])], (i - 0.4, 0.8), color=PHASE_COLORS[code], lw=0)
         ax.set_yticks(range(n), names)
         for label, c in zip(ax.get_yticklabels(), colors):
             label.set_color(c)
@@ -475,7 +480,7 @@ def plot_distances(result: SimResult, axes=None) -> Figure:
     ax.set_xlabel("time (s)")
     fig.legend(handles=[Patch(facecolor=c, edgecolor="0.5", label=p) for p, c in zip(PHASE_NAMES, PHASE_COLORS)],
                loc="outside lower center", ncol=5, fontsize="small", title="phase", title_fontsize="small")
-    ax.set_xlim(t[0], t[-1])
+    ax.set_xlim(t[0], end)
     fig.suptitle(_title(result, "distances to the target and between neighbours; phases"))
     return fig
 
