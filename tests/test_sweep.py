@@ -660,7 +660,7 @@ def test_list_and_table_axis_values_are_plotted_and_labelled(tmp_path):
 
 
 def test_damaged_lines_of_the_partial_file_are_run_again(tmp_path):
-    path = write(tmp_path, ONE_RUN.replace("seeds = 1", "seeds = 7"))
+    path = write(tmp_path, ONE_RUN.replace("seeds = 1", "seeds = 8"))
     out = run_sweep(path, out_dir=tmp_path / "out", workers=1, progress=False, plot=False)
     first = table(out)
     sw = load_sweep(path)
@@ -668,16 +668,18 @@ def test_damaged_lines_of_the_partial_file_are_run_again(tmp_path):
     keys = [t.key for t in sw.tasks]
     whole = {**good[keys[1]], "seed": 99}  # a whole row, but not of its task
     damaged = [{"seed": 0, "status": "done", "t_end": "soon"}, {"status": 5}, "x", {}, whole,
-               {**good[keys[5]], "status": "finished"}]
-    marker = {**good[keys[6]], "t_end": -1.0}  # a whole row: taken, not run again
+               {**good[keys[5]], "status": "finished"},
+               {**good[keys[6]], "t_formation": math.nan}]  # (a run's row has null: was copied as nan)
+    marker = {**good[keys[7]], "t_end": -1.0}  # a whole row: taken, not run again
     lines = [json.dumps({"key": k, "row": row}).encode() for k, row in zip(keys, damaged + [marker])]
     lines.append(b'{"key": "' + keys[2].encode() + b'", "row": {"seed": 2, "status": "\xff\xfe"}}')
     (out / PARTIAL).write_bytes(b"\n".join(lines) + b"\n")
     rows = table(run_sweep(path, out_dir=out, workers=1, progress=False, plot=False))
-    assert without_wall_time(rows[:6]) == without_wall_time(first[:6])
-    assert rows[6]["t_end"] == "-1.0" and "soon" not in (out / "runs.csv").read_text()
+    assert without_wall_time(rows[:7]) == without_wall_time(first[:7])
+    assert rows[7]["t_end"] == "-1.0" and "soon" not in (out / "runs.csv").read_text()
+    assert "nan" not in (out / "runs.csv").read_text().lower()
     kept = (out / PARTIAL).read_bytes().splitlines()
-    assert kept[:len(lines)] == lines and len(kept) == len(lines) + 6  # the damaged lines kept, six runs added
+    assert kept[:len(lines)] == lines and len(kept) == len(lines) + 7  # the damaged lines kept, seven runs added
 
 
 @pytest.mark.parametrize("where, match", [

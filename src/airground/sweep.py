@@ -475,7 +475,14 @@ def _is_whole_row(row, statuses: set) -> bool:
 
 
 def _is_row_of(row: dict, task: Task) -> bool:
-    """Whether a whole row read back holds the seed and the axis values of its task."""
+    """Whether a whole row read back holds the seed and the axis values of its task, a status a run ends with
+    and no NaN or infinity (a run's row has null there: a row edited or written before that is run again)."""
+    from .sim.result import Status
+
+    if row.get("status") not in {s.label for s in Status if s != Status.RUNNING} | {"error"}:
+        return False
+    if any(isinstance(v, float) and not math.isfinite(v) for v in row.values()):
+        return False
     return row["seed"] == task.seed and all(k in row and _same(row[k]) == _same(v) for k, v in task.params.items())
 
 
