@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -135,6 +136,16 @@ def test_existing_results_are_kept_unless_forced(paper3, tmp_path):
     assert not (out / "distances.png").exists()  # --force replaces the whole folder
 
 
+def _catches(pid: int, signum: int) -> bool:
+    """Whether process pid has a handler of its own for signum (Linux: SigCgt in /proc/<pid>/status)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next((int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:")), 0)
+    return bool(caught >> (signum - 1) & 1)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_while_the_command_starts_is_one_line_and_exit_130(tmp_path, signum):
     """Within its first second the command imports numpy, scipy and numba: a signal then ends it as later on,
@@ -142,7 +153,12 @@ def test_ctrl_c_while_the_command_starts_is_one_line_and_exit_130(tmp_path, sign
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "airground", "run", "paper-3", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.15)  # Python is up and importing (airground.cli alone takes about a second)
+    # Once airground's handlers are set (its first lines; SIGTERM's tells, as Python sets SIGINT's itself at its
+    # start), while it imports (airground.cli alone takes about a second): a fixed 0.15 s was, on a loaded
+    # machine, before Python had set any handler of airground's.
+    deadline = time.monotonic() + 30.0
+    while not _catches(p.pid, signal.SIGTERM) and time.monotonic() < deadline and p.poll() is None:
+        time.sleep(0.005)
     p.send_signal(signum)
     stdout, stderr = p.communicate(timeout=120)
     assert (p.returncode, stderr, stdout) == (130, "airground: interrupted.\n", "")
