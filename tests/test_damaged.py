@@ -434,3 +434,15 @@ def test_a_users_file_under_a_views_name_is_never_written_over(run, capsys):
     first = (run / "mission.mcap").read_bytes()
     code, _ = run_cli(["export", str(run), "--mcap"], capsys)  # its own view it writes again
     assert code == 0 and (run / "mission.mcap").read_bytes() == first
+
+
+def test_check_says_which_limit_a_run_went_over(run, capsys):
+    """A limit lowered in the run's scenario.toml below what it drove: the line said '0.900 <= 0.5 m/s'."""
+    lines = run_cli(["check", str(run)], capsys)[1].out.splitlines()
+    [honest] = [s for s in lines if "actuator limits" in s]
+    assert honest.startswith("PASS") and " <= 1 m/s" in honest and " > " not in honest, honest
+    toml = run / "scenario.toml"
+    toml.write_text(toml.read_text().replace("v_max = 1.0", "v_max = 0.5"))
+    code, captured = run_cli(["check", str(run)], capsys)
+    [line] = [s for s in captured.out.splitlines() if "actuator limits" in s]
+    assert code == 1 and line.startswith("FAIL") and " > 0.5 m/s" in line and "rad/s" in line, line

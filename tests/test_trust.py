@@ -285,7 +285,12 @@ def test_max_memory_lowers_or_raises_the_limit(capsys, monkeypatch, tmp_path):
     assert cli.main(["run", "paper-3", "--out", str(tmp_path / "b"), "--no-figures"]) == 2
     assert "half of this machine's 400 MB" in capsys.readouterr().err
     assert cli.main(["run", "paper-3", "--out", str(tmp_path / "b"), "--no-figures", "--max-memory", "2G"]) == 0
-    for bad in ("lots", "-3G", "0"):
+    from airground.cli import _size
+
+    # With its unit (a bare number read as GB: 300000000, bytes meant, was 300 PB; 64B was 64 GB).
+    assert (_size("300000000B"), _size("64B"), _size("1.5G"), _size("800MB"), _size("2t")) == (3e8, 64.0, 1.5e9, 8e8,
+                                                                                            2e12)
+    for bad in ("lots", "-3G", "0", "0G", "64", "300000000"):
         with pytest.raises(SystemExit) as e:
             cli.main(["run", "paper-3", f"--max-memory={bad}"])
         assert e.value.code == 2

@@ -199,9 +199,11 @@ def check_run(run_dir, near_miss: float | None = None, max_saturation_s: float =
         over_v = np.abs(u[:, :, 0]) > sc.ugv.v_max * (1 + 1e-9)
         over_w = np.abs(u[:, :, 1]) > sc.ugv.w_max * (1 + 1e-9)
     n_over = int(over_v.sum() + over_w.sum())
+    v_sign = ">" if over_v.any() else "<="  # (the sign of what holds: "0.900 <= 0.5" was printed)
+    w_sign = ">" if over_w.any() else "<="
     rep.rules.append(Rule("actuator limits", n_over == 0,
-                          f"max |u1| {_max(np.abs(u[:, :, 0])):.3f} <= {sc.ugv.v_max:g} m/s, max |u2| "
-                          f"{_max(np.abs(u[:, :, 1])):.3f} <= {sc.ugv.w_max:.4g} rad/s, {n_over} samples over"))
+                          f"max |u1| {_max(np.abs(u[:, :, 0])):.3f} {v_sign} {sc.ugv.v_max:g} m/s, max |u2| "
+                          f"{_max(np.abs(u[:, :, 1])):.3f} {w_sign} {sc.ugv.w_max:.4g} rad/s, {n_over} samples over"))
 
     contact = 2 * sc.ugv.radius
     threshold = contact + 0.05 if near_miss is None else near_miss

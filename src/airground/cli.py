@@ -232,13 +232,15 @@ def machine_memory() -> float:
 
 
 def _size(text: str) -> float:
-    """--max-memory: a size such as 16G, 800M or 2T (decimal units; a bare number is in GB)."""
+    """--max-memory: a size with its unit, such as 16G, 800M, 2T or 300000000B (decimal units; GB, MB, ... too).
+    A bare number is refused: it read as GB, so 300000000 (bytes meant) was 300 PB, and 64B was 64 GB."""
     import re
 
-    m = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([kKmMgGtT]?)[bB]?\s*", text)
+    m = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*(?:([kKmMgGtT])[bB]?|([bB]))\s*", text)
     if not m:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a size; give one like 16G, 800M or 2T")
-    value = float(m.group(1)) * {"": 1e9, "k": 1e3, "m": 1e6, "g": 1e9, "t": 1e12}[m.group(2).lower()]
+        raise argparse.ArgumentTypeError(f"{text!r} is not a size; give one with its unit, like 16G, 800M, 2T or "
+                                         f"300000000B")
+    value = float(m.group(1)) * {"": 1.0, "k": 1e3, "m": 1e6, "g": 1e9, "t": 1e12}[(m.group(2) or "").lower()]
     if not 0 < value <= 1e15:
         raise argparse.ArgumentTypeError(f"{text!r} is not allowed; give a size like 16G, from 1 byte to 1000T")
     return value
@@ -920,8 +922,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mcap", action="store_true", help="also write mission.mcap, for Foxglove (extra 'logs')")
     p.add_argument("--rerun", action="store_true", help="also write mission.rrd, for Rerun (extra 'logs')")
     p.add_argument("--max-memory", type=_size, metavar="SIZE",
-                   help="the memory a run may need, e.g. 32G (default: half of this machine's); larger runs are "
-                        "refused before they start")
+                   help="the memory a run may need, with its unit: 32G, 800M, 2T or bytes as 300000000B (default: "
+                        "half of this machine's); larger runs are refused before they start")
     _quiet(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("new", help="write a commented starter scenario file to edit",
