@@ -232,6 +232,11 @@ def test_new_writes_a_commented_starter_that_runs_and_never_replaces_a_file(tmp_
     assert sc.name == "my-team" and sc.n_ugv >= 3
     assert simulate(sc).status.label == "done"
     capsys.readouterr()
+    spaced = tmp_path / "my teams" / "été.toml"  # the next command, quoted so that it pastes into a shell
+    assert main(["new", str(spaced)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == f"next: edit it, then: airground run {shlex.quote(str(spaced))}"
+    assert main(["schema", "--out", "-"]) == 0 and not Path("-").exists()
+    assert json.loads(capsys.readouterr().out)["title"] == "airground scenario"
     path.write_text("# mine\n")
     assert main(["new", str(path)]) == 2
     assert "already exists" in capsys.readouterr().err and path.read_text() == "# mine\n"

@@ -6,6 +6,7 @@ Bad input (a scenario file, an argument) gets one sentence on stderr and exit co
 import argparse
 import math
 import os
+import shlex
 import signal
 import sys
 from contextlib import contextmanager
@@ -844,7 +845,7 @@ def _write_text(path: Path, text: str, new: bool) -> None:
 
 def _cmd_schema(args) -> int:
     text = _schema_text()
-    if args.out is None:
+    if args.out in (None, "-"):  # ("-": standard output, as the tools of the field read it, not a file named -)
         sys.stdout.write(text)
         return 0
     out = Path(args.out)
@@ -875,7 +876,7 @@ def _cmd_new(args) -> int:
         print(f"wrote {path} and {schema}")
     else:
         print(f"wrote {path}; kept {schema}, which is not airground's schema", file=sys.stderr)
-    print(f"next: edit it, then 'airground run {path}'")
+    print(f"next: edit it, then: airground run {shlex.quote(str(path))}")  # (pasted into a shell as it is)
     return 0
 
 
@@ -940,7 +941,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    f"'#:schema ./{SCHEMA_FILE}'.")
     p.add_argument("--out", type=_named, metavar="FILE", help="write it to FILE, a new file or a schema airground "
                                                               "wrote before, which it replaces (default: print it on "
-                                                              "stdout)")
+                                                              "stdout, as with -)")
     p.set_defaults(func=_cmd_schema, compiles=False)
     p = sub.add_parser("list", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_list, compiles=False)
