@@ -210,7 +210,9 @@ def main(argv=None) -> int:
                   f"round trip median {rt['median_ms']:.3f} ms, p99 {rt['p99_ms']:.3f} ms", flush=True)
         if "team" in only:
             results["team"] = team = part_team([int(x) for x in args.ns.split(",")], args.duration, work)
-            print(f"largest team that holds real time at 100 Hz: {team['largest_team_in_real_time']} UGVs", flush=True)
+            largest = team["largest_team_in_real_time"]
+            print("largest team that holds real time at 100 Hz: "
+                  + (f"{largest} UGVs" if largest is not None else f"none of {args.ns} UGVs"), flush=True)
         if "lockstep" in only:
             results["lockstep"] = part_lockstep(work)
     results["load_average_end"] = load_average()

@@ -120,7 +120,13 @@ def main(argv=None) -> int:
     p.add_argument("--min-steps", type=int, default=5, help="control steps per measurement, at least (default 5)")
     p.add_argument("--out", type=Path, default=HERE / "links_scale.json", help="JSON results")
     args = p.parse_args(argv)
-    ns = tuple(int(s) for s in args.ns.split(","))
+    try:
+        ns = tuple(int(s) for s in args.ns.split(","))
+    except ValueError:
+        p.error(f"--ns {args.ns!r} is not a list of team sizes, e.g. 300,1000")
+    if min(ns) < 2 or args.rounds < 1 or args.seconds <= 0 or args.min_steps < 1:
+        p.error("team sizes are at least 2 UGVs (a swarm needs two), --rounds and --min-steps at least 1, "
+                "--seconds above 0")
     res = run(ns, args.rounds, args.seconds, args.min_steps)
     print_table(res)
     args.out.write_text(json.dumps(res, indent=1, default=str))

@@ -85,8 +85,8 @@ def main(argv=None) -> int:
     # name and simulated seconds; each measurement repeats the run for about a second of CPU.
     loads = [("paper-3", 20.0)] + [(n, 20.0 if int(n) < 300 else 10.0) for n in ns]
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
+    try:  # (the worktrees are pruned once their folder is gone: pruned before, git kept them as "prunable")
+        with tempfile.TemporaryDirectory() as tmp:
             src = {side: worktree(rev, Path(tmp)) for side, rev in (("old", args.old), ("new", args.new))}
             for name, duration in loads:
                 rate = {"old": [], "new": []}
@@ -104,8 +104,8 @@ def main(argv=None) -> int:
                 print(f"{rows[-1]['workload']:>14}, {duration:g} s: {old:12,.0f} -> {new:12,.0f} control steps per CPU "
                       f"second, x{new / old:.2f}" + ("" if same else "  (the robots moved differently: not like "
                                                      "with like)"), flush=True)
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], check=False)
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], check=False)
     args.out.write_text(json.dumps({"old": args.old, "new": args.new, "rounds": args.rounds, "spacing": args.spacing,
                                     "rows": rows}, indent=1))
     return 0

@@ -10,7 +10,8 @@ A case passes when it ends `done` within its duration, no command exceeds the sp
 no state is NaN and no two UGVs come closer than 2 body radii. Prints the success rate, the worst minimum
 separation and the failing seeds; writes OUT/soak.csv and OUT/failures/seed-<seed>.toml, a scenario file
 that reproduces each failure with `airground run`. --set KEY=VALUE overrides a key of every case (an
-experiment, e.g. a control rate of 10 Hz: docs/trust.md); a case that does not allow it fails as `refused`.
+experiment, e.g. a control rate of 10 Hz: docs/trust.md); a case that does not allow it fails as `refused`
+(no run, no file). Exit code 1 when any case failed.
 
 With --faults each case is harder (docs/design.md, "Failures"): 3 to 40 UGVs, links that lose up to 60 %
 of the messages, with jitter and, in a third of the cases, a range limit; two UGVs that fail at random
@@ -158,14 +159,18 @@ def main(argv=None) -> int:
         w.writeheader()
         w.writerows(rows)
     failed = [r for r in rows if not r["passed"]]
-    worst = min(rows, key=lambda r: r["min_separation"])
+    ran = [r for r in rows if r["status"] != REFUSED]
     print(f"{len(rows) - len(failed)}/{len(rows)} cases passed ({100 * (1 - len(failed) / len(rows)):.2f} %)")
-    print(f"worst minimum separation {worst['min_separation']:.3f} m (seed {worst['seed']}, "
-          f"{worst['n_ugv']} UGVs; contact at 0.4 m)")
+    if ran:
+        worst = min(ran, key=lambda r: r["min_separation"])
+        print(f"worst minimum separation {worst['min_separation']:.3f} m (seed {worst['seed']}, "
+              f"{worst['n_ugv']} UGVs; contact at 0.4 m)")
     print("failing seeds: " + (", ".join(f"{r['seed']} ({r['status']})" for r in failed[:50]) or "none"))
-    if failed:
-        print(f"each reproduces with: airground run {out / 'failures'}/seed-<seed>.toml")
-    return 0
+    if len(failed) > len(rows) - len(ran):  # (a refused case has no scenario to run)
+        print(f"each run that failed reproduces with: airground run {out / 'failures'}/seed-<seed>.toml")
+    if len(ran) < len(rows):
+        print(f"{len(rows) - len(ran)} cases do not allow the --set overrides (status {REFUSED}): no run, no file")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

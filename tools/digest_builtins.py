@@ -36,6 +36,9 @@ def main() -> int:
     ap.add_argument("--compare", help="a JSON file written by an earlier run; exit 1 if any digest differs")
     ap.add_argument("names", nargs="*", help="built-in scenarios (default: all)")
     args = ap.parse_args()
+    unknown = sorted(set(args.names) - set(builtin_names()))
+    if unknown:
+        ap.error(f"{', '.join(unknown)}: not a built-in scenario; the built-in ones are {', '.join(builtin_names())}")
     now = digests(args.names or builtin_names())
     if not args.compare:
         print(json.dumps(now, indent=1, sort_keys=True))

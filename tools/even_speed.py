@@ -127,11 +127,11 @@ def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:
     for path, label, marker in ((old, labels[0], "x"), (new, labels[1], "o")):
         rs = ratios(path)
         finite = [r for _, r in rs if math.isfinite(r)]
-        median = sorted(finite)[len(finite) // 2]
+        median = statistics.median(finite)  # (as the run prints it; the upper middle value was taken here)
         top = max(top, max(finite))
         ax.scatter([n for n, r in rs if math.isfinite(r)], finite, s=14, marker=marker,
                    label=f"{label}: median {median:.2f}, worst {max(finite):.2f}, {len(finite)}/{len(rs)} done")
-        print(f"{path}: {len(finite)}/{len(rs)} done, median {sorted(finite)[len(finite) // 2]:.2f}, "
+        print(f"{path}: {len(finite)}/{len(rs)} done, median {median:.4f}, "
               f"worst {max(finite):.2f}")
     low = lower_bounds(new)
     above = sum(r > 1.5 for _, r, _ in low)
@@ -140,7 +140,7 @@ def plot(old: Path, new: Path, figure: Path, labels=LABELS) -> None:
                label=f"no law earlier: max(t_bound, t_reach) / t_bound; above 1.5 on {above} of {len(low)}")
     worst = max(x for _, _, x in low)
     print(f"{new}: no law could finish within 1.5 t_bound on {above}/{len(low)} teams; "
-          f"t_formation / max(t_bound, t_reach): median {sorted(x for _, _, x in low)[len(low) // 2]:.2f}, "
+          f"t_formation / max(t_bound, t_reach): median {statistics.median(x for _, _, x in low):.2f}, "
           f"worst {worst:.2f}")
     ax.axhline(1.5, color="grey", lw=0.8, ls="--", label="issue 16's goal, 1.5")
     ax.set_xlabel("UGVs")
@@ -157,7 +157,7 @@ def main() -> int:
     ap.add_argument("--teams", type=int, default=100)
     ap.add_argument("--out", type=Path, default=Path("results/even-speed.csv"))
     ap.add_argument("--plot", nargs=2, type=Path, metavar=("OLD", "NEW"))
-    ap.add_argument("--figure", type=Path, default=Path("docs/even-speed.png"))
+    ap.add_argument("--figure", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "even-speed.png")
     ap.add_argument("--labels", nargs=2, metavar=("OLD", "NEW"), default=LABELS, help="legend of the two runs")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default 2)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -4,6 +4,7 @@ random_scenario, seed 100 + n), the worst final errors over all of them.
     python tools/even_sweep.py
 """
 
+import argparse
 import math
 import sys
 from pathlib import Path
@@ -36,4 +37,5 @@ def main():
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # (no options: --help says so)
     main()

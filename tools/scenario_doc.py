@@ -4,6 +4,7 @@
     python tools/scenario_doc.py --check  # exit 1 if the page is out of date
 """
 
+import argparse
 import inspect
 import sys
 from dataclasses import MISSING, fields
@@ -60,8 +61,11 @@ def render(text: str) -> str:
 
 
 if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="exit 1 if the page is out of date, and write nothing")
+    args = ap.parse_args()
     text = PAGE.read_text()
     new = render(text)
-    if "--check" in sys.argv:
+    if args.check:
         sys.exit(0 if new == text else 1)
     PAGE.write_text(new)

@@ -7,6 +7,7 @@ The runs are deterministic (the same scenario and seed give the same numbers), s
 exactly when this reproduces it; tests/test_sweep.py checks that.
 """
 
+import argparse
 import sys
 import textwrap
 from pathlib import Path
@@ -81,8 +82,12 @@ def render(page: str, rows: list[dict]) -> str:
 
 
 if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="exit 1 if the page is out of date, and write nothing "
+                                                         "(it still runs the 300 runs)")
+    args = ap.parse_args()
     page = PAGE.read_text()
     new = render(page, rows())
-    if "--check" in sys.argv:
+    if args.check:
         sys.exit(0 if new == page else 1)
     PAGE.write_text(new)
