@@ -467,22 +467,16 @@ def _saved_statuses() -> set:
 
 def _is_whole_row(row, statuses: set) -> bool:
     """Whether a row read back is one run_one returns: a table with an integer seed, a status of a run's end or
-    error (statuses), wall_time_s a number, message a string and every metric of COLUMNS a number or null."""
+    error (statuses), wall_time_s a number, message a string and every metric of COLUMNS a finite number or null
+    (a run's row has null for NaN: one with NaN was edited or written before, and is run again)."""
     return (isinstance(row, dict) and is_integer(row.get("seed")) and isinstance(row.get("status"), str)
             and row["status"] in statuses and is_number(row.get("wall_time_s"))
             and isinstance(row.get("message"), str)
-            and all(row[c] is None or is_number(row[c]) for c in COLUMNS if c in row))
+            and all(row[c] is None or (is_number(row[c]) and math.isfinite(row[c])) for c in COLUMNS if c in row))
 
 
 def _is_row_of(row: dict, task: Task) -> bool:
-    """Whether a whole row read back holds the seed and the axis values of its task, a status a run ends with
-    and no NaN or infinity (a run's row has null there: a row edited or written before that is run again)."""
-    from .sim.result import Status
-
-    if row.get("status") not in {s.label for s in Status if s != Status.RUNNING} | {"error"}:
-        return False
-    if any(isinstance(v, float) and not math.isfinite(v) for v in row.values()):
-        return False
+    """Whether a whole row read back holds the seed and the axis values of its task."""
     return row["seed"] == task.seed and all(k in row and _same(row[k]) == _same(v) for k, v in task.params.items())
 
 

@@ -9,7 +9,6 @@ With --clock wall it answers the newest state that came in (older ones are skipp
 it answers every one, in order.
 """
 
-
 import numpy as np
 
 from ..brain.records import BROADCAST, KIND_BROADCAST, new_uav_memory
