@@ -788,9 +788,10 @@ def _check_consistency(sc: Scenario):
     if d_set is not None and sc.formation.spacing == "even" and abs(d_set - side) > NEIGH_SIDE_TOL * side:
         _fail(src, "formation.d_neigh", d_set, f"the even law spaces {sc.n_ugv} UGVs on the circle of "
               f"formation.d_targ = {sc.formation.d_targ:g} m {side:.4g} m apart (the even polygon's side), and "
-              f"the formation is measured against d_neigh; leave it out or set it within 1 % of {side:.4g} m")
+              f"the formation is measured against d_neigh; leave it out or set it within "
+              f"{100 * NEIGH_SIDE_TOL:g} % of {side:.4g} m")
     if sc.d_neigh <= 2 * sc.ugv.radius:
-        _fail(src, "formation.d_targ" if d_set is None else "formation.d_neigh", sc.formation.d_targ,
+        _fail(src, *(("formation.d_targ", sc.formation.d_targ) if d_set is None else ("formation.d_neigh", d_set)),
               f"with {sc.n_ugv} UGVs the neighbour distance {sc.d_neigh:.3g} m would not exceed two "
               f"body radii ({2 * sc.ugv.radius:g} m)")
     step = sc.ugv.v_max * sc.sim.ugv_dt
@@ -800,7 +801,6 @@ def _check_consistency(sc: Scenario):
               "(each brakes on where the others stood as the step began, and both may take one step more) or an "
               "obstacle")
     _check_obstacles(sc)
-
 
 
 NEIGH_SIDE_TOL = 0.01  # a formation.d_neigh set this close (relative) to the even polygon's side is taken as it
