@@ -32,10 +32,11 @@ def random_poses(rng: np.random.Generator, n: int, lo, hi, gap: float, keep_out=
         if allowed is not None and not allowed(p):
             continue
         cell = (math.floor((p[0] - lo[0]) / gap), math.floor((p[1] - lo[1]) / gap)) if gap > 0 else (0, 0)
-        # Every placed position closer than gap lies within two cells (one would do, but for rounding).
-        near = [j for dx in range(-2, 3) for dy in range(-2, 3) for j in cells.get((cell[0] + dx, cell[1] + dy), ())]
-        if gap > 0 and not np.all(np.hypot(*(placed[near] - p).T) >= gap):
-            continue
+        if gap > 0:  # every placed position closer than gap lies within two cells (one would do, but for rounding)
+            near = [j for dx in range(-2, 3) for dy in range(-2, 3)
+                    for j in cells.get((cell[0] + dx, cell[1] + dy), ())]
+            if not np.all(np.hypot(*(placed[near] - p).T) >= gap):
+                continue
         placed[count] = p
         cells.setdefault(cell, []).append(count)
         count += 1
