@@ -785,7 +785,7 @@ def _check_consistency(sc: Scenario):
     if sc.failures and len(seen) >= sc.n_ugv:
         _fail(src, "failures", [f.ugv for f in sc.failures], "at least one UGV must survive")
     side, d_set = chord(sc.formation.d_targ, sc.n_ugv), sc.formation.d_neigh
-    if d_set is not None and sc.formation.spacing == "even" and abs(d_set - side) > NEIGH_SIDE_TOL * side:
+    if sc.formation.spacing == "even" and d_neigh_off_the_polygon(sc):
         _fail(src, "formation.d_neigh", d_set, f"the even law spaces {sc.n_ugv} UGVs on the circle of "
               f"formation.d_targ = {sc.formation.d_targ:g} m {side:.4g} m apart (the even polygon's side), and "
               f"the formation is measured against d_neigh; leave it out or set it within "
@@ -804,6 +804,14 @@ def _check_consistency(sc: Scenario):
 
 
 NEIGH_SIDE_TOL = 0.01  # a formation.d_neigh set this close (relative) to the even polygon's side is taken as it
+
+
+def d_neigh_off_the_polygon(sc: Scenario) -> bool:
+    """Whether the file sets a formation.d_neigh more than NEIGH_SIDE_TOL off the side of the even polygon of its
+    UGVs on the circle, which no formation on that circle meets (refused under the even law, a caution under the
+    paper's)."""
+    side, d_set = chord(sc.formation.d_targ, sc.n_ugv), sc.formation.d_neigh
+    return d_set is not None and abs(d_set - side) > NEIGH_SIDE_TOL * side
 
 # Units a key's meaning ends with (", m"), as docs/scenario.md shows them.
 UNITS = ("m", "s", "m/s", "m/s^2", "rad", "rad/s", "deg", "degrees", "Hz", "%", "1/s", "1/s^2", "1/s^3", "m s",
@@ -888,7 +896,7 @@ def cautions(sc: Scenario) -> list[str]:
 
     out = []
     side, d_set = chord(sc.formation.d_targ, sc.n_ugv), sc.formation.d_neigh
-    if d_set is not None and abs(d_set - side) > NEIGH_SIDE_TOL * side:  # (the even law refuses it)
+    if d_neigh_off_the_polygon(sc):  # (the even law refuses it)
         out.append(f"formation.d_neigh = {d_set:g} m is not the {side:.4g} m between neighbours of {sc.n_ugv} UGVs "
                    f"evenly on the circle of formation.d_targ = {sc.formation.d_targ:g} m, and no formation has every "
                    f"UGV on that circle with both its nearest neighbours d_neigh away: the paper's law settles "

@@ -302,8 +302,8 @@ def place_ugvs(base: Scenario, n: int, seed: int, radius: float, target=None, ob
     try:
         poses = random_poses(np.random.default_rng((seed, n)), n, lo, hi, gap, allowed=allowed)
     except ValueError as e:
-        clear = " and clear of the target and the obstacles" if obstacles else " and clear of the target"
-        raise ValueError(f"{e}{clear if target is not None or obstacles else ''} (seed {seed})") from None
+        clear = [what for what, kept in (("the target", target is not None), ("the obstacles", obstacles)) if kept]
+        raise ValueError(f"{e}{' and clear of ' + ' and '.join(clear) if clear else ''} (seed {seed})") from None
     return tuple(tuple(float(v) for v in p) for p in poses)
 
 

@@ -277,12 +277,11 @@ def _snapshot(ax, result: SimResult, t: float, full_extent: bool):
     ax.plot(uav[:, 0], uav[:, 1], color=UAV_COLOR, lw=0.8, alpha=0.45)
     ax.plot(uav[-1, 0], uav[-1, 1], color=UAV_COLOR, marker="X", ms=9, ls="none", label="UAV")
     # Zoom: the first panel shows the whole run, the others the robots now, the circle and the UAV.
+    target = target_position(result, t)
     pts = [pose[thinned(len(result.ugv_t)), :, :2].reshape(-1, 2), result.uav_x[thinned(len(result.uav_t)), :2],
-           obstacle_points(result.scenario)] if full_extent else [
-        pose[k, :, :2], uav[-1:], target_position(result, t)[None]]
+           obstacle_points(result.scenario)] if full_extent else [pose[k, :, :2], uav[-1:], target[None]]
     pts = np.vstack(pts)
     r = result.scenario.formation.d_targ
-    target = target_position(result, t)
     lo = np.minimum(pts.min(axis=0), target - r) - 0.8
     hi = np.maximum(pts.max(axis=0), target + r) + 0.8
     # Square limits, so that every panel keeps the same size at equal aspect.
